@@ -1,0 +1,13 @@
+//! # gigavoxels
+//!
+//! GigaVoxels (Crassin, Neyret, Lefebvre, Eisemann, I3D 2009): sparse voxel N^3-trees of
+//! M^3 bricks, ray-cast in one pass with kd-restart descent and mip-filtered cone tracing,
+//! and ray-guided streaming that keeps on the GPU only what the rays ask for.
+//!
+//! Reading order: [`structure`] is the data, [`production`] fills it, [`reference`] draws
+//! it on the CPU (the twin that defines "correct"), [`scene`] describes what to draw.
+
+pub mod production;
+pub mod reference;
+pub mod scene;
+pub mod structure;

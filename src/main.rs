@@ -1,0 +1,138 @@
+//! `gigavoxels`: render a scene to a PNG and print its stats.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use gigavoxels::reference::oracle::render_oracle;
+use gigavoxels::reference::render::render_cpu;
+use gigavoxels::scene::load::{build_scene, read_scene};
+
+#[derive(Parser)]
+#[command(name = "gigavoxels", version, about = "GigaVoxels: ray-guided streaming of sparse voxel N^3-trees")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to a PNG and print its stats.
+    Render(RenderArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Renderer {
+    /// The f32 CPU mirror of the GPU traversal.
+    Cpu,
+    /// The f64 brute-force ground truth (slow).
+    Oracle,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// A built-in scene (default, sphere, slab, menger, cloud, brain) or a .ron/.toml file.
+    #[arg(long, default_value = "default")]
+    scene: String,
+    /// Output PNG.
+    #[arg(long, short, default_value = "gigavoxels.png")]
+    out: PathBuf,
+    /// Also write the stats as JSON here.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "cpu")]
+    renderer: Renderer,
+    /// Override the scene's image width.
+    #[arg(long)]
+    width: Option<u32>,
+    /// Override the scene's image height.
+    #[arg(long)]
+    height: Option<u32>,
+    /// Override the LOD bias (cone scale).
+    #[arg(long)]
+    lod_bias: Option<f32>,
+    /// Override the ray-march step (in footprints).
+    #[arg(long)]
+    step: Option<f32>,
+    /// Override the early-termination opacity.
+    #[arg(long)]
+    opacity_threshold: Option<f32>,
+    /// Oracle steps per finest voxel.
+    #[arg(long, default_value_t = 8.0)]
+    oversample: f64,
+}
+
+impl Default for RenderArgs {
+    fn default() -> Self {
+        match Cli::parse_from(["gigavoxels", "render"]).command {
+            Some(Command::Render(args)) => args,
+            None => unreachable!("`render` parses as the render command"),
+        }
+    }
+}
+
+fn render(args: &RenderArgs) -> Result<(), String> {
+    let (mut desc, dir) = read_scene(&args.scene).map_err(|e| e.to_string())?;
+    let s = &mut desc.settings;
+    s.width = args.width.unwrap_or(s.width);
+    s.height = args.height.unwrap_or(s.height);
+    s.lod_bias = args.lod_bias.unwrap_or(s.lod_bias);
+    s.step = args.step.unwrap_or(s.step);
+    s.opacity_threshold = args.opacity_threshold.unwrap_or(s.opacity_threshold);
+    let build_start = std::time::Instant::now();
+    let scene = build_scene(desc, &dir).map_err(|e| e.to_string())?;
+    let build_ms = build_start.elapsed().as_secs_f64() * 1e3;
+    let (image, mut stats) = match args.renderer {
+        Renderer::Cpu => render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?,
+        Renderer::Oracle => {
+            let start = std::time::Instant::now();
+            let image = render_oracle(&scene.volumes, &scene.desc.camera, &scene.desc.settings, args.oversample).map_err(|e| e.to_string())?;
+            let mut st = gigavoxels::reference::render::FrameStats { renderer: "oracle".into(), width: image.width, height: image.height, ..Default::default() };
+            st.rays = image.width as u64 * image.height as u64;
+            st.time_ms = start.elapsed().as_secs_f64() * 1e3;
+            (image, st)
+        }
+    };
+    if !image.is_finite() {
+        return Err("the renderer produced non-finite pixels (a bug: please report the scene)".into());
+    }
+    image.save_png(&args.out).map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+    stats.threads = stats.threads.max(1);
+    let volumes: Vec<_> = scene
+        .volumes
+        .iter()
+        .map(|v| {
+            serde_json::json!({
+                "producer": v.producer.name(),
+                "nodes": v.tree.node_count(),
+                "bricks": v.tree.bricks.slots(),
+                "depth": v.tree.depth(),
+                "node_pool_bytes": v.tree.nodes.gpu_bytes(),
+                "brick_pool_bytes": v.tree.bricks.gpu_bytes(),
+            })
+        })
+        .collect();
+    let json = serde_json::json!({ "scene": args.scene, "frame": stats, "build_ms": build_ms, "volumes": volumes });
+    println!("{}", serde_json::to_string_pretty(&json).unwrap());
+    eprintln!("wrote {}", args.out.display());
+    if let Some(path) = &args.stats {
+        std::fs::write(path, serde_json::to_string_pretty(&json).unwrap()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Some(Command::Render(args)) => render(args),
+        None => render(&RenderArgs::default()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gigavoxels: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,118 @@
+//! WHO fills bricks: the [`BrickProducer`] trait and the producers (paper §3, §7).
+//!
+//! A producer answers, for a node named by its level and integer coordinates, whether the
+//! node is empty, constant, or needs a brick of `M^3` voxels (filled with its apron), and
+//! whether finer detail exists below it (the terminal bit). A node's brick is the filtered
+//! version of its subtree — the mip level of paper §5.2: explicit data is box-downsampled,
+//! procedural data is evaluated band-limited at the voxel's scale.
+//!
+//! Producers are deterministic functions of `(level, integer voxel coordinates)` and are
+//! `Send + Sync`, so bricks can be produced on any thread in any order and a brick's apron
+//! equals its neighbours' interior voxels bitwise.
+
+pub mod explicit;
+pub mod menger;
+pub mod noise;
+pub mod perlin;
+pub mod shapes;
+pub mod volume_file;
+
+use crate::structure::addressing::{cells_per_axis, NodeKey};
+use crate::structure::{Voxel, VoxelKind, APRON};
+
+/// What a producer says about one node.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NodeContent {
+    /// Nothing here, at any depth below.
+    Empty,
+    /// The whole subtree is this one value (stored as an RGBA8 constant, integrated in
+    /// closed form).
+    Constant(Voxel),
+    /// Detail: the brick buffer was filled.
+    Brick,
+}
+
+/// A producer's answer for one node.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Produced {
+    pub content: NodeContent,
+    /// No finer data exists below this node (always true for empty and constant nodes).
+    pub terminal: bool,
+}
+
+/// Fixed properties of a producer's volume.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VolumeInfo {
+    /// Tree arity per axis (2 = octree, 3 = 27-tree).
+    pub n: u32,
+    /// Interior voxels per brick axis.
+    pub m: u32,
+    /// Deepest level the producer has data for (nodes there are terminal).
+    pub max_level: u32,
+    pub kind: VoxelKind,
+    /// Extinction that maps to 255 in an RGBA8 constant (materials).
+    pub sigma_scale: f32,
+}
+
+impl VolumeInfo {
+    /// Stored voxels per brick axis, `M + 2·APRON`.
+    pub fn brick_side(&self) -> u32 {
+        self.m + 2 * APRON
+    }
+    pub fn brick_len(&self) -> usize {
+        (self.brick_side() as usize).pow(3)
+    }
+    /// Voxels per axis of the lattice at `level`, `M·N^L` (saturating).
+    pub fn voxels_per_axis(&self, level: u32) -> u64 {
+        cells_per_axis(self.n, level).saturating_mul(self.m as u64)
+    }
+}
+
+/// Fills volumes' bricks on demand. Deterministic and thread-safe.
+pub trait BrickProducer: Send + Sync {
+    fn info(&self) -> VolumeInfo;
+
+    /// Classifies `key`; for [`NodeContent::Brick`] fills `brick` (`info().brick_len()`
+    /// voxels, x fastest, apron included).
+    fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced;
+
+    /// Nodes that answer the same `Some(id)` share one brick slot (the paper's instancing,
+    /// §7 Example 2). Asked only for nodes whose content is a brick.
+    fn brick_instance(&self, _key: NodeKey) -> Option<u64> {
+        None
+    }
+
+    /// The ground-truth field at local position `p ∈ [0,1]^3` at the finest resolution,
+    /// in f64, for the oracle. Same channel meaning as the bricks.
+    fn sample_f64(&self, p: [f64; 3]) -> [f64; 4];
+
+    /// A short human-readable name for stats and errors.
+    fn name(&self) -> String;
+}
+
+/// Fills `brick` by evaluating `f(global voxel index)` for every stored voxel of `key`
+/// (apron included, so aprons equal the neighbours' interiors bitwise). Indices outside the
+/// lattice are clamped to the border voxel (clamp-to-edge at the volume boundary).
+pub fn fill_brick(info: &VolumeInfo, key: NodeKey, brick: &mut [Voxel], mut f: impl FnMut([u64; 3]) -> Voxel) {
+    let side = info.brick_side() as i64;
+    let last = info.voxels_per_axis(key.level).saturating_sub(1) as i128;
+    let m = info.m as i128;
+    let base: [i128; 3] = [0, 1, 2].map(|a| key.coord[a] as i128 * m - APRON as i128);
+    let mut i = 0;
+    for z in 0..side {
+        for y in 0..side {
+            for x in 0..side {
+                let v = [x, y, z];
+                let g: [u64; 3] = [0, 1, 2].map(|a| (base[a] + v[a] as i128).clamp(0, last) as u64);
+                brick[i] = f(g);
+                i += 1;
+            }
+        }
+    }
+}
+
+/// Centre of global voxel `g` at `level`, in the unit cube (f64).
+pub fn voxel_centre(info: &VolumeInfo, level: u32, g: [u64; 3]) -> [f64; 3] {
+    let r = info.voxels_per_axis(level) as f64;
+    g.map(|c| (c as f64 + 0.5) / r)
+}

@@ -1,0 +1,69 @@
+//! A volume placed in the world: its tree, producer, transform and material.
+//!
+//! The local cube `[0,1]^3` is mapped to the world by `world_from_volume`; an entity's
+//! `Transform` places the cube centred on its translation (the unit cube `[-½,½]^3` of
+//! Bevy's `Cuboid`), so `world_from_volume = transform · translate(−½)`.
+//! Extinction is per unit of *local* length: scaling a volume scales it like any object,
+//! so its look (optical depth along a local path) does not change with its size.
+
+use std::sync::Arc;
+
+use bevy::math::{Affine3A, Mat3, Vec3};
+
+use super::transfer::{PreIntegratedTable, TransferFunction};
+use crate::production::BrickProducer;
+use crate::structure::tree::TreeLimits;
+use crate::structure::{RefinePolicy, TreeError, VolumeTree};
+
+/// Resolution of pre-integration tables.
+pub const TRANSFER_RESOLUTION: u32 = 256;
+
+/// A volume ready to render.
+#[derive(Clone)]
+pub struct VolumeInstance {
+    pub tree: Arc<VolumeTree>,
+    pub producer: Arc<dyn BrickProducer>,
+    pub world_from_volume: Affine3A,
+    /// Transfer function of scalar volumes, with its pre-integration table.
+    pub transfer: Option<Arc<(TransferFunction, PreIntegratedTable)>>,
+}
+
+/// Why a transform cannot be used (H13).
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TransformError {
+    #[error("volume transform is not finite")]
+    NotFinite,
+    #[error("volume transform is singular (a zero scale)")]
+    Singular,
+}
+
+/// `world_from_volume` for an entity transform given as translation, rotation (quaternion
+/// xyzw) and scale.
+pub fn world_from_volume(translation: Vec3, rotation: bevy::math::Quat, scale: Vec3) -> Result<Affine3A, TransformError> {
+    let t = Affine3A::from_scale_rotation_translation(scale, rotation.normalize(), translation) * Affine3A::from_translation(Vec3::splat(-0.5));
+    if !t.is_finite() || !rotation.is_finite() {
+        return Err(TransformError::NotFinite);
+    }
+    if t.matrix3.determinant().abs() < 1e-12 {
+        return Err(TransformError::Singular);
+    }
+    Ok(t)
+}
+
+impl VolumeInstance {
+    /// Builds the tree of `producer` refined where `policy` asks, placed by `world_from_volume`.
+    pub fn build(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, policy: &dyn RefinePolicy, limits: TreeLimits) -> Result<Self, TreeError> {
+        let tree = VolumeTree::build(producer.as_ref(), policy, limits)?;
+        Ok(VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None })
+    }
+
+    /// Inverse transpose of the linear part, for normals.
+    pub fn normal_from_local(&self) -> Mat3 {
+        Mat3::from(self.world_from_volume.matrix3).inverse().transpose()
+    }
+    pub fn with_transfer(mut self, tf: TransferFunction) -> Self {
+        let table = PreIntegratedTable::build(&tf, TRANSFER_RESOLUTION);
+        self.transfer = Some(Arc::new((tf, table)));
+        self
+    }
+}

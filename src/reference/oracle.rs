@@ -1,0 +1,80 @@
+//! The f64 oracle: ground truth by brute force (testing.md, "Ground truth").
+//!
+//! No tree, no bricks, no LOD: every ray marches each volume's box with a tiny fixed step
+//! (`1 / (oversample · voxels per axis at the finest level)`), samples the producer's
+//! field ([`BrickProducer::sample_f64`]) at each step's midpoint in f64, and composites
+//! with `α = 1 − e^{−σ·dt}` without early termination. Shading uses the same model as the
+//! mirror with a central-difference gradient of the field (half a finest voxel).
+
+use bevy::math::{DVec3, Vec3};
+
+use super::camera::Camera;
+use super::image::Image;
+use super::instance::VolumeInstance;
+use super::raycast::{Accum, RayStats};
+use super::render::{for_each_pixel, volume_hits, RenderError};
+use super::settings::RenderSettings;
+use super::shading::{shade, ShadeParams};
+use crate::structure::VoxelKind;
+
+/// Integrates one volume hit in f64; returns (premultiplied colour, transmittance factor).
+pub fn oracle_volume(v: &VolumeInstance, origin: DVec3, dir: DVec3, t0: f64, t1: f64, oversample: f64, shade_p: &ShadeParams, acc: &mut (DVec3, f64)) -> u64 {
+    let info = v.producer.info();
+    let voxel = 1.0 / info.voxels_per_axis(info.max_level) as f64;
+    let dt_max = voxel / oversample;
+    let steps = ((t1 - t0) / dt_max).ceil().max(1.0) as u64;
+    let dt = (t1 - t0) / steps as f64;
+    let field = |p: DVec3| v.producer.sample_f64(p.to_array());
+    let channel = if info.kind == VoxelKind::Material { 3 } else { 0 };
+    let grad = |p: DVec3| {
+        let h = 0.5 * voxel;
+        let s = |q: DVec3| field(q)[channel];
+        DVec3::new(s(p + DVec3::X * h) - s(p - DVec3::X * h), s(p + DVec3::Y * h) - s(p - DVec3::Y * h), s(p + DVec3::Z * h) - s(p - DVec3::Z * h)) / (2.0 * h)
+    };
+    for i in 0..steps {
+        let p = origin + dir * (t0 + (i as f64 + 0.5) * dt);
+        let f = field(p);
+        let (sigma, albedo) = match info.kind {
+            VoxelKind::Material => {
+                if f[3] <= 0.0 {
+                    continue;
+                }
+                (f[3], DVec3::new(f[0], f[1], f[2]) / f[3])
+            }
+            VoxelKind::Scalar => match &v.transfer {
+                Some(t) => {
+                    let (c, s) = t.0.eval(f[0]);
+                    (s, DVec3::from(c))
+                }
+                None => continue,
+            },
+        };
+        if sigma <= 0.0 {
+            continue;
+        }
+        let alpha = 1.0 - (-sigma * dt).exp();
+        let lit = shade(shade_p, albedo.as_vec3(), || grad(p).as_vec3()).as_dvec3();
+        acc.0 += acc.1 * alpha * lit;
+        acc.1 *= 1.0 - alpha;
+    }
+    steps
+}
+
+/// Renders the ground truth of a frame: `oversample` steps per finest voxel.
+pub fn render_oracle(volumes: &[VolumeInstance], camera: &Camera, settings: &RenderSettings, oversample: f64) -> Result<Image, RenderError> {
+    settings.validate()?;
+    let frame = camera.frame()?;
+    let light = Vec3::from(settings.light_dir).normalize_or_zero();
+    let (image, _, _) = for_each_pixel(&frame, settings, |ray| {
+        let mut acc = (DVec3::ZERO, 1.0f64);
+        let mut stats = RayStats::default();
+        for hit in volume_hits(volumes, ray, 1.0) {
+            let v = &volumes[hit.volume];
+            let sp = ShadeParams { enabled: settings.shading, light, view: -ray.dir, normal_from_local: v.normal_from_local() };
+            let r = &hit.ray;
+            stats.samples += oracle_volume(v, r.origin.as_dvec3(), r.dir.as_dvec3(), r.t_start as f64, r.t_end as f64, oversample, &sp, &mut acc);
+        }
+        (Accum { colour: acc.0.as_vec3(), transmittance: acc.1 as f32 }, stats)
+    });
+    Ok(image)
+}

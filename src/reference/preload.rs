@@ -1,0 +1,57 @@
+//! The "preload" working set of a view: the tree down to the LOD the camera needs.
+//!
+//! A brick node is refined when it may be seen (its bounding sphere is inside the camera's
+//! view cone) and its voxels are larger than the cone footprint at the node's nearest point:
+//! `voxel_local · s_max > lod_bias · slope · max(distance, near)`, with `s_max` the largest
+//! axis scale of `world_from_volume` (conservative: it refines at least as deep as any ray
+//! of the mirror descends). Without streaming this is what the renderers draw; with it,
+//! the same set is what the rays converge to.
+
+use bevy::math::{Affine3A, Vec3};
+
+use super::camera::CameraFrame;
+use crate::structure::{NodeKey, RefinePolicy};
+
+/// Refine what a camera sees, down to one voxel per `lod_bias` pixels.
+pub struct CameraLod {
+    pub frame: CameraFrame,
+    pub world_from_volume: Affine3A,
+    /// Cone spread per unit distance (`2·tan(fov/2)/height`) times the LOD bias.
+    pub slope: f32,
+    /// Half-angle of the cone around `forward` that contains the image (radians).
+    pub half_angle: f32,
+    pub n: u32,
+    pub m: u32,
+}
+
+impl CameraLod {
+    pub fn new(frame: CameraFrame, world_from_volume: Affine3A, width: u32, height: u32, lod_bias: f32, n: u32, m: u32) -> Self {
+        let aspect = width as f32 / height as f32;
+        let half_diag = (frame.tan_half * (1.0 + aspect * aspect).sqrt()).atan();
+        CameraLod { frame, world_from_volume, slope: 2.0 * frame.tan_half / height as f32 * lod_bias, half_angle: half_diag, n, m }
+    }
+}
+
+impl RefinePolicy for CameraLod {
+    fn refine(&self, key: NodeKey) -> bool {
+        let size = key.size(self.n) as f32;
+        let lo = key.min_corner(self.n).map(|x| x as f32);
+        let centre_local = Vec3::from(lo) + Vec3::splat(0.5 * size);
+        let m3 = self.world_from_volume.matrix3;
+        let s_max = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length());
+        let centre = self.world_from_volume.transform_point3(centre_local);
+        let radius = 0.5 * size * 3f32.sqrt() * s_max;
+        let to = centre - self.frame.position;
+        let dist = to.length();
+        if dist > radius {
+            // Outside the view cone?
+            let cos = to.dot(self.frame.forward) / dist;
+            let angle = cos.clamp(-1.0, 1.0).acos();
+            if angle - (radius / dist).clamp(-1.0, 1.0).asin() > self.half_angle {
+                return false;
+            }
+        }
+        let nearest = (dist - radius).max(self.frame.near);
+        size / self.m as f32 * s_max > self.slope * nearest
+    }
+}

@@ -1,0 +1,389 @@
+//! `raycast_volume`: the f32 CPU twin of the GPU traversal of one volume (paper §5.1–5.2).
+//!
+//! Per ray, in the volume's local cube `[0,1]^3`:
+//!
+//! 1. **kd-restart descent** (§5.1, [HSHH07]): from the root, child = `int(x·N)` of the
+//!    point `o + t·d`, until the node is constant, terminal, not refined on the GPU, or fine
+//!    enough: its voxel `N^-L/M` is no larger than the cone footprint `lod_bias·slope·max(t, t_near)`.
+//!    The bricks of the last three nodes met on the way are kept in a 3-entry queue (§5.2).
+//! 2. **Integrate the node's segment** up to its exit face: constant nodes in closed form
+//!    (`α = 1 − e^{−σ·ℓ}`), bricks by ray marching with steps of `step · max(footprint,
+//!    voxel)`, the last one clipped to the face, each sample quadrilinear: trilinear in the
+//!    two mip levels around `λ = log_N(1 / (M·footprint))`, blended by `λ − ⌊λ⌋`.
+//! 3. **Restart** through the exit face in integer coordinates (testing.md H3/H4): the next
+//!    descent follows the digits of the same-level neighbour cell (all tied axes stepped at
+//!    once), so it can never land back in the node just left; floats choose only the digits
+//!    below that level. The iteration cap ends rays on corrupt pools (F8) and is counted.
+//!
+//! Numerics: direction components are clamped to `|d| ≥ 2^-23` keeping their side, decided
+//! by `d < 0` (H1); a point on a plane belongs to the child the ray moves into (H3).
+//! Positions are f32 in the unit cube, so levels past ~20 (N = 2) lose exactness — the
+//! precision cliff measured in `tests/numerics.rs`.
+
+use bevy::math::Vec3;
+
+use super::shading::{shade, ShadeParams};
+use super::transfer::PreIntegratedTable;
+use crate::structure::addressing::{child_index, digit};
+use crate::structure::voxel::decode_constant;
+use crate::structure::{GpuNode, NodeKey, Voxel, VoxelKind, VolumeTree};
+
+/// Smallest magnitude of a direction component (H1).
+pub const MIN_DIR: f32 = 1.0 / 8_388_608.0; // 2^-23
+/// Entries of the mip queue (paper §5.2: "three levels are a must").
+pub const MIP_QUEUE: usize = 3;
+
+/// A ray in a volume's local cube.
+#[derive(Clone, Copy, Debug)]
+pub struct LocalRay {
+    pub origin: Vec3,
+    /// Unit direction in local space.
+    pub dir: Vec3,
+    /// Parameter interval to integrate (local lengths).
+    pub t_start: f32,
+    pub t_end: f32,
+    /// Near-plane distance along the ray (local length), the cone's floor.
+    pub t_near: f32,
+    /// Cone spread per unit length (already scaled by the LOD bias).
+    pub slope: f32,
+    /// The descent never enters cells smaller than this: below it f32 positions cannot
+    /// address cells exactly, so the LOD is clamped there (coarser but right). Default
+    /// [`PRECISION_FLOOR`].
+    pub min_cell: f32,
+}
+
+/// Smallest cell the f32 mirror descends into: 2^-20 of the unit cube, 8 ulps of 1.0.
+/// The precision cliff measured in `tests/numerics.rs` sits just below it.
+pub const PRECISION_FLOOR: f32 = 1.0 / 1_048_576.0;
+
+/// Accumulated radiance and transmittance of a ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Accum {
+    /// Premultiplied colour.
+    pub colour: Vec3,
+    pub transmittance: f32,
+}
+
+impl Default for Accum {
+    fn default() -> Self {
+        Accum { colour: Vec3::ZERO, transmittance: 1.0 }
+    }
+}
+
+/// Per-ray counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayStats {
+    /// Nodes whose segment was integrated (one per kd-restart).
+    pub nodes: u64,
+    /// Descent steps (node fetches).
+    pub fetches: u64,
+    pub samples: u64,
+    pub cap_hits: u64,
+}
+
+/// One integrated node: its pool index, key and parameter interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Visit {
+    pub index: u32,
+    pub key: NodeKey,
+    pub t0: f32,
+    pub t1: f32,
+}
+
+/// What a volume's voxels mean and how to light them.
+pub struct VolumeMaterial<'a> {
+    pub kind: VoxelKind,
+    pub transfer: Option<&'a PreIntegratedTable>,
+    pub shade: ShadeParams,
+}
+
+#[derive(Clone, Copy)]
+struct QueueEntry {
+    slot: u32,
+    level: u32,
+    min: Vec3,
+    size: f32,
+}
+
+/// Ray-box interval of the unit cube, with the clamped inverse direction (H1).
+pub fn unit_box_interval(origin: Vec3, dir: Vec3) -> (f32, f32) {
+    let inv = safe_inverse(dir);
+    let t0 = (Vec3::ZERO - origin) * inv;
+    let t1 = (Vec3::ONE - origin) * inv;
+    let lo = t0.min(t1);
+    let hi = t0.max(t1);
+    (lo.max_element(), hi.min_element())
+}
+
+/// `1/d` with each component's magnitude clamped to ≥ `MIN_DIR`, side by `d < 0`.
+pub fn safe_inverse(d: Vec3) -> Vec3 {
+    let c = |x: f32| if x < 0.0 { 1.0 / x.min(-MIN_DIR) } else { 1.0 / x.max(MIN_DIR) };
+    Vec3::new(c(d.x), c(d.y), c(d.z))
+}
+
+/// Integrates one volume along `ray` into `acc`, stopping at `1 − transmittance ≥ threshold`;
+/// returns the parameter where it stopped.
+/// `visit` sees every integrated node (the contract tests compare these with the GPU's).
+pub fn raycast_volume(
+    tree: &VolumeTree,
+    mat: &VolumeMaterial,
+    ray: &LocalRay,
+    settings_step: f32,
+    mip_filtering: bool,
+    opacity_threshold: f32,
+    max_iterations: u32,
+    acc: &mut Accum,
+    stats: &mut RayStats,
+    mut visit: impl FnMut(Visit),
+) -> f32 {
+    let n = tree.info.n;
+    let m = tree.info.m as f32;
+    let nf = n as f32;
+    let inv = safe_inverse(ray.dir);
+    let neg = [ray.dir.x < 0.0, ray.dir.y < 0.0, ray.dir.z < 0.0];
+    let mut t = ray.t_start;
+    // Same-level neighbour the next descent must enter (level, coord), from the last exit.
+    let mut target: Option<NodeKey> = None;
+    let mut iterations = 0;
+    while t < ray.t_end && 1.0 - acc.transmittance < opacity_threshold {
+        if iterations == max_iterations {
+            stats.cap_hits += 1;
+            return t;
+        }
+        iterations += 1;
+        let p = (ray.origin + ray.dir * t).clamp(Vec3::ZERO, Vec3::ONE);
+        let footprint = ray.slope * t.max(ray.t_near);
+
+        // 1. kd-restart descent from the root.
+        let mut key = NodeKey::ROOT;
+        let mut index = 0u32;
+        let mut node = tree.nodes.get(0);
+        let mut size = 1.0f32;
+        let mut min = Vec3::ZERO;
+        let mut queue: [Option<QueueEntry>; MIP_QUEUE] = [None; MIP_QUEUE];
+        stats.fetches += 1;
+        loop {
+            if let Some(slot) = node.brick_slot() {
+                queue.rotate_right(1);
+                queue[0] = Some(QueueEntry { slot, level: key.level, min, size });
+            }
+            if node.is_constant() || node.is_terminal() || node.child_tile() == 0 || size / m <= footprint || size / nf < ray.min_cell {
+                break;
+            }
+            let o: [u32; 3] = std::array::from_fn(|a| match target {
+                Some(tk) if key.level < tk.level => digit(n, tk.coord[a], tk.level, key.level + 1),
+                _ => {
+                    let x = (p[a] - min[a]) / size * nf;
+                    let mut c = x.floor();
+                    if c == x && neg[a] {
+                        c -= 1.0; // on the plane, moving down: the lower child
+                    }
+                    c.clamp(0.0, nf - 1.0) as u32
+                }
+            });
+            key = key.child(n, o);
+            index = node.child_tile() * n * n * n + child_index(n, o);
+            node = tree.nodes.get(index);
+            size /= nf;
+            min = Vec3::new(key.coord[0] as f32, key.coord[1] as f32, key.coord[2] as f32) * size;
+            stats.fetches += 1;
+        }
+
+        // Exit face of the node; every axis tied with the nearest steps at once.
+        let far = Vec3::new(
+            if neg[0] { min.x } else { min.x + size },
+            if neg[1] { min.y } else { min.y + size },
+            if neg[2] { min.z } else { min.z + size },
+        );
+        let t_axis = (far - ray.origin) * inv;
+        let t_exit = t_axis.min_element();
+        let tie = 4.0 * ulp(t_exit.abs().max(size));
+        let mut next = key;
+        let mut leaves = false;
+        let cells = crate::structure::addressing::cells_per_axis(n, key.level);
+        for a in 0..3 {
+            if t_axis[a] - t_exit <= tie {
+                if neg[a] {
+                    if key.coord[a] == 0 {
+                        leaves = true;
+                    } else {
+                        next.coord[a] -= 1;
+                    }
+                } else if key.coord[a] + 1 >= cells {
+                    leaves = true;
+                } else {
+                    next.coord[a] += 1;
+                }
+            }
+        }
+        let t1 = t_exit.min(ray.t_end).max(t);
+        stats.nodes += 1;
+        visit(Visit { index, key, t0: t, t1 });
+
+        // 2. Integrate [t, t1] in this node.
+        if node.is_constant() {
+            let v = decode_constant(node.constant_rgba8(), mat.kind, tree.info.sigma_scale);
+            integrate_constant(mat, v, t1 - t, acc);
+        } else if queue[0].is_some() {
+            march_brick(tree, mat, ray, &queue, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
+        }
+        if leaves {
+            return t1;
+        }
+        target = Some(next);
+        t = t1;
+    }
+    t
+}
+
+fn ulp(x: f32) -> f32 {
+    f32::from_bits(x.to_bits() + 1) - x
+}
+
+fn integrate_constant(mat: &VolumeMaterial, v: Voxel, len: f32, acc: &mut Accum) {
+    if len <= 0.0 {
+        return;
+    }
+    let (c, alpha) = match mat.kind {
+        VoxelKind::Material => {
+            let sigma = v[3];
+            if sigma <= 0.0 {
+                return;
+            }
+            let alpha = 1.0 - (-sigma * len).exp();
+            (Vec3::new(v[0], v[1], v[2]) / sigma * alpha, alpha)
+        }
+        VoxelKind::Scalar => match mat.transfer {
+            Some(tf) => {
+                let (c, a) = tf.segment(v[0], v[0], len);
+                (Vec3::from(c), a)
+            }
+            None => return,
+        },
+    };
+    acc.colour += acc.transmittance * c;
+    acc.transmittance *= 1.0 - alpha;
+}
+
+/// The continuous mip level of a footprint: `λ = log_N(1 / (M·f))`.
+pub fn mip_level(n: u32, m: u32, footprint: f32) -> f32 {
+    -(m as f32 * footprint).ln() / (n as f32).ln()
+}
+
+fn sample_entry(tree: &VolumeTree, e: &QueueEntry, p: Vec3) -> Voxel {
+    let u = (p - e.min) / e.size;
+    tree.bricks.sample(e.slot, u.to_array())
+}
+
+/// Quadrilinear sample at `p`: the two queue levels around `λ`, or the finest one.
+/// Returns the voxel and the queue entry used for the gradient (the finer of the two).
+fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], p: Vec3, lambda: f32, mip: bool) -> (Voxel, QueueEntry) {
+    let finest = queue[0].unwrap();
+    if !mip || lambda >= finest.level as f32 {
+        return (sample_entry(tree, &finest, p), finest);
+    }
+    // Entry for level ℓ sits at queue index finest.level - ℓ, when present.
+    let coarse_level = lambda.floor().max(0.0) as u32;
+    let pick = |level: u32| queue.iter().flatten().find(|e| e.level == level).copied();
+    let (Some(fine), Some(coarse)) = (pick(coarse_level + 1), pick(coarse_level)) else {
+        // Beyond the queue: the coarsest entry we hold.
+        let e = queue.iter().flatten().last().copied().unwrap();
+        return (sample_entry(tree, &e, p), e);
+    };
+    let w = (lambda - coarse_level as f32).clamp(0.0, 1.0);
+    let a = sample_entry(tree, &coarse, p);
+    let b = sample_entry(tree, &fine, p);
+    (std::array::from_fn(|c| a[c] + (b[c] - a[c]) * w), fine)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn march_brick(
+    tree: &VolumeTree,
+    mat: &VolumeMaterial,
+    ray: &LocalRay,
+    queue: &[Option<QueueEntry>; MIP_QUEUE],
+    voxel: f32,
+    t0: f32,
+    t1: f32,
+    step: f32,
+    mip: bool,
+    threshold: f32,
+    acc: &mut Accum,
+    stats: &mut RayStats,
+) {
+    let (n, m) = (tree.info.n, tree.info.m);
+    let mut t = t0;
+    let mut s_front: Option<f32> = None;
+    while t < t1 && 1.0 - acc.transmittance < threshold {
+        let footprint = ray.slope * t.max(ray.t_near);
+        let dt = (step * footprint.max(voxel)).min(t1 - t);
+        let (tm, t_sample) = (t + 0.5 * dt, t + dt);
+        let (c, alpha) = match mat.kind {
+            VoxelKind::Material => {
+                let p = ray.origin + ray.dir * tm;
+                let (v, e) = sample_mip(tree, queue, p, mip_level(n, m, ray.slope * tm.max(ray.t_near)), mip);
+                stats.samples += 1;
+                let sigma = v[3];
+                if sigma <= 0.0 {
+                    t += dt;
+                    continue;
+                }
+                let alpha = 1.0 - (-sigma * dt).exp();
+                let albedo = Vec3::new(v[0], v[1], v[2]) / sigma;
+                let lit = shade(&mat.shade, albedo, || gradient(tree, &e, p, 3));
+                (lit * alpha, alpha)
+            }
+            VoxelKind::Scalar => {
+                let Some(tf) = mat.transfer else { return };
+                let scalar = |tt: f32| {
+                    let p = ray.origin + ray.dir * tt;
+                    sample_mip(tree, queue, p, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip)
+                };
+                let sf = match s_front {
+                    Some(s) => s,
+                    None => {
+                        stats.samples += 1;
+                        scalar(t).0[0]
+                    }
+                };
+                let (vb, e) = scalar(t_sample);
+                stats.samples += 1;
+                s_front = Some(vb[0]);
+                let (c, alpha) = tf.segment(sf, vb[0], dt);
+                let p = ray.origin + ray.dir * tm;
+                let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, p, 0));
+                (Vec3::from(c) * lit, alpha)
+            }
+        };
+        acc.colour += acc.transmittance * c;
+        acc.transmittance *= 1.0 - alpha;
+        t += dt;
+    }
+}
+
+/// Central-difference gradient of channel `ch` in one brick, step ½ voxel (stays inside
+/// the one-voxel apron, testing.md H12).
+fn gradient(tree: &VolumeTree, e: &QueueEntry, p: Vec3, ch: usize) -> Vec3 {
+    let h = 0.5 * e.size / tree.info.m as f32;
+    let s = |q: Vec3| sample_entry(tree, e, q)[ch];
+    Vec3::new(
+        s(p + Vec3::X * h) - s(p - Vec3::X * h),
+        s(p + Vec3::Y * h) - s(p - Vec3::Y * h),
+        s(p + Vec3::Z * h) - s(p - Vec3::Z * h),
+    ) / (2.0 * h)
+}
+
+/// The node a point falls in at the deepest level present (for tests).
+pub fn locate(tree: &VolumeTree, p: Vec3) -> (u32, NodeKey, GpuNode) {
+    let n = tree.info.n;
+    let (mut key, mut index, mut node, mut size) = (NodeKey::ROOT, 0, tree.nodes.get(0), 1.0f32);
+    while !node.is_constant() && node.child_tile() != 0 {
+        let min = Vec3::new(key.coord[0] as f32, key.coord[1] as f32, key.coord[2] as f32) * size;
+        let o: [u32; 3] = std::array::from_fn(|a| (((p[a] - min[a]) / size * n as f32).floor()).clamp(0.0, n as f32 - 1.0) as u32);
+        key = key.child(n, o);
+        index = node.child_tile() * n * n * n + child_index(n, o);
+        node = tree.nodes.get(index);
+        size /= n as f32;
+    }
+    (index, key, node)
+}

@@ -1,0 +1,131 @@
+//! Reading scene files and building their volumes' trees.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use bevy::math::{EulerRot, Quat, Vec3};
+
+use super::{builtin, FileVolumeDesc, ProducerDesc, SceneDesc};
+use crate::production::explicit::ExplicitVolume;
+use crate::production::volume_file::{load_volume, VolumeError};
+use crate::production::BrickProducer;
+use crate::reference::camera::CameraError;
+use crate::reference::instance::{world_from_volume, TransformError, VolumeInstance};
+use crate::reference::preload::CameraLod;
+use crate::reference::settings::SettingsError;
+use crate::reference::transfer::TransferFunction;
+use crate::structure::tree::TreeLimits;
+use crate::structure::{TreeError, VolumeTree, VoxelKind};
+
+/// Why a scene could not be loaded or built.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("scene `{0}` is neither a built-in scene ({list}) nor an existing file", list = builtin::NAMES.join(", "))]
+    NotFound(String),
+    #[error("scene file {path}: unsupported extension (use .ron or .toml)")]
+    Extension { path: PathBuf },
+    #[error("scene file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("scene file {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("volume {index}: {source}")]
+    Volume { index: usize, source: VolumeError },
+    #[error("volume {index}: {source}")]
+    Tree { index: usize, source: TreeError },
+    #[error("volume {index}: {source}")]
+    Transform { index: usize, source: TransformError },
+    #[error("volume {index}: scalar volumes need a transfer function")]
+    NoTransfer { index: usize },
+    #[error("camera: {0}")]
+    Camera(#[from] CameraError),
+    #[error("settings: {0}")]
+    Settings(#[from] SettingsError),
+}
+
+/// A scene with its volumes built for the camera.
+pub struct Scene {
+    pub desc: SceneDesc,
+    pub volumes: Vec<VolumeInstance>,
+}
+
+/// Parses a scene: a built-in name, or a `.ron` / `.toml` file.
+pub fn read_scene(name_or_path: &str) -> Result<(SceneDesc, PathBuf), SceneError> {
+    if let Some(desc) = builtin::scene(name_or_path) {
+        return Ok((desc, PathBuf::from(".")));
+    }
+    let path = PathBuf::from(name_or_path);
+    if !path.is_file() {
+        return Err(SceneError::NotFound(name_or_path.to_string()));
+    }
+    let text = std::fs::read_to_string(&path).map_err(|source| SceneError::Io { path: path.clone(), source })?;
+    let desc = parse_scene(&text, &path)?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    Ok((desc, dir))
+}
+
+/// Parses scene text; the extension of `path` picks RON or TOML.
+pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
+    let parse = |message: String| SceneError::Parse { path: path.to_path_buf(), message };
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("ron") => ron::from_str(text).map_err(|e| parse(e.to_string())),
+        Some("toml") => toml::from_str(text).map_err(|e| parse(e.to_string())),
+        _ => Err(SceneError::Extension { path: path.to_path_buf() }),
+    }
+}
+
+/// Resolves a relative data path: the scene's folder, the current folder, then the crate.
+pub fn resolve(path: &Path, scene_dir: &Path) -> PathBuf {
+    if path.is_absolute() {
+        return path.to_path_buf();
+    }
+    [scene_dir.join(path), path.to_path_buf(), Path::new(env!("CARGO_MANIFEST_DIR")).join(path)]
+        .into_iter()
+        .find(|p| p.exists())
+        .unwrap_or_else(|| path.to_path_buf())
+}
+
+/// The producer of a volume description.
+pub fn make_producer(desc: &ProducerDesc, scene_dir: &Path) -> Result<(Arc<dyn BrickProducer>, Option<TransferFunction>), VolumeError> {
+    Ok(match desc {
+        ProducerDesc::Shape(s) => (Arc::new(s.clone()), None),
+        ProducerDesc::Menger(s) => (Arc::new(s.clone()), None),
+        ProducerDesc::Noise(s) => (Arc::new(s.clone()), None),
+        ProducerDesc::File(FileVolumeDesc { path, raw, n, m, tiling, transfer }) => {
+            let grid = load_volume(&resolve(path, scene_dir), raw.as_ref())?;
+            let volume = ExplicitVolume::new(&grid, *n, *m, *tiling)?;
+            (Arc::new(volume), Some(transfer.clone().unwrap_or_else(TransferFunction::default_scan)))
+        }
+    })
+}
+
+/// Builds every volume's tree down to the LOD the scene's camera needs (preload).
+pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneError> {
+    desc.settings.validate()?;
+    let frame = desc.camera.frame()?;
+    let mut volumes = Vec::new();
+    for (index, v) in desc.volumes.iter().enumerate() {
+        let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
+        let r = v.rotation_degrees.map(f32::to_radians);
+        let rotation = Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]);
+        let world_from_volume = world_from_volume(Vec3::from(v.translation), rotation, Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
+        let info = producer.info();
+        let s = &desc.settings;
+        let policy = CameraLod::new(frame, world_from_volume, s.width, s.height, s.lod_bias, info.n, info.m);
+        let limits = TreeLimits { node_tiles: desc.limits.node_tiles, brick_slots: desc.limits.brick_slots };
+        let tree = VolumeTree::build(producer.as_ref(), &policy, limits).map_err(|source| SceneError::Tree { index, source })?;
+        let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None };
+        let instance = match (info.kind, tf) {
+            (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),
+            (VoxelKind::Scalar, None) => return Err(SceneError::NoTransfer { index }),
+            (VoxelKind::Material, _) => instance,
+        };
+        volumes.push(instance);
+    }
+    Ok(Scene { desc, volumes })
+}
+
+/// Reads and builds a scene in one step.
+pub fn load_scene(name_or_path: &str) -> Result<Scene, SceneError> {
+    let (desc, dir) = read_scene(name_or_path)?;
+    build_scene(desc, &dir)
+}

@@ -1,0 +1,117 @@
+//! Scenes: a camera, render settings and volumes with transforms and producers, from a
+//! built-in name ([`builtin`]) or a RON/TOML file.
+//!
+//! ```ron
+//! (
+//!     camera: (position: (0.0, 0.5, 2.5), look_at: (0.0, 0.0, 0.0), fov_y_degrees: 45.0),
+//!     settings: (width: 256, height: 256, lod_bias: 1.0, step: 0.5, opacity_threshold: 0.99),
+//!     volumes: [
+//!         (producer: menger((max_level: 3)), translation: (-0.6, 0.0, 0.0)),
+//!         (producer: noise((octaves: 6)), translation: (0.6, 0.0, 0.0), scale: (1.0, 0.6, 1.0)),
+//!         (producer: file((path: "assets/volumes/brain.nii.gz", m: 16))),
+//!     ],
+//! )
+//! ```
+//! Every field has a default (see each struct); unknown fields are errors. Relative file
+//! paths resolve against the scene file's folder, then the current folder, then the crate.
+
+pub mod builtin;
+pub mod load;
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::production::menger::Menger;
+use crate::production::noise::NoiseCloud;
+use crate::production::shapes::Shape;
+use crate::production::volume_file::RawSpec;
+use crate::reference::camera::Camera;
+use crate::reference::settings::RenderSettings;
+use crate::reference::transfer::TransferFunction;
+
+/// A whole scene as written in a file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneDesc {
+    pub camera: Camera,
+    pub settings: RenderSettings,
+    pub volumes: Vec<VolumeDesc>,
+    /// Pool capacities for the preload build.
+    pub limits: Limits,
+}
+
+impl Default for SceneDesc {
+    fn default() -> Self {
+        SceneDesc { camera: Camera::default(), settings: RenderSettings::default(), volumes: Vec::new(), limits: Limits::default() }
+    }
+}
+
+/// Pool capacities.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Limits {
+    /// Node tiles per volume. Default 65536.
+    pub node_tiles: u32,
+    /// Brick slots per volume. Default 16384.
+    pub brick_slots: u32,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits { node_tiles: 1 << 16, brick_slots: 1 << 14 }
+    }
+}
+
+/// One volume: where it is and what fills it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VolumeDesc {
+    pub producer: ProducerDesc,
+    /// Centre of the volume's cube. Default origin.
+    pub translation: [f32; 3],
+    /// Rotation as XYZ Euler angles in degrees. Default none.
+    pub rotation_degrees: [f32; 3],
+    /// Edge lengths of the cube. Default (1, 1, 1).
+    pub scale: [f32; 3],
+}
+
+impl Default for VolumeDesc {
+    fn default() -> Self {
+        VolumeDesc { producer: ProducerDesc::Shape(Shape::default()), translation: [0.0; 3], rotation_degrees: [0.0; 3], scale: [1.0; 3] }
+    }
+}
+
+/// Which producer fills a volume.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProducerDesc {
+    Shape(Shape),
+    Menger(Menger),
+    Noise(NoiseCloud),
+    File(FileVolumeDesc),
+}
+
+/// A scanned volume from a file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FileVolumeDesc {
+    /// `.nii`, `.nii.gz`, or `.raw`/`.bin` with `raw`. Required.
+    pub path: PathBuf,
+    /// Layout of a raw file. Default none.
+    pub raw: Option<RawSpec>,
+    /// Tree arity. Default 2.
+    pub n: u32,
+    /// Brick size. Default 16 (the paper's scan).
+    pub m: u32,
+    /// Copies per axis (a power of `n`; the paper's 8 simulates 8192^3). Default 1.
+    pub tiling: u32,
+    /// Transfer function. Default [`TransferFunction::default_scan`].
+    pub transfer: Option<TransferFunction>,
+}
+
+impl Default for FileVolumeDesc {
+    fn default() -> Self {
+        FileVolumeDesc { path: PathBuf::new(), raw: None, n: 2, m: 16, tiling: 1, transfer: None }
+    }
+}

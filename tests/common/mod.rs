@@ -1,0 +1,69 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::sync::Arc;
+
+use bevy::math::{Affine3A, Vec3};
+use gigavoxels::production::BrickProducer;
+use gigavoxels::reference::instance::VolumeInstance;
+use gigavoxels::reference::raycast::{raycast_volume, unit_box_interval, Accum, LocalRay, RayStats, Visit, VolumeMaterial, PRECISION_FLOOR};
+use gigavoxels::reference::shading::ShadeParams;
+use gigavoxels::structure::{RefinePolicy, TreeLimits, VolumeTree, VoxelKind};
+
+/// splitmix64: a tiny deterministic generator for test inputs.
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    pub fn f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn f32(&mut self) -> f32 {
+        self.f64() as f32
+    }
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n
+    }
+}
+
+pub fn big_limits() -> TreeLimits {
+    TreeLimits { node_tiles: 1 << 20, brick_slots: 1 << 20 }
+}
+
+pub fn tree(producer: &dyn BrickProducer, policy: &dyn RefinePolicy) -> VolumeTree {
+    VolumeTree::build(producer, policy, big_limits()).expect("tree builds")
+}
+
+pub fn instance(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, policy: &dyn RefinePolicy) -> VolumeInstance {
+    VolumeInstance::build(producer, world_from_volume, policy, big_limits()).expect("tree builds")
+}
+
+/// Unshaded material of a material-kind tree.
+pub fn unlit() -> VolumeMaterial<'static> {
+    VolumeMaterial {
+        kind: VoxelKind::Material,
+        transfer: None,
+        shade: ShadeParams { enabled: false, light: Vec3::Y, view: Vec3::Z, normal_from_local: bevy::math::Mat3::IDENTITY },
+    }
+}
+
+/// A parallel (zero-footprint, finest-LOD) ray through the unit cube in local space.
+pub fn parallel_ray(origin: Vec3, dir: Vec3) -> LocalRay {
+    let dir = dir.normalize();
+    let (t0, t1) = unit_box_interval(origin, dir);
+    LocalRay { origin, dir, t_start: t0.max(0.0), t_end: t1, t_near: 0.0, slope: 0.0, min_cell: PRECISION_FLOOR }
+}
+
+/// Traces a local ray with step `step` (voxels); returns accumulation, stats, visits, final t.
+pub fn trace(tree: &VolumeTree, ray: &LocalRay, step: f32, threshold: f32) -> (Accum, RayStats, Vec<Visit>, f32) {
+    let mut acc = Accum::default();
+    let mut stats = RayStats::default();
+    let mut visits = Vec::new();
+    let t = raycast_volume(tree, &unlit(), ray, step, true, threshold, 1 << 20, &mut acc, &mut stats, |v| visits.push(v));
+    (acc, stats, visits, t)
+}

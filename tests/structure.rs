@@ -1,0 +1,226 @@
+//! T0: node encoding, addressing for N = 2, 3, 4, pools, producers' determinism and aprons.
+
+mod common;
+
+use common::Rng;
+use gigavoxels::production::menger::Menger;
+use gigavoxels::production::noise::NoiseCloud;
+use gigavoxels::production::shapes::{Geometry, Shape};
+use gigavoxels::production::{BrickProducer, NodeContent};
+use gigavoxels::structure::addressing::{cells_per_axis, child_index, child_offset, digit, max_level_for};
+use gigavoxels::structure::node::{MAX_POINTER, NODE_CONSTANT_BIT, NODE_TERMINAL_BIT};
+use gigavoxels::structure::voxel::{decode_constant, encode_constant, material};
+use gigavoxels::structure::{BrickPool, GpuNode, NodeKey, NodePool, VoxelKind, APRON};
+
+#[test]
+fn node_encoding_round_trips_every_field() {
+    let mut rng = Rng(1);
+    for _ in 0..10_000 {
+        let child = (rng.next_u64() as u32) & MAX_POINTER;
+        let brick = (rng.next_u64() as u32) & MAX_POINTER;
+        let terminal = rng.below(2) == 1;
+        let n = GpuNode::brick(brick, terminal).with_child_tile(child);
+        assert_eq!((n.child_tile(), n.brick_pointer(), n.is_terminal(), n.is_constant()), (child, brick, terminal, false));
+        assert_eq!(n.brick_slot(), brick.checked_sub(1));
+        let rgba = rng.next_u64() as u32;
+        let c = GpuNode::constant(rgba, terminal).with_child_tile(child);
+        assert_eq!((c.child_tile(), c.constant_rgba8(), c.is_terminal(), c.is_constant(), c.brick_slot()), (child, rgba, terminal, true, None));
+    }
+    // The bit layout of paper Fig. 5: pointer in bits 0..29, terminal bit 30, constant bit 31.
+    assert_eq!(GpuNode::constant(7, true), GpuNode { child: NODE_CONSTANT_BIT | NODE_TERMINAL_BIT, data: 7 });
+    assert_eq!(GpuNode::brick(5, false).with_child_tile(3), GpuNode { child: 3, data: 5 });
+    assert_eq!(std::mem::size_of::<GpuNode>(), 8);
+}
+
+#[test]
+fn constants_round_trip_through_rgba8() {
+    // Exactly representable values come back bitwise; others within half an 8-bit step.
+    let v = material([1.0, 0.0, 0.2], 8.0);
+    let d = decode_constant(encode_constant(v, VoxelKind::Material, 8.0), VoxelKind::Material, 8.0);
+    assert_eq!(d[3], 8.0);
+    assert_eq!(d[0], 8.0);
+    assert!((d[2] / d[3] - 0.2).abs() <= 0.5 / 255.0 + 1e-6);
+    let s = decode_constant(encode_constant([128.0 / 255.0, 0.0, 0.0, 0.0], VoxelKind::Scalar, 1.0), VoxelKind::Scalar, 1.0);
+    assert_eq!(s, [128.0 / 255.0, 0.0, 0.0, 0.0]);
+    assert_eq!(decode_constant(encode_constant([0.0; 4], VoxelKind::Material, 8.0), VoxelKind::Material, 8.0), [0.0; 4]);
+}
+
+#[test]
+fn addressing_round_trips_for_n_2_3_4() {
+    let mut rng = Rng(2);
+    for n in [2u32, 3, 4] {
+        for i in 0..n * n * n {
+            assert_eq!(child_index(n, child_offset(n, i)), i);
+        }
+        let deepest = max_level_for(n, 8);
+        for _ in 0..2000 {
+            let level = 1 + rng.below(deepest.min(30) as u64) as u32;
+            let r = cells_per_axis(n, level);
+            let key = NodeKey { level, coord: [rng.below(r), rng.below(r), rng.below(r)] };
+            assert!(key.is_valid(n));
+            let parent = key.parent(n);
+            assert_eq!(parent.child(n, key.offset_in_parent(n)), key);
+            assert_eq!(key.ancestor(n, level - 1), parent);
+            // Digits reassemble the coordinate, top level first.
+            for a in 0..3 {
+                let mut c = 0u64;
+                for l in 1..=level {
+                    c = c * n as u64 + digit(n, key.coord[a], level, l) as u64;
+                }
+                assert_eq!(c, key.coord[a]);
+            }
+            // The f64 corner of a node is inside its parent (where f64 holds the coordinates).
+            if r < 1 << 52 {
+                let (lo, plo, ps) = (key.min_corner(n), parent.min_corner(n), parent.size(n));
+                assert!((0..3).all(|a| lo[a] >= plo[a] && lo[a] < plo[a] + ps), "{key:?}");
+            }
+        }
+    }
+    // u64 voxel coordinates: N = 2 reaches 60 levels with M = 8, N = 3 reaches 37.
+    assert_eq!(max_level_for(2, 8), 60);
+    assert_eq!(max_level_for(3, 27), 37);
+}
+
+#[test]
+fn node_pool_tiles_address_children_with_one_pointer() {
+    for n in [2u32, 3] {
+        let mut pool = NodePool::new(n, 3);
+        assert_eq!(pool.get(0), GpuNode::EMPTY);
+        let t1 = pool.alloc_tile().unwrap();
+        let t2 = pool.alloc_tile().unwrap();
+        assert_eq!((t1, t2), (1, 2));
+        assert_eq!(pool.alloc_tile(), None, "capacity is enforced");
+        assert_eq!(pool.child_node_index(t2, [n - 1, 0, 1]), 2 * n * n * n + (n - 1) + n * n);
+        assert_eq!(pool.gpu_bytes(), 3 * (n * n * n) as u64 * 8);
+    }
+}
+
+#[test]
+fn brick_pool_atlas_and_capacity() {
+    let mut pool = BrickPool::new(4, 2);
+    let len = pool.slot_len();
+    assert_eq!(len, 6 * 6 * 6);
+    assert_eq!(pool.push(&vec![[1.0; 4]; len]), Some(0));
+    assert_eq!(pool.push(&vec![[2.0; 4]; len]), Some(1));
+    assert_eq!(pool.push(&vec![[3.0; 4]; len]), None);
+    assert_eq!(pool.atlas_origin(1, 4), [6, 0, 0]);
+    assert_eq!(pool.atlas_origin(5, 2), [6, 0, 6]);
+    assert_eq!(pool.sample(1, [0.3, 0.9, 0.0]), [2.0; 4]);
+}
+
+fn producers() -> Vec<Box<dyn BrickProducer>> {
+    vec![
+        Box::new(Shape::default()),
+        Box::new(Shape { geometry: Geometry::Slab { axis: 0, lo: 0.2, hi: 0.7 }, ..Shape::default() }),
+        Box::new(Menger::default()),
+        Box::new(NoiseCloud { max_level: 24, ..NoiseCloud::default() }),
+    ]
+}
+
+/// Random non-empty brick nodes of a producer and their +axis neighbours at the same level.
+fn brick_pairs(p: &dyn BrickProducer, rng: &mut Rng, levels: std::ops::RangeInclusive<u32>) -> Vec<(NodeKey, NodeKey, usize)> {
+    let info = p.info();
+    let mut out = Vec::new();
+    let mut buf = vec![[0f32; 4]; info.brick_len()];
+    let mut tries = 0;
+    while out.len() < 40 && tries < 20_000 {
+        tries += 1;
+        let level = *levels.start() + rng.below((*levels.end() - *levels.start() + 1) as u64) as u32;
+        let level = level.min(info.max_level);
+        let r = cells_per_axis(info.n, level);
+        let c = [0, 1, 2].map(|_| rng.below(r));
+        let axis = rng.below(3) as usize;
+        let a = NodeKey { level, coord: c };
+        let mut b = a;
+        b.coord[axis] += 1;
+        if b.coord[axis] >= r {
+            continue;
+        }
+        if p.produce(a, &mut buf).content == NodeContent::Brick && p.produce(b, &mut buf).content == NodeContent::Brick {
+            out.push((a, b, axis));
+        }
+    }
+    out
+}
+
+#[test]
+fn aprons_equal_neighbour_interiors_bitwise() {
+    // H11/H14: the apron of a brick is its same-level neighbour's interior, bit for bit, at
+    // shallow and deep levels (noise at L 20..23 included).
+    let mut rng = Rng(3);
+    for p in producers() {
+        let info = p.info();
+        let side = info.brick_side() as usize;
+        let idx = |x: usize, y: usize, z: usize| x + side * (y + side * z);
+        let (mut a_buf, mut b_buf) = (vec![[0f32; 4]; info.brick_len()], vec![[0f32; 4]; info.brick_len()]);
+        let deep = if info.max_level >= 23 { 20..=23 } else { 1..=info.max_level };
+        let pairs = brick_pairs(p.as_ref(), &mut rng, deep);
+        assert!(!pairs.is_empty(), "{}: found no neighbouring bricks", p.name());
+        for (a, b, axis) in pairs {
+            p.produce(a, &mut a_buf);
+            p.produce(b, &mut b_buf);
+            let m = info.m as usize;
+            let ap = APRON as usize;
+            for u in 0..side {
+                for v in 0..side {
+                    // a's +axis apron layer (stored index m + ap) equals b's first interior layer (ap).
+                    let (ia, ib) = match axis {
+                        0 => (idx(m + ap, u, v), idx(ap, u, v)),
+                        1 => (idx(u, m + ap, v), idx(u, ap, v)),
+                        _ => (idx(u, v, m + ap), idx(u, v, ap)),
+                    };
+                    let (va, vb) = (a_buf[ia], b_buf[ib]);
+                    assert_eq!(va.map(f32::to_bits), vb.map(f32::to_bits), "{}: {a:?} apron vs {b:?}", p.name());
+                    // And b's -axis apron equals a's last interior layer.
+                    let (ia, ib) = match axis {
+                        0 => (idx(m + ap - 1, u, v), idx(0, u, v)),
+                        1 => (idx(u, m + ap - 1, v), idx(u, 0, v)),
+                        _ => (idx(u, v, m + ap - 1), idx(u, v, 0)),
+                    };
+                    assert_eq!(a_buf[ia].map(f32::to_bits), b_buf[ib].map(f32::to_bits), "{}: {b:?} apron vs {a:?}", p.name());
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn producers_are_deterministic_across_threads() {
+    // The same node produced on 4 threads gives the same bits as on this thread.
+    let mut rng = Rng(4);
+    for p in producers() {
+        let info = p.info();
+        let keys: Vec<NodeKey> = (0..32)
+            .map(|_| {
+                let level = rng.below(info.max_level.min(8) as u64 + 1) as u32;
+                let r = cells_per_axis(info.n, level);
+                NodeKey { level, coord: [rng.below(r), rng.below(r), rng.below(r)] }
+            })
+            .collect();
+        let run = |keys: &[NodeKey]| {
+            keys.iter()
+                .map(|&k| {
+                    let mut b = vec![[0f32; 4]; info.brick_len()];
+                    let r = p.produce(k, &mut b);
+                    (format!("{r:?}"), b.iter().flat_map(|v| v.map(f32::to_bits)).collect::<Vec<_>>())
+                })
+                .collect::<Vec<_>>()
+        };
+        let here = run(&keys);
+        let there: Vec<_> = std::thread::scope(|s| {
+            let hs: Vec<_> = keys.chunks(8).map(|c| s.spawn(move || run(c))).collect();
+            hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(here, there, "{}", p.name());
+    }
+}
+
+#[test]
+fn menger_shares_one_brick_and_removes_seven_of_27() {
+    let m = Menger { max_level: 2, ..Menger::default() };
+    let t = common::tree(&m, &gigavoxels::structure::UpToLevel(2));
+    assert_eq!(t.bricks.slots(), 1, "one instanced brick for every node");
+    let level1 = (0..27).filter(|&i| t.nodes.get(27 + i).brick_slot().is_some()).count();
+    assert_eq!(level1, 20, "20 of 27 children survive");
+    assert_eq!(t.node_count(), 1 + 27 + 20 * 27);
+}
