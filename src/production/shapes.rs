@@ -3,9 +3,10 @@
 //! Both shapes are given by a signed distance `sd(p)` (negative inside). A brick voxel
 //! holds `σ · clamp(0.5 − sd / voxel, 0, 1)`: the shape's occupancy band-limited to the
 //! voxel's scale (a one-voxel ramp across the surface), so coarser levels are the filtered
-//! version of finer ones. A node whose region, grown by one voxel for its apron, lies
-//! entirely inside (`sd ≤ −voxel/2` everywhere) is a constant node, integrated in closed
-//! form; entirely outside (`sd ≥ voxel/2`) it is empty. `force_bricks` turns constant
+//! version of finer ones. A node all of whose stored voxel centres (apron included) lie
+//! inside (`sd ≤ −voxel/2`) is a constant node, integrated in closed form; all outside
+//! (`sd ≥ voxel/2`), it is empty. Trilinear sampling inside the node reads only those
+//! voxels, so the classification is exact. `force_bricks` turns constant
 //! detection off so the same shape exercises the brick ray marcher.
 
 use serde::{Deserialize, Serialize};
@@ -131,8 +132,10 @@ impl BrickProducer for Shape {
         let info = self.info();
         let r = info.voxels_per_axis(key.level);
         let voxel = 1.0 / r as f64;
-        let lo = key.min_corner(self.n).map(|x| (x - voxel).max(0.0));
-        let hi = key.min_corner(self.n).map(|x| (x + key.size(self.n) + voxel).min(1.0));
+        // Centres of every voxel the brick stores (apron included, clamped at the border).
+        let corner = key.min_corner(self.n);
+        let lo = corner.map(|x| (x - 0.5 * voxel).max(0.5 * voxel));
+        let hi = corner.map(|x| (x + key.size(self.n) + 0.5 * voxel).min(1.0 - 0.5 * voxel));
         let (sd_min, sd_max) = self.geometry.sd_bounds(lo, hi);
         if sd_min >= 0.5 * voxel {
             return Produced { content: NodeContent::Empty, terminal: true };

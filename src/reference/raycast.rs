@@ -30,6 +30,8 @@ use crate::structure::{GpuNode, NodeKey, Voxel, VoxelKind, VolumeTree};
 
 /// Smallest magnitude of a direction component (H1).
 pub const MIN_DIR: f32 = 1.0 / 8_388_608.0; // 2^-23
+/// A child coordinate within this many ulps (of N) of an integer is on the plane (H3).
+pub const ON_PLANE_ULPS: f32 = 4.0;
 /// Entries of the mip queue (paper §5.2: "three levels are a must").
 pub const MIP_QUEUE: usize = 3;
 
@@ -174,10 +176,14 @@ pub fn raycast_volume(
                 Some(tk) if key.level < tk.level => digit(n, tk.coord[a], tk.level, key.level + 1),
                 _ => {
                     let x = (p[a] - min[a]) / size * nf;
-                    let mut c = x.floor();
-                    if c == x && neg[a] {
-                        c -= 1.0; // on the plane, moving down: the lower child
-                    }
+                    // Within 4 ulps of a child plane counts as on it (N = 3 scales are
+                    // inexact in f32): the point belongs to the child the ray moves into.
+                    let r = x.round();
+                    let c = if (x - r).abs() <= ON_PLANE_ULPS * f32::EPSILON * nf {
+                        if neg[a] { r - 1.0 } else { r }
+                    } else {
+                        x.floor()
+                    };
                     c.clamp(0.0, nf - 1.0) as u32
                 }
             });
@@ -225,7 +231,10 @@ pub fn raycast_volume(
             let v = decode_constant(node.constant_rgba8(), mat.kind, tree.info.sigma_scale);
             integrate_constant(mat, v, t1 - t, acc);
         } else if queue[0].is_some() {
-            march_brick(tree, mat, ray, &queue, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
+            let stop = march_brick(tree, mat, ray, &queue, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
+            if stop < t1 {
+                return stop; // early termination inside the brick
+            }
         }
         if leaves {
             return t1;
@@ -296,6 +305,8 @@ fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], p: Vec
     (std::array::from_fn(|c| a[c] + (b[c] - a[c]) * w), fine)
 }
 
+/// Ray-marches `[t0, t1]` in a brick node; returns where it stopped (`t1` unless the ray
+/// terminated early).
 #[allow(clippy::too_many_arguments)]
 fn march_brick(
     tree: &VolumeTree,
@@ -310,7 +321,7 @@ fn march_brick(
     threshold: f32,
     acc: &mut Accum,
     stats: &mut RayStats,
-) {
+) -> f32 {
     let (n, m) = (tree.info.n, tree.info.m);
     let mut t = t0;
     let mut s_front: Option<f32> = None;
@@ -334,7 +345,7 @@ fn march_brick(
                 (lit * alpha, alpha)
             }
             VoxelKind::Scalar => {
-                let Some(tf) = mat.transfer else { return };
+                let Some(tf) = mat.transfer else { return t1 };
                 let scalar = |tt: f32| {
                     let p = ray.origin + ray.dir * tt;
                     sample_mip(tree, queue, p, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip)
@@ -359,6 +370,7 @@ fn march_brick(
         acc.transmittance *= 1.0 - alpha;
         t += dt;
     }
+    if t < t1 { t } else { t1 }
 }
 
 /// Central-difference gradient of channel `ch` in one brick, step ½ voxel (stays inside
