@@ -150,8 +150,11 @@ impl BrickProducer for Shape {
         Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
     }
 
+    /// The shape at the finest level's band limit: the same one-voxel ramp as the bricks,
+    /// evaluated at any point (the closed-form tests use [`Geometry::chord`] instead).
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
-        let s = if self.geometry.sd(p) <= 0.0 { self.sigma as f64 } else { 0.0 };
+        let voxel = 1.0 / self.info().voxels_per_axis(self.max_level) as f64;
+        let s = self.sigma as f64 * (0.5 - self.geometry.sd(p) / voxel).clamp(0.0, 1.0);
         let c = self.colour.map(|c| c as f64);
         [c[0] * s, c[1] * s, c[2] * s, s]
     }
