@@ -88,7 +88,8 @@ fn render(args: &RenderArgs) -> Result<(), String> {
         Renderer::Oracle => {
             let start = std::time::Instant::now();
             let image = render_oracle(&scene.volumes, &scene.desc.camera, &scene.desc.settings, args.oversample).map_err(|e| e.to_string())?;
-            let mut st = gigavoxels::reference::render::FrameStats { renderer: "oracle".into(), width: image.width, height: image.height, ..Default::default() };
+            let mut st =
+                gigavoxels::reference::render::FrameStats { renderer: "oracle".into(), width: image.width, height: image.height, ..Default::default() };
             st.rays = image.width as u64 * image.height as u64;
             st.time_ms = start.elapsed().as_secs_f64() * 1e3;
             (image, st)

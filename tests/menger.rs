@@ -5,7 +5,7 @@ mod common;
 
 use bevy::math::Vec3;
 use common::{parallel_ray, trace, tree};
-use gigavoxels::production::menger::{in_sponge, Menger};
+use gigavoxels::production::menger::{Menger, in_sponge};
 use gigavoxels::structure::UpToLevel;
 
 #[test]

@@ -7,9 +7,9 @@ mod common;
 use std::collections::HashSet;
 
 use bevy::math::{DVec3, Vec3};
-use common::{parallel_ray, trace, tree, Rng};
+use common::{Rng, parallel_ray, trace, tree};
 use gigavoxels::production::shapes::{Geometry, Shape};
-use gigavoxels::reference::raycast::{LocalRay, Visit, MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR};
+use gigavoxels::reference::raycast::{LocalRay, MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR, Visit};
 use gigavoxels::structure::addressing::cells_per_axis;
 use gigavoxels::structure::{NodeKey, UpToLevel, VolumeTree};
 
@@ -180,7 +180,8 @@ fn h4_deep_in_plane_and_diagonal_rays_always_progress() {
     // precision floor off (min_cell = 0) to stress f32: every ray ends, t never decreases,
     // 0 cap hits, visits ≤ 2 × (f64 count of leaves the segment crosses) + 16.
     for depth in [20u32, 21, 22, 23] {
-        let cube = Shape { geometry: Geometry::Slab { axis: 2, lo: 0.0, hi: 1.0 }, sigma: 1e-3, m: 2, max_level: depth, force_bricks: true, ..Shape::default() };
+        let cube =
+            Shape { geometry: Geometry::Slab { axis: 2, lo: 0.0, hi: 1.0 }, sigma: 1e-3, m: 2, max_level: depth, force_bricks: true, ..Shape::default() };
         let cell = 1.0 / cells_per_axis(2, depth) as f64;
         let q = DVec3::new(0.5 + 3.0 * cell, 0.5 - 5.0 * cell, 0.5 + 2.0 * cell);
         let t = refined_near(&cube, q, 2.0);
@@ -224,7 +225,8 @@ fn hit_error(level: u32, min_cell: f32) -> f64 {
     let cell = 1.0 / cells_per_axis(2, level) as f64;
     let nrm = DVec3::new(0.3, 0.4, 0.866).normalize();
     let (c, r) = (DVec3::splat(0.5), 0.25);
-    let shape = Shape { geometry: Geometry::Sphere { centre: c.to_array(), radius: r }, sigma: (50.0 / cell) as f32, m: 8, max_level: level, ..Shape::default() };
+    let shape =
+        Shape { geometry: Geometry::Sphere { centre: c.to_array(), radius: r }, sigma: (50.0 / cell) as f32, m: 8, max_level: level, ..Shape::default() };
     let q = c + nrm * r;
     let t = refined_near(&shape, q, 1.0);
     let o = q + nrm * 4.0 * cell;
@@ -269,7 +271,7 @@ fn h5_precision_cliff_is_recorded_and_lod_clamps_beyond_it() {
 fn h13_non_finite_cameras_and_transforms_are_errors_not_panics() {
     use gigavoxels::reference::camera::{Camera, CameraError};
     use gigavoxels::reference::instance::world_from_volume;
-    use gigavoxels::reference::render::{render_cpu, RenderError};
+    use gigavoxels::reference::render::{RenderError, render_cpu};
     use gigavoxels::reference::settings::RenderSettings;
     let settings = RenderSettings { width: 8, height: 8, ..RenderSettings::default() };
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {

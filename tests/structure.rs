@@ -10,7 +10,7 @@ use gigavoxels::production::{BrickProducer, NodeContent};
 use gigavoxels::structure::addressing::{cells_per_axis, child_index, child_offset, digit, max_level_for};
 use gigavoxels::structure::node::{MAX_POINTER, NODE_CONSTANT_BIT, NODE_TERMINAL_BIT};
 use gigavoxels::structure::voxel::{decode_constant, encode_constant, material};
-use gigavoxels::structure::{BrickPool, GpuNode, NodeKey, NodePool, VoxelKind, APRON};
+use gigavoxels::structure::{APRON, BrickPool, GpuNode, NodeKey, NodePool, VoxelKind};
 
 #[test]
 fn node_encoding_round_trips_every_field() {

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::{BrickProducer, NodeContent, Produced, VolumeInfo};
 use crate::structure::addressing::{digit, pow_u64};
 use crate::structure::voxel::material;
-use crate::structure::{NodeKey, Voxel, VoxelKind, APRON};
+use crate::structure::{APRON, NodeKey, Voxel, VoxelKind};
 
 /// The Menger sponge producer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

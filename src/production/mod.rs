@@ -17,8 +17,8 @@ pub mod perlin;
 pub mod shapes;
 pub mod volume_file;
 
-use crate::structure::addressing::{cells_per_axis, NodeKey};
-use crate::structure::{Voxel, VoxelKind, APRON};
+use crate::structure::addressing::{NodeKey, cells_per_axis};
+use crate::structure::{APRON, Voxel, VoxelKind};
 
 /// What a producer says about one node.
 #[derive(Clone, Copy, Debug, PartialEq)]

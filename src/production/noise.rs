@@ -14,7 +14,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::perlin::{lattice_point, lattice_point_f64, perlin3};
-use super::{fill_brick, voxel_centre, BrickProducer, NodeContent, Produced, VolumeInfo};
+use super::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick, voxel_centre};
 use crate::structure::voxel::material;
 use crate::structure::{NodeKey, Voxel, VoxelKind};
 

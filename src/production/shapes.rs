@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{fill_brick, voxel_centre, BrickProducer, NodeContent, Produced, VolumeInfo};
+use super::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick, voxel_centre};
 use crate::structure::voxel::material;
 use crate::structure::{NodeKey, Voxel, VoxelKind};
 
@@ -39,9 +39,16 @@ pub struct Shape {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Geometry {
-    Sphere { centre: [f64; 3], radius: f64 },
+    Sphere {
+        centre: [f64; 3],
+        radius: f64,
+    },
     /// The region `lo ≤ p[axis] ≤ hi` (the whole cube across the other two axes).
-    Slab { axis: usize, lo: f64, hi: f64 },
+    Slab {
+        axis: usize,
+        lo: f64,
+        hi: f64,
+    },
 }
 
 impl Default for Shape {

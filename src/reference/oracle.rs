@@ -12,9 +12,9 @@ use super::camera::Camera;
 use super::image::Image;
 use super::instance::VolumeInstance;
 use super::raycast::{Accum, RayStats};
-use super::render::{for_each_pixel, volume_hits, RenderError};
+use super::render::{RenderError, for_each_pixel, volume_hits};
 use super::settings::RenderSettings;
-use super::shading::{shade, ShadeParams};
+use super::shading::{ShadeParams, shade};
 use crate::structure::VoxelKind;
 
 /// Integrates one volume hit in f64; returns (premultiplied colour, transmittance factor).

@@ -22,11 +22,11 @@
 
 use bevy::math::Vec3;
 
-use super::shading::{shade, ShadeParams};
+use super::shading::{ShadeParams, shade};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
 use crate::structure::voxel::decode_constant;
-use crate::structure::{GpuNode, NodeKey, Voxel, VoxelKind, VolumeTree};
+use crate::structure::{GpuNode, NodeKey, VolumeTree, Voxel, VoxelKind};
 
 /// Smallest magnitude of a direction component (H1).
 pub const MIN_DIR: f32 = 1.0 / 8_388_608.0; // 2^-23
@@ -179,11 +179,7 @@ pub fn raycast_volume(
                     // Within 4 ulps of a child plane counts as on it (N = 3 scales are
                     // inexact in f32): the point belongs to the child the ray moves into.
                     let r = x.round();
-                    let c = if (x - r).abs() <= ON_PLANE_ULPS * f32::EPSILON * nf {
-                        if neg[a] { r - 1.0 } else { r }
-                    } else {
-                        x.floor()
-                    };
+                    let c = if (x - r).abs() <= ON_PLANE_ULPS * f32::EPSILON * nf { if neg[a] { r - 1.0 } else { r } } else { x.floor() };
                     c.clamp(0.0, nf - 1.0) as u32
                 }
             });
@@ -196,11 +192,7 @@ pub fn raycast_volume(
         }
 
         // Exit face of the node; every axis tied with the nearest steps at once.
-        let far = Vec3::new(
-            if neg[0] { min.x } else { min.x + size },
-            if neg[1] { min.y } else { min.y + size },
-            if neg[2] { min.z } else { min.z + size },
-        );
+        let far = Vec3::new(if neg[0] { min.x } else { min.x + size }, if neg[1] { min.y } else { min.y + size }, if neg[2] { min.z } else { min.z + size });
         let t_axis = (far - ray.origin) * inv;
         let t_exit = t_axis.min_element();
         let tie = 4.0 * ulp(t_exit.abs().max(size));
@@ -378,11 +370,7 @@ fn march_brick(
 fn gradient(tree: &VolumeTree, e: &QueueEntry, p: Vec3, ch: usize) -> Vec3 {
     let h = 0.5 * e.size / tree.info.m as f32;
     let s = |q: Vec3| sample_entry(tree, e, q)[ch];
-    Vec3::new(
-        s(p + Vec3::X * h) - s(p - Vec3::X * h),
-        s(p + Vec3::Y * h) - s(p - Vec3::Y * h),
-        s(p + Vec3::Z * h) - s(p - Vec3::Z * h),
-    ) / (2.0 * h)
+    Vec3::new(s(p + Vec3::X * h) - s(p - Vec3::X * h), s(p + Vec3::Y * h) - s(p - Vec3::Y * h), s(p + Vec3::Z * h) - s(p - Vec3::Z * h)) / (2.0 * h)
 }
 
 /// The node a point falls in at the deepest level present (for tests).

@@ -12,7 +12,7 @@ use bevy::math::Vec3;
 use super::camera::{Camera, CameraError, CameraFrame, PixelRay};
 use super::image::Image;
 use super::instance::VolumeInstance;
-use super::raycast::{raycast_volume, unit_box_interval, Accum, LocalRay, RayStats, VolumeMaterial, PRECISION_FLOOR};
+use super::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, VolumeMaterial, raycast_volume, unit_box_interval};
 use super::settings::{RenderSettings, SettingsError};
 use super::shading::ShadeParams;
 
@@ -109,11 +109,7 @@ pub fn trace_pixel(volumes: &[VolumeInstance], ray: &PixelRay, settings: &Render
 }
 
 /// Runs `f` for every pixel on all cores; returns the image and summed stats.
-pub fn for_each_pixel(
-    frame: &CameraFrame,
-    settings: &RenderSettings,
-    f: impl Fn(&PixelRay) -> (Accum, RayStats) + Sync,
-) -> (Image, RayStats, usize) {
+pub fn for_each_pixel(frame: &CameraFrame, settings: &RenderSettings, f: impl Fn(&PixelRay) -> (Accum, RayStats) + Sync) -> (Image, RayStats, usize) {
     let (w, h) = (settings.width, settings.height);
     let bg = Vec3::from(settings.background);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());

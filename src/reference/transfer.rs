@@ -105,18 +105,12 @@ pub enum TfError {
     Empty,
     #[error("transfer function point {index}: s = {s} is outside [0, 1]")]
     SOutOfRange { index: usize, s: f32 },
-    #[error(
-        "transfer function point {index}: s = {s} is not greater than the previous point's s = {previous}; points must be sorted with distinct s"
-    )]
+    #[error("transfer function point {index}: s = {s} is not greater than the previous point's s = {previous}; points must be sorted with distinct s")]
     NotIncreasing { index: usize, s: f32, previous: f32 },
     #[error("transfer function point {index}: sigma = {sigma} must be finite and >= 0")]
     BadSigma { index: usize, sigma: f32 },
     #[error("transfer function point {index}: rgb[{channel}] = {value} must be finite and >= 0")]
-    BadColour {
-        index: usize,
-        channel: usize,
-        value: f32,
-    },
+    BadColour { index: usize, channel: usize, value: f32 },
 }
 
 impl TransferFunction {
@@ -133,26 +127,15 @@ impl TransferFunction {
             if index > 0 {
                 let previous = points[index - 1].s;
                 if p.s <= previous {
-                    return Err(TfError::NotIncreasing {
-                        index,
-                        s: p.s,
-                        previous,
-                    });
+                    return Err(TfError::NotIncreasing { index, s: p.s, previous });
                 }
             }
             if !(p.sigma.is_finite() && p.sigma >= 0.0) {
-                return Err(TfError::BadSigma {
-                    index,
-                    sigma: p.sigma,
-                });
+                return Err(TfError::BadSigma { index, sigma: p.sigma });
             }
             for (channel, &value) in p.rgb.iter().enumerate() {
                 if !(value.is_finite() && value >= 0.0) {
-                    return Err(TfError::BadColour {
-                        index,
-                        channel,
-                        value,
-                    });
+                    return Err(TfError::BadColour { index, channel, value });
                 }
             }
         }
@@ -177,14 +160,7 @@ impl TransferFunction {
         let (a, b) = (&p[hi - 1], &p[hi]);
         let f = (s - a.s as f64) / (b.s as f64 - a.s as f64);
         let lerp = |x: f32, y: f32| x as f64 + (y as f64 - x as f64) * f;
-        (
-            [
-                lerp(a.rgb[0], b.rgb[0]),
-                lerp(a.rgb[1], b.rgb[1]),
-                lerp(a.rgb[2], b.rgb[2]),
-            ],
-            lerp(a.sigma, b.sigma),
-        )
+        ([lerp(a.rgb[0], b.rgb[0]), lerp(a.rgb[1], b.rgb[1]), lerp(a.rgb[2], b.rgb[2])], lerp(a.sigma, b.sigma))
     }
 
     /// The validated control points.
@@ -240,20 +216,10 @@ const T_CUTOFF: f64 = 1e-12;
 const MAX_SUB: usize = 64;
 
 /// 5-point Gauss–Legendre nodes and weights mapped to `[0,1]`.
-const GL_X: [f64; 5] = [
-    0.5 - 0.5 * 0.906_179_845_938_664,
-    0.5 - 0.5 * 0.538_469_310_105_683_1,
-    0.5,
-    0.5 + 0.5 * 0.538_469_310_105_683_1,
-    0.5 + 0.5 * 0.906_179_845_938_664,
-];
-const GL_W: [f64; 5] = [
-    0.5 * 0.236_926_885_056_189_1,
-    0.5 * 0.478_628_670_499_366_5,
-    0.5 * 0.568_888_888_888_888_9,
-    0.5 * 0.478_628_670_499_366_5,
-    0.5 * 0.236_926_885_056_189_1,
-];
+const GL_X: [f64; 5] =
+    [0.5 - 0.5 * 0.906_179_845_938_664, 0.5 - 0.5 * 0.538_469_310_105_683_1, 0.5, 0.5 + 0.5 * 0.538_469_310_105_683_1, 0.5 + 0.5 * 0.906_179_845_938_664];
+const GL_W: [f64; 5] =
+    [0.5 * 0.236_926_885_056_189_1, 0.5 * 0.478_628_670_499_366_5, 0.5 * 0.568_888_888_888_888_9, 0.5 * 0.478_628_670_499_366_5, 0.5 * 0.236_926_885_056_189_1];
 
 /// Pre-integrated segment table for one [`TransferFunction`]; see the module docs for the
 /// algorithm and the texel layout.
@@ -322,14 +288,7 @@ impl PreIntegratedTable {
             let c = knot_rgb[k];
             texels.push([c[0], c[1], c[2], 0.0]);
         }
-        Self {
-            resolution,
-            knot_s: knots,
-            knot_sigma,
-            knot_rgb,
-            bin_start,
-            texels,
-        }
+        Self { resolution, knot_s: knots, knot_sigma, knot_rgb, bin_start, texels }
     }
 
     /// Number of lookup bins over `[0,1]`.
@@ -362,10 +321,7 @@ impl PreIntegratedTable {
         let f = ((s - s0) / (s1 - s0)).clamp(0.0, 1.0);
         let lerp = |a: f32, b: f32| a as f64 + (b as f64 - a as f64) * f;
         let (c0, c1) = (self.knot_rgb[j], self.knot_rgb[j + 1]);
-        (
-            [lerp(c0[0], c1[0]), lerp(c0[1], c1[1]), lerp(c0[2], c1[2])],
-            lerp(self.knot_sigma[j], self.knot_sigma[j + 1]),
-        )
+        ([lerp(c0[0], c1[0]), lerp(c0[1], c1[1]), lerp(c0[2], c1[2])], lerp(self.knot_sigma[j], self.knot_sigma[j + 1]))
     }
 
     /// Opacity and premultiplied colour of the linear segment `s_f → s_b` of length `d`
@@ -380,21 +336,10 @@ impl PreIntegratedTable {
         if sf == sb {
             let (c, sigma) = self.eval_in(self.interval(sf), sf);
             let alpha = -(-sigma * d).exp_m1();
-            return (
-                [
-                    (c[0] * alpha) as f32,
-                    (c[1] * alpha) as f32,
-                    (c[2] * alpha) as f32,
-                ],
-                alpha as f32,
-            );
+            return ([(c[0] * alpha) as f32, (c[1] * alpha) as f32, (c[2] * alpha) as f32], alpha as f32);
         }
         let ds = sb - sf;
-        let mut acc = Accum {
-            t: 1.0,
-            tau: 0.0,
-            rgb: [0.0; 3],
-        };
+        let mut acc = Accum { t: 1.0, tau: 0.0, rgb: [0.0; 3] };
         let mut j = self.interval(sf);
         let mut s0 = sf;
         let mut t0 = 0.0f64;
@@ -402,18 +347,10 @@ impl PreIntegratedTable {
             // End of the piece inside interval j, in traversal order.
             let (s1, done) = if ds > 0.0 {
                 let edge = self.knot_s[j + 1] as f64;
-                if edge >= sb || j + 2 == self.knot_s.len() {
-                    (sb, true)
-                } else {
-                    (edge, false)
-                }
+                if edge >= sb || j + 2 == self.knot_s.len() { (sb, true) } else { (edge, false) }
             } else {
                 let edge = self.knot_s[j] as f64;
-                if edge <= sb || j == 0 {
-                    (sb, true)
-                } else {
-                    (edge, false)
-                }
+                if edge <= sb || j == 0 { (sb, true) } else { (edge, false) }
             };
             let t1 = if done { 1.0 } else { (s1 - sf) / ds };
             let length = d * (t1 - t0);
@@ -436,10 +373,7 @@ impl PreIntegratedTable {
             }
         }
         let alpha = -(-acc.tau).exp_m1();
-        (
-            [acc.rgb[0] as f32, acc.rgb[1] as f32, acc.rgb[2] as f32],
-            alpha as f32,
-        )
+        ([acc.rgb[0] as f32, acc.rgb[1] as f32, acc.rgb[2] as f32], alpha as f32)
     }
 }
 
@@ -498,7 +432,8 @@ fn piece(acc: &mut Accum, a: f64, b: f64, c0: [f64; 3], c1: [f64; 3]) -> bool {
 /// two integrals directly on [`TransferFunction::eval`] (no table). The ray is split where
 /// `s(x)` crosses TF control points; on each piece the optical-depth integral of the linear
 /// `σ` is evaluated exactly (trapezoid), and the colour integrand `σ·c·e^{−τ}` by recursive
-/// bisection of a 5-point Gauss–Legendre rule to an absolute tolerance near 1e-13.
+/// bisection of a 5-point Gauss–Legendre rule to an absolute tolerance near 1e-13
+/// (per-interval tolerance floored at 1e-17 absolute and 1e-13 relative, depth ≤ 60).
 /// Inputs are sanitised exactly as in [`PreIntegratedTable::segment`].
 pub fn segment_reference(tf: &TransferFunction, s_f: f64, s_b: f64, d: f64) -> ([f64; 3], f64) {
     if d.is_nan() || d <= 0.0 {
@@ -510,13 +445,7 @@ pub fn segment_reference(tf: &TransferFunction, s_f: f64, s_b: f64, d: f64) -> (
     // Split positions x ∈ [0, d] where s(x) crosses a control point.
     let mut cuts = vec![0.0f64];
     let (lo, hi) = (sf.min(sb), sf.max(sb));
-    let mut inner: Vec<f64> = tf
-        .points()
-        .iter()
-        .map(|p| p.s as f64)
-        .filter(|&s| s > lo && s < hi)
-        .map(|s| d * (s - sf) / (sb - sf))
-        .collect();
+    let mut inner: Vec<f64> = tf.points().iter().map(|p| p.s as f64).filter(|&s| s > lo && s < hi).map(|s| d * (s - sf) / (sb - sf)).collect();
     inner.sort_by(f64::total_cmp);
     cuts.extend(inner);
     cuts.push(d);
@@ -565,14 +494,7 @@ fn gl5(f: &impl Fn(f64) -> [f64; 3], a: f64, b: f64) -> [f64; 3] {
     r
 }
 
-fn adaptive(
-    f: &impl Fn(f64) -> [f64; 3],
-    a: f64,
-    b: f64,
-    whole: [f64; 3],
-    tol: f64,
-    depth: u32,
-) -> [f64; 3] {
+fn adaptive(f: &impl Fn(f64) -> [f64; 3], a: f64, b: f64, whole: [f64; 3], tol: f64, depth: u32) -> [f64; 3] {
     let m = 0.5 * (a + b);
     let left = gl5(f, a, m);
     let right = gl5(f, m, b);
@@ -582,10 +504,13 @@ fn adaptive(
         sum[ch] = left[ch] + right[ch];
         err = err.max((sum[ch] - whole[ch]).abs());
     }
-    if err <= tol || depth >= 60 || !(m > a && m < b) {
+    // The relative floor stops recursion driven by rounding noise (huge σ·d).
+    let mag = sum.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if err <= tol.max(1e-13 * mag) || depth >= 60 || !(m > a && m < b) {
         return sum;
     }
-    let l = adaptive(f, a, m, left, 0.5 * tol, depth + 1);
-    let r = adaptive(f, m, b, right, 0.5 * tol, depth + 1);
+    let tol = (0.5 * tol).max(1e-17);
+    let l = adaptive(f, a, m, left, tol, depth + 1);
+    let r = adaptive(f, m, b, right, tol, depth + 1);
     [l[0] + r[0], l[1] + r[1], l[2] + r[2]]
 }

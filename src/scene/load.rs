@@ -5,12 +5,12 @@ use std::sync::Arc;
 
 use bevy::math::{EulerRot, Quat, Vec3};
 
-use super::{builtin, FileVolumeDesc, ProducerDesc, SceneDesc};
-use crate::production::explicit::ExplicitVolume;
-use crate::production::volume_file::{load_volume, VolumeError};
+use super::{FileVolumeDesc, ProducerDesc, SceneDesc, builtin};
 use crate::production::BrickProducer;
+use crate::production::explicit::ExplicitVolume;
+use crate::production::volume_file::{VolumeError, load_volume};
 use crate::reference::camera::CameraError;
-use crate::reference::instance::{world_from_volume, TransformError, VolumeInstance};
+use crate::reference::instance::{TransformError, VolumeInstance, world_from_volume};
 use crate::reference::preload::CameraLod;
 use crate::reference::settings::SettingsError;
 use crate::reference::transfer::TransferFunction;
@@ -107,7 +107,8 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
         let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
         let r = v.rotation_degrees.map(f32::to_radians);
         let rotation = Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]);
-        let world_from_volume = world_from_volume(Vec3::from(v.translation), rotation, Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
+        let world_from_volume =
+            world_from_volume(Vec3::from(v.translation), rotation, Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
         let info = producer.info();
         let s = &desc.settings;
         let policy = CameraLod::new(frame, world_from_volume, s.width, s.height, s.lod_bias, info.n, info.m);

@@ -20,10 +20,7 @@ impl NodeKey {
     /// The child with per-axis offset `o ∈ [0,N)^3`.
     pub fn child(self, n: u32, o: [u32; 3]) -> NodeKey {
         let n = n as u64;
-        NodeKey {
-            level: self.level + 1,
-            coord: [self.coord[0] * n + o[0] as u64, self.coord[1] * n + o[1] as u64, self.coord[2] * n + o[2] as u64],
-        }
+        NodeKey { level: self.level + 1, coord: [self.coord[0] * n + o[0] as u64, self.coord[1] * n + o[1] as u64, self.coord[2] * n + o[2] as u64] }
     }
 
     /// The parent (the root is its own parent).

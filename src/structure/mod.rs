@@ -30,7 +30,7 @@ pub mod tree;
 pub mod voxel;
 
 pub use addressing::NodeKey;
-pub use brick_pool::{BrickPool, APRON};
+pub use brick_pool::{APRON, BrickPool};
 pub use node::GpuNode;
 pub use node_pool::NodePool;
 pub use tree::{RefinePolicy, TreeError, TreeLimits, UpToLevel, VolumeTree};

@@ -9,11 +9,11 @@
 
 use std::collections::HashMap;
 
-use super::addressing::{child_offset, NodeKey};
+use super::addressing::{NodeKey, child_offset};
 use super::brick_pool::BrickPool;
 use super::node::{GpuNode, MAX_POINTER};
 use super::node_pool::NodePool;
-use super::voxel::{encode_constant, Voxel};
+use super::voxel::{Voxel, encode_constant};
 use crate::production::{BrickProducer, NodeContent, Produced, VolumeInfo};
 
 /// Decides which brick nodes get children while building.

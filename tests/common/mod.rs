@@ -6,7 +6,7 @@ use std::sync::Arc;
 use bevy::math::{Affine3A, Vec3};
 use gigavoxels::production::BrickProducer;
 use gigavoxels::reference::instance::VolumeInstance;
-use gigavoxels::reference::raycast::{raycast_volume, unit_box_interval, Accum, LocalRay, RayStats, Visit, VolumeMaterial, PRECISION_FLOOR};
+use gigavoxels::reference::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, Visit, VolumeMaterial, raycast_volume, unit_box_interval};
 use gigavoxels::reference::shading::ShadeParams;
 use gigavoxels::structure::{RefinePolicy, TreeLimits, VolumeTree, VoxelKind};
 
