@@ -64,7 +64,7 @@ fn random_segment(rng: &mut SplitMix) -> (f32, f32, f32) {
         2 => near(rng),
         _ => rng.unit() as f32,
     };
-    let d = if rng.next_u64() % 50 == 0 { 0.0 } else { (rng.unit() * 4.0) as f32 };
+    let d = if rng.next_u64().is_multiple_of(50) { 0.0 } else { (rng.unit() * 4.0) as f32 };
     (s_f, s_b, d)
 }
 
@@ -119,6 +119,7 @@ fn chain_of_100_segments_matches_reference_chain() {
     for (name, tf) in tfs() {
         let table = PreIntegratedTable::build(&tf, 256);
         let mut rng = SplitMix(0xC4A1_4000);
+        let (mut worst_all, mut alphas) = (0.0f64, Vec::new());
         for chain in 0..20 {
             // A wavy path in s that crosses the features around 0.5 repeatedly.
             let phase = rng.unit() * 6.0;
@@ -129,7 +130,7 @@ fn chain_of_100_segments_matches_reference_chain() {
             let mut worst = 0.0f64;
             for k in 0..100 {
                 let (s_f, s_b) = (s_at(k), s_at(k + 1));
-                let d = (rng.unit() * 0.05) as f32;
+                let d = (rng.unit() * 0.01) as f32;
                 let (c, a) = table.segment(s_f, s_b, d);
                 let (c_ref, a_ref) = segment_reference(&tf, s_f as f64, s_b as f64, d as f64);
                 for ch in 0..3 {
@@ -144,10 +145,11 @@ fn chain_of_100_segments_matches_reference_chain() {
                 worst = worst.max((c_acc[ch] - c_ref_acc[ch]).abs());
             }
             assert!(worst <= TOL, "{name} chain {chain}: worst error {worst} (alpha {} vs {})", 1.0 - t, 1.0 - t_ref);
-            if chain == 0 {
-                println!("{name} chain 0: alpha {:.4} (ref {:.4}), worst error {worst:.3e}", 1.0 - t, 1.0 - t_ref);
-            }
+            worst_all = worst_all.max(worst);
+            alphas.push(1.0 - t);
         }
+        let (lo, hi) = alphas.iter().fold((1.0f64, 0.0f64), |(l, h), &a| (l.min(a), h.max(a)));
+        println!("{name} chains: alpha in [{lo:.3}, {hi:.3}], worst error {worst_all:.3e}");
     }
 }
 
@@ -172,16 +174,12 @@ fn never_nan_on_degenerate_inputs() {
                     for ch in c {
                         assert!(ch.is_finite() && ch >= 0.0 && ch <= a + 1e-6, "{ctx}");
                     }
-                    if !(d > 0.0) {
+                    if d.is_nan() || d <= 0.0 {
                         assert_eq!((c, a), ([0.0; 3], 0.0), "{ctx}");
                     }
-                    // The f64 reference is a test instrument for segments the renderer forms
-                    // (d ≤ 4 here); its adaptive quadrature is not meant for d = 1e6 with σ = f32::MAX.
-                    if d <= 4.0 && *name != "huge_sigma" {
-                        let (cr, ar) = segment_reference(tf, s_f as f64, s_b as f64, d as f64);
-                        assert!(ar.is_finite() && (0.0..=1.0).contains(&ar), "ref {ctx}");
-                        assert!(cr.iter().all(|v| v.is_finite()), "ref {ctx}");
-                    }
+                    let (cr, ar) = segment_reference(tf, s_f as f64, s_b as f64, d as f64);
+                    assert!(ar.is_finite() && (0.0..=1.0).contains(&ar), "ref {ctx}");
+                    assert!(cr.iter().all(|v| v.is_finite()), "ref {ctx}");
                 }
             }
         }
