@@ -7,7 +7,10 @@
 //! Reading order: [`structure`] is the data, [`production`] fills it, [`reference`] draws
 //! it on the CPU (the twin that defines "correct"), [`scene`] describes what to draw.
 
+pub mod plugin;
 pub mod production;
 pub mod reference;
+pub mod render;
 pub mod scene;
 pub mod structure;
+pub mod view;

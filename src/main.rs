@@ -20,10 +20,18 @@ struct Cli {
 enum Command {
     /// Render a scene to a PNG and print its stats.
     Render(RenderArgs),
+    /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
+    View {
+        /// A built-in scene or a .ron/.toml file.
+        #[arg(long, default_value = "default")]
+        scene: String,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Renderer {
+    /// The WGSL ray-cast pass in a headless Bevy app; falls back to the CPU without an adapter.
+    Gpu,
     /// The f32 CPU mirror of the GPU traversal.
     Cpu,
     /// The f64 brute-force ground truth (slow).
@@ -41,7 +49,7 @@ struct RenderArgs {
     /// Also write the stats as JSON here.
     #[arg(long)]
     stats: Option<PathBuf>,
-    #[arg(long, value_enum, default_value = "cpu")]
+    #[arg(long, value_enum, default_value = "gpu")]
     renderer: Renderer,
     /// Override the scene's image width.
     #[arg(long)]
@@ -67,7 +75,7 @@ impl Default for RenderArgs {
     fn default() -> Self {
         match Cli::parse_from(["gigavoxels", "render"]).command {
             Some(Command::Render(args)) => args,
-            None => unreachable!("`render` parses as the render command"),
+            _ => unreachable!("`render` parses as the render command"),
         }
     }
 }
@@ -83,7 +91,23 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     let build_start = std::time::Instant::now();
     let scene = build_scene(desc, &dir).map_err(|e| e.to_string())?;
     let build_ms = build_start.elapsed().as_secs_f64() * 1e3;
+    let mut adapter = None;
     let (image, mut stats) = match args.renderer {
+        Renderer::Gpu => match gigavoxels::render::headless::render_gpu(&scene.desc, 10, true) {
+            Ok(frame) => {
+                let mut st = gigavoxels::reference::render::FrameStats { renderer: "gpu".into(), width: frame.image.width, height: frame.image.height, ..Default::default() };
+                st.rays = frame.image.width as u64 * frame.image.height as u64;
+                st.time_ms = frame.frame_ms;
+                st.rays_per_second = st.rays as f64 / (frame.frame_ms / 1e3);
+                adapter = Some(frame.adapter);
+                (frame.image, st)
+            }
+            Err(gigavoxels::render::headless::GpuError::NoAdapter(why)) => {
+                eprintln!("gigavoxels: no GPU adapter ({why}); falling back to the CPU renderer");
+                render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?
+            }
+            Err(e) => return Err(e.to_string()),
+        },
         Renderer::Cpu => render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?,
         Renderer::Oracle => {
             let start = std::time::Instant::now();
@@ -114,7 +138,7 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             })
         })
         .collect();
-    let json = serde_json::json!({ "scene": args.scene, "frame": stats, "build_ms": build_ms, "volumes": volumes });
+    let json = serde_json::json!({ "scene": args.scene, "frame": stats, "build_ms": build_ms, "volumes": volumes, "adapter": adapter });
     println!("{}", serde_json::to_string_pretty(&json).unwrap());
     eprintln!("wrote {}", args.out.display());
     if let Some(path) = &args.stats {
@@ -127,6 +151,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Some(Command::Render(args)) => render(args),
+        Some(Command::View { scene }) => gigavoxels::view::run(scene),
         None => render(&RenderArgs::default()),
     };
     match result {

@@ -16,6 +16,11 @@ pub fn linear_to_srgb(x: f32) -> f32 {
     if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }
 }
 
+/// Inverse of [`linear_to_srgb`].
+pub fn srgb_to_linear(x: f32) -> f32 {
+    if x <= 0.040_45 { x / 12.92 } else { ((x + 0.055) / 1.055).powf(2.4) }
+}
+
 impl Image {
     pub fn new(width: u32, height: u32) -> Self {
         Image { width, height, pixels: vec![[0.0; 4]; (width * height) as usize] }

@@ -61,6 +61,11 @@ impl BrickPool {
         Some(slot)
     }
 
+    /// Every stored voxel, slot after slot (for in-place conversions such as f16 rounding).
+    pub fn voxels_mut(&mut self) -> &mut [Voxel] {
+        &mut self.voxels
+    }
+
     /// The voxels of one slot.
     pub fn slot(&self, slot: u32) -> &[Voxel] {
         let len = self.slot_len();

@@ -1,0 +1,39 @@
+// The pools and tables every traversal reads: bind group 0, shared by the ray-cast pass and
+// the contract-test kernel. Rust layout twins: src/render/gpu_types.rs.
+#define_import_path gv::bindings
+
+#import gv::brick::BrickPacking
+
+struct GpuVolume {
+    volume_from_world: mat4x4<f32>,
+    normal_from_local: mat3x3<f32>,
+    n: u32,
+    m: u32,
+    kind: u32,
+    node_offset: u32,
+    packing: BrickPacking,
+    sigma_scale: f32,
+    tf_offset: u32,
+    pad_a: u32,
+    pad_b: u32,
+}
+
+struct GpuRayParams {
+    light_dir: vec3<f32>,
+    step: f32,
+    lod_bias: f32,
+    opacity_threshold: f32,
+    max_iterations: u32,
+    shading: u32,
+    mip_filtering: u32,
+    volume_count: u32,
+    pad_a: u32,
+    pad_b: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: GpuRayParams;
+@group(0) @binding(1) var<storage, read> nodes: array<vec2<u32>>;
+@group(0) @binding(2) var<storage, read> volumes: array<GpuVolume>;
+@group(0) @binding(3) var atlas: texture_3d<f32>;
+@group(0) @binding(4) var atlas_sampler: sampler;
+@group(0) @binding(5) var<storage, read> tf_table: array<vec4<f32>>;

@@ -1,0 +1,188 @@
+//! Wires the engine into Bevy: volumes as entities, per-camera settings, the preload of each
+//! volume's working set, and the GPU ray-cast pass.
+//!
+//! ```text
+//!  main world (Update)                         render world
+//!  ───────────────────                         ─────────────────────────────────────────
+//!  VoxelVolume + Transform                     ExtractSchedule: extract_volumes, extract_cameras
+//!    └─ preload_volumes (GigaVoxelsSystems::     Render/PrepareResources: prepare_pools (pack +
+//!       Preload): tree down to the LOD the          upload once per tree set; transforms each frame)
+//!       voxel camera needs → VolumeWorkingSet    Render/PrepareBindGroups: prepare_views
+//!  VoxelCamera (+ Camera3d, Msaa::Off)         Core3d: voxel_raycast_pass after main_opaque_pass_3d
+//! ```
+//! Streaming (feedback → LRU → request → produce → upload) replaces the preload in a later
+//! stage; the pass and the pools stay the same.
+
+use std::sync::Arc;
+
+use bevy::camera::{Camera3dDepthTextureUsage, Projection};
+use bevy::prelude::*;
+use bevy::render::render_resource::TextureUsages;
+
+use crate::production::BrickProducer;
+use crate::reference::camera::CameraFrame;
+use crate::reference::instance::VolumeInstance;
+use crate::reference::preload::CameraLod;
+use crate::reference::transfer::TransferFunction;
+use crate::scene::load::make_producer;
+use crate::scene::ProducerDesc;
+use crate::structure::tree::TreeLimits;
+use crate::structure::{VolumeTree, VoxelKind};
+
+/// A volume in the scene: the unit cube centred on its `Transform`, filled by a producer.
+#[derive(Component, Clone)]
+#[require(Transform, Visibility)]
+pub struct VoxelVolume {
+    /// What fills the volume.
+    pub producer: ProducerDesc,
+}
+
+/// The tree a volume currently draws from (the preload's working set).
+#[derive(Component, Clone)]
+pub struct VolumeWorkingSet(pub VolumeInstance);
+
+/// Marks a camera that ray-casts volumes, with its settings. Requires `Msaa::Off` (the pass
+/// reads the depth buffer as a single-sampled texture; an MSAA camera gets one logged error
+/// and no volumes).
+#[derive(Component, Clone, Copy, Debug)]
+#[require(Camera3d)]
+pub struct VoxelCamera {
+    /// Cone scale: a voxel may cover `lod_bias` pixels. Default 1.
+    pub lod_bias: f32,
+    /// Ray-march step in footprints. Default 0.5.
+    pub step: f32,
+    /// Early ray termination opacity. Default 0.99.
+    pub opacity_threshold: f32,
+    /// Gradient shading. Default true.
+    pub shading: bool,
+    /// Quadrilinear mip filtering. Default true.
+    pub mip_filtering: bool,
+    /// Direction towards the light (world). Default (0.4, 0.8, 0.5).
+    pub light_dir: Vec3,
+    /// kd-restart iteration cap per ray and volume. Default 4096.
+    pub max_iterations: u32,
+}
+
+impl Default for VoxelCamera {
+    fn default() -> Self {
+        let s = crate::reference::settings::RenderSettings::default();
+        VoxelCamera {
+            lod_bias: s.lod_bias,
+            step: s.step,
+            opacity_threshold: s.opacity_threshold,
+            shading: s.shading,
+            mip_filtering: s.mip_filtering,
+            light_dir: Vec3::from(s.light_dir),
+            max_iterations: s.max_iterations,
+        }
+    }
+}
+
+/// Pool capacities per volume for the preload. VRAM: 8 B per node (`node_tiles · N^3 · 8`),
+/// `(M+2)^3 · 8` B per brick slot (Rgba16Float).
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct GigaVoxelsLimits {
+    /// Node tiles per volume. Default 65536 (4 MiB of octree nodes).
+    pub node_tiles: u32,
+    /// Brick slots per volume. Default 16384 (128 MiB of 16^3 bricks).
+    pub brick_slots: u32,
+}
+
+impl Default for GigaVoxelsLimits {
+    fn default() -> Self {
+        GigaVoxelsLimits { node_tiles: 1 << 16, brick_slots: 1 << 14 }
+    }
+}
+
+/// The engine's main-world stages, chained; order your systems against them.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum GigaVoxelsSystems {
+    /// Builds each new volume's working set for the voxel camera (preload mode).
+    Preload,
+}
+
+/// Why a volume could not be prepared; logged once per volume.
+#[derive(Component, Debug)]
+pub struct VolumeError(pub String);
+
+/// The main-world half of the engine: components, limits and the preload stage.
+pub struct GigaVoxelsCorePlugin;
+
+impl Plugin for GigaVoxelsCorePlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<GigaVoxelsLimits>()
+            .configure_sets(Update, GigaVoxelsSystems::Preload)
+            .add_systems(Update, (enable_depth_sampling, preload_volumes).chain().in_set(GigaVoxelsSystems::Preload));
+    }
+}
+
+/// The whole engine: the core plugin and the GPU ray-cast pass; each part can be swapped.
+pub struct GigaVoxelsPlugin;
+
+impl PluginGroup for GigaVoxelsPlugin {
+    fn build(self) -> bevy::app::PluginGroupBuilder {
+        bevy::app::PluginGroupBuilder::start::<Self>().add(GigaVoxelsCorePlugin).add(crate::render::pass::VoxelRaycastPlugin)
+    }
+}
+
+/// The pass samples the opaque depth: voxel cameras need `TEXTURE_BINDING` on it.
+fn enable_depth_sampling(mut cameras: Query<&mut Camera3d, Added<VoxelCamera>>) {
+    for mut cam in &mut cameras {
+        let usage = TextureUsages::from(cam.depth_texture_usages) | TextureUsages::TEXTURE_BINDING;
+        cam.depth_texture_usages = Camera3dDepthTextureUsage::from(usage);
+    }
+}
+
+/// The CPU camera frame of a Bevy camera (perspective only).
+pub fn camera_frame(transform: &GlobalTransform, projection: &Projection) -> Option<CameraFrame> {
+    let Projection::Perspective(p) = projection else { return None };
+    let (_, rotation, position) = transform.to_scale_rotation_translation();
+    Some(CameraFrame {
+        position,
+        forward: rotation * Vec3::NEG_Z,
+        right: rotation * Vec3::X,
+        up: rotation * Vec3::Y,
+        tan_half: (p.fov * 0.5).tan(),
+        near: p.near,
+    })
+}
+
+fn preload_volumes(
+    mut commands: Commands,
+    limits: Res<GigaVoxelsLimits>,
+    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeWorkingSet>, Without<VolumeError>)>,
+    cameras: Query<(&Camera, &GlobalTransform, &Projection, &VoxelCamera)>,
+) {
+    let Some((camera, cam_xf, projection, settings)) = cameras.iter().find(|(c, ..)| c.is_active) else { return };
+    let Some(size) = camera.physical_viewport_size() else { return };
+    let Some(frame) = camera_frame(cam_xf, projection) else {
+        error!("gigavoxels: voxel cameras must use a perspective projection");
+        return;
+    };
+    for (entity, volume, xf) in &volumes {
+        match build_working_set(&volume.producer, xf.affine(), frame, size, settings.lod_bias, *limits) {
+            Ok(ws) => {
+                commands.entity(entity).insert(VolumeWorkingSet(ws));
+            }
+            Err(e) => {
+                error!("gigavoxels: volume {entity}: {e}");
+                commands.entity(entity).insert(VolumeError(e));
+            }
+        }
+    }
+}
+
+/// Produces a volume's tree down to the LOD a camera needs.
+pub fn build_working_set(producer: &ProducerDesc, world_from_entity: bevy::math::Affine3A, frame: CameraFrame, size: UVec2, lod_bias: f32, limits: GigaVoxelsLimits) -> Result<VolumeInstance, String> {
+    let (producer, tf): (Arc<dyn BrickProducer>, Option<TransferFunction>) = make_producer(producer, std::path::Path::new(".")).map_err(|e| e.to_string())?;
+    let world_from_volume = world_from_entity * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
+    let info = producer.info();
+    let policy = CameraLod::new(frame, world_from_volume, size.x, size.y, lod_bias, info.n, info.m);
+    let tree = VolumeTree::build(producer.as_ref(), &policy, TreeLimits { node_tiles: limits.node_tiles, brick_slots: limits.brick_slots }).map_err(|e| e.to_string())?;
+    let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None };
+    Ok(match (info.kind, tf) {
+        (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),
+        (VoxelKind::Scalar, None) => instance.with_transfer(TransferFunction::default_scan()),
+        _ => instance,
+    })
+}

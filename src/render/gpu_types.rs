@@ -1,0 +1,125 @@
+//! `#[repr(C)]` twins of the WGSL structs in `shaders/gv/bindings.wgsl` and the entry
+//! shaders. `tests/wgsl.rs` checks every field offset against naga's layout of the WGSL.
+//!
+//! ```text
+//!  GpuVolume (160 B, storage)                       GpuRayParams (48 B, uniform)
+//!    0  volume_from_world   mat4x4<f32>               0 light_dir vec3  12 step
+//!   64  normal_from_local   mat3x3<f32> (3×vec4)     16 lod_bias 20 opacity_threshold
+//!  112  n m kind node_offset                          24 max_iterations 28 shading
+//!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
+//!  144  sigma_scale tf_offset _pad _pad               40 _pad _pad
+//! ```
+
+use bytemuck::{Pod, Zeroable};
+
+/// One volume's frame and pool addressing.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuVolume {
+    /// Column-major `volume_from_world` (world → local unit cube).
+    pub volume_from_world: [[f32; 4]; 4],
+    /// Inverse transpose of `world_from_volume`'s linear part, columns padded to vec4.
+    pub normal_from_local: [[f32; 4]; 3],
+    pub n: u32,
+    pub m: u32,
+    /// 0 = material, 1 = scalar.
+    pub kind: u32,
+    /// First node of this volume in the shared node buffer.
+    pub node_offset: u32,
+    pub packing: GpuBrickPacking,
+    pub sigma_scale: f32,
+    /// First texel of this volume's transfer-function table (scalar volumes).
+    pub tf_offset: u32,
+    pub _pad: [u32; 2],
+}
+
+/// Where a volume's brick slots sit in the atlas (`shaders/gv/brick.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct GpuBrickPacking {
+    pub per_x: u32,
+    pub per_y: u32,
+    pub origin_z: u32,
+    pub side: u32,
+}
+
+impl GpuBrickPacking {
+    /// Texel origin of `slot`, the twin of `slot_origin` in WGSL.
+    pub fn slot_origin(&self, slot: u32) -> [u32; 3] {
+        let layer = self.per_x * self.per_y;
+        [self.side * (slot % self.per_x), self.side * ((slot / self.per_x) % self.per_y), self.origin_z + self.side * (slot / layer)]
+    }
+}
+
+/// Per-frame settings of the traversal.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuRayParams {
+    pub light_dir: [f32; 3],
+    pub step: f32,
+    pub lod_bias: f32,
+    pub opacity_threshold: f32,
+    pub max_iterations: u32,
+    pub shading: u32,
+    pub mip_filtering: u32,
+    pub volume_count: u32,
+    pub _pad: [u32; 2],
+}
+
+/// A ray of the contract-test kernel, in one volume's local space (`LocalRay` + volume).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuContractRay {
+    pub origin: [f32; 3],
+    pub t_start: f32,
+    pub dir: [f32; 3],
+    pub t_end: f32,
+    pub t_near: f32,
+    pub slope: f32,
+    pub min_cell: f32,
+    pub volume: u32,
+}
+
+/// One integrated node, written by the contract kernel.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuVisit {
+    pub index: u32,
+    pub level: u32,
+    pub _pad0: [u32; 2],
+    pub coord: [u32; 3],
+    pub t_in: f32,
+    pub t_out: f32,
+    pub _pad1: [u32; 3],
+}
+
+/// Per-view data of the ray-cast pass (`shaders/raycast.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuViewParams {
+    /// Column-major `world_from_clip`.
+    pub world_from_clip: [[f32; 4]; 4],
+    /// Column-major `clip_from_world`, to write depth.
+    pub clip_from_world: [[f32; 4]; 4],
+    pub camera_position: [f32; 3],
+    /// Cone spread per unit distance: `2·tan(fov/2) / height`.
+    pub slope: f32,
+    pub forward: [f32; 3],
+    pub near: f32,
+    pub viewport: [f32; 4],
+}
+
+/// What the contract kernel returns per ray.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuContractResult {
+    pub colour: [f32; 3],
+    pub transmittance: f32,
+    /// Nodes integrated (`RayStats::nodes` on the CPU).
+    pub visited: u32,
+    pub fetches: u32,
+    pub samples: u32,
+    pub cap_hits: u32,
+    pub t_stop: f32,
+    pub _pad: [u32; 3],
+}

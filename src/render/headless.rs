@@ -1,0 +1,149 @@
+//! `gigavoxels render --renderer gpu`: a headless Bevy app (no window) that renders a scene
+//! once with the GPU pass into an image target and captures it.
+//!
+//! The app runs without pipelined rendering, so frame N is rendered inside update N; the
+//! screenshot is requested once every volume's working set exists, then delivered a few
+//! frames later (asynchronous map). Frame time is the wall time of `update` with the device
+//! polled to completion, median over the measured frames.
+
+use std::time::Instant;
+
+use bevy::app::{PluginGroup, ScheduleRunnerPlugin};
+use bevy::camera::{ClearColorConfig, RenderTarget};
+use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
+use bevy::prelude::*;
+use bevy::render::render_resource::{PollType, TextureFormat, TextureUsages};
+use bevy::render::renderer::{RenderAdapterInfo, RenderDevice};
+use bevy::render::settings::{Backends, RenderCreation, WgpuSettings};
+use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
+use bevy::render::RenderPlugin;
+use bevy::window::ExitCondition;
+
+use crate::plugin::{GigaVoxelsPlugin, VolumeWorkingSet, VoxelCamera, VoxelVolume};
+use crate::reference::image::{srgb_to_linear, Image as GvImage};
+use crate::scene::SceneDesc;
+
+/// A frame rendered on the GPU.
+pub struct GpuFrame {
+    pub image: GvImage,
+    pub adapter: String,
+    /// Median wall time of a frame (update + device poll), milliseconds.
+    pub frame_ms: f64,
+    /// Frames measured for `frame_ms`.
+    pub frames: u32,
+}
+
+/// Why no GPU frame was produced.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter found ({0})")]
+    NoAdapter(String),
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// Checks for a wgpu adapter before starting Bevy (which would panic without one).
+pub fn find_adapter() -> Result<String, GpuError> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN), ..wgpu::InstanceDescriptor::new_without_display_handle() });
+    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+    Ok(adapter.get_info().name)
+}
+
+#[derive(Resource, Default)]
+struct Captured(Option<bevy::image::Image>);
+
+/// Renders `desc` on the GPU; `measure` extra frames are timed after the capture.
+pub fn render_gpu(desc: &SceneDesc, measure: u32, with_log: bool) -> Result<GpuFrame, GpuError> {
+    render_gpu_with(desc, measure, with_log, |_| {})
+}
+
+/// [`render_gpu`] with a hook that adds more to the world (meshes, lights) before the first frame.
+pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: impl FnOnce(&mut World)) -> Result<GpuFrame, GpuError> {
+    find_adapter()?;
+    let (w, h) = (desc.settings.width, desc.settings.height);
+    let mut app = App::new();
+    let mut plugins = DefaultPlugins
+        .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+        .set(RenderPlugin {
+            render_creation: RenderCreation::Automatic(Box::new(WgpuSettings { backends: Some(Backends::from_env().unwrap_or(Backends::VULKAN)), ..default() })),
+            synchronous_pipeline_compilation: true,
+            ..default()
+        })
+        .disable::<bevy::winit::WinitPlugin>()
+        .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();
+    if !with_log {
+        plugins = plugins.disable::<bevy::log::LogPlugin>();
+    }
+    app.add_plugins((plugins, ScheduleRunnerPlugin::default(), GigaVoxelsPlugin)).init_resource::<Captured>();
+    app.finish();
+    app.cleanup();
+
+    let mut target = bevy::image::Image::new_target_texture(w, h, TextureFormat::Rgba8UnormSrgb, None);
+    target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+    let target = app.world_mut().resource_mut::<Assets<bevy::image::Image>>().add(target);
+    let cam = &desc.camera;
+    let bg = desc.settings.background;
+    let s = &desc.settings;
+    app.world_mut().spawn((
+        Camera { clear_color: ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
+        RenderTarget::Image(target.clone().into()),
+        Projection::Perspective(PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, far: 1000.0, aspect_ratio: w as f32 / h as f32, ..default() }),
+        Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up)),
+        Msaa::Off,
+        Tonemapping::None,
+        DebandDither::Disabled,
+        VoxelCamera {
+            lod_bias: s.lod_bias,
+            step: s.step,
+            opacity_threshold: s.opacity_threshold,
+            shading: s.shading,
+            mip_filtering: s.mip_filtering,
+            light_dir: Vec3::from(s.light_dir),
+            max_iterations: s.max_iterations,
+        },
+    ));
+    for v in &desc.volumes {
+        let r = v.rotation_degrees.map(f32::to_radians);
+        app.world_mut().spawn((
+            VoxelVolume { producer: v.producer.clone() },
+            Transform { translation: Vec3::from(v.translation), rotation: Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]), scale: Vec3::from(v.scale) },
+        ));
+    }
+    setup(app.world_mut());
+    let adapter = app.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone()).unwrap_or_default();
+    let mut requested = None;
+    let mut times = Vec::new();
+    for frame in 0..2000u32 {
+        let start = Instant::now();
+        app.update();
+        app.world().resource::<RenderDevice>().poll(PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("device poll: {e}")))?;
+        let elapsed = start.elapsed().as_secs_f64() * 1e3;
+        let ready = {
+            let world = app.world_mut();
+            let mut q = world.query::<&VolumeWorkingSet>();
+            q.iter(world).count() == desc.volumes.len()
+        };
+        if let Some(at) = requested {
+            if frame > at + 1 && times.len() < measure as usize {
+                times.push(elapsed);
+            }
+        }
+        if ready && requested.is_none() && frame >= 2 {
+            app.world_mut().spawn(Screenshot::image(target.clone())).observe(|ev: On<ScreenshotCaptured>, mut c: ResMut<Captured>| c.0 = Some(ev.image.clone()));
+            requested = Some(frame);
+        }
+        let done = app.world().resource::<Captured>().0.is_some();
+        if done && times.len() >= measure as usize {
+            break;
+        }
+    }
+    let captured = app.world_mut().resource_mut::<Captured>().0.take().ok_or_else(|| GpuError::Failed("no frame was captured in 2000 updates".into()))?;
+    let rgba = captured.try_into_dynamic().map_err(|e| GpuError::Failed(format!("captured image: {e}")))?.to_rgba8();
+    let mut image = GvImage::new(w, h);
+    for (i, p) in rgba.pixels().enumerate() {
+        image.pixels[i] = [srgb_to_linear(p[0] as f32 / 255.0), srgb_to_linear(p[1] as f32 / 255.0), srgb_to_linear(p[2] as f32 / 255.0), 1.0];
+    }
+    times.sort_by(f64::total_cmp);
+    let frame_ms = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+    Ok(GpuFrame { image, adapter, frame_ms, frames: times.len() as u32 })
+}

@@ -1,0 +1,182 @@
+//! Packs volumes' CPU trees into the GPU pools: one node buffer, one 3D brick atlas
+//! (Rgba16Float) and one transfer-function table for every volume of a scene.
+//!
+//! Each volume keeps its own node pointers (tile indices relative to its `node_offset`) and
+//! its own brick packing: slots of `(M+2)^3` texels laid `per_x × per_y` per layer, layers
+//! stacked along z from `origin_z`, so volumes with different M share one atlas without
+//! padding every slot to the largest M. The atlas is sized roughly cubic and checked against
+//! the adapter's 3D-texture limit.
+
+use bevy::math::{Mat3, Mat4};
+
+use super::gpu_types::{GpuBrickPacking, GpuVolume};
+use crate::reference::instance::VolumeInstance;
+use crate::structure::{VolumeTree, VoxelKind};
+
+/// Largest finite f16.
+pub const F16_MAX: f32 = 65504.0;
+
+/// Why a scene does not fit the GPU pools.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PackError {
+    #[error("the brick atlas needs {needed} texels along z, over the adapter's 3D texture limit of {limit}")]
+    AtlasTooDeep { needed: u32, limit: u32 },
+    #[error("volume {volume}: voxel value {value} exceeds the f16 range of the brick pool (±65504): lower sigma")]
+    F16Overflow { volume: usize, value: f32 },
+    #[error("{count} volumes in one scene; at most {max} are supported")]
+    TooManyVolumes { count: usize, max: u32 },
+}
+
+/// The GPU pools of a scene, ready to upload.
+#[derive(Clone, Debug, Default)]
+pub struct PackedScene {
+    pub nodes: Vec<[u32; 2]>,
+    pub volumes: Vec<GpuVolume>,
+    pub atlas_size: [u32; 3],
+    /// RGBA f16 bits, x fastest, `atlas_size` texels.
+    pub atlas: Vec<[u16; 4]>,
+    /// Transfer-function texels (at least one, so the binding is never empty).
+    pub tf_table: Vec<[f32; 4]>,
+}
+
+/// IEEE binary16 bits of `x`, round to nearest even (finite inputs within ±65504).
+pub fn f32_to_f16_bits(x: f32) -> u16 {
+    let b = x.to_bits();
+    let sign = ((b >> 16) & 0x8000) as u16;
+    let exp = ((b >> 23) & 0xff) as i32;
+    let man = b & 0x7f_ffff;
+    if exp == 0xff {
+        return sign | 0x7c00 | if man != 0 { 0x200 } else { 0 };
+    }
+    let e = exp - 127 + 15;
+    if e >= 0x1f {
+        return sign | 0x7c00;
+    }
+    if e <= 0 {
+        if e < -10 {
+            return sign;
+        }
+        let m = man | 0x80_0000;
+        let shift = (14 - e) as u32;
+        let half = 1u32 << (shift - 1);
+        let rest = m & ((1 << shift) - 1);
+        let mut v = m >> shift;
+        if rest > half || (rest == half && v & 1 == 1) {
+            v += 1;
+        }
+        return sign | v as u16;
+    }
+    let mut v = ((e as u32) << 10) | (man >> 13);
+    let rest = man & 0x1fff;
+    if rest > 0x1000 || (rest == 0x1000 && v & 1 == 1) {
+        v += 1;
+    }
+    sign | v as u16
+}
+
+/// f32 value of f16 bits.
+pub fn f16_bits_to_f32(h: u16) -> f32 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let exp = ((h >> 10) & 0x1f) as i32;
+    let man = (h & 0x3ff) as f32;
+    match exp {
+        0 => sign * man * 2f32.powi(-24),
+        0x1f => {
+            if man == 0.0 {
+                sign * f32::INFINITY
+            } else {
+                f32::NAN
+            }
+        }
+        _ => sign * (1.0 + man / 1024.0) * 2f32.powi(exp - 15),
+    }
+}
+
+/// Rounds every brick voxel through f16, so the CPU mirror reads exactly the values the
+/// GPU's `Rgba16Float` atlas holds (the contract tests compare the two bit for bit in
+/// traversal and within filtering precision in colour).
+pub fn quantize_bricks_f16(tree: &mut VolumeTree) {
+    for v in tree.bricks.voxels_mut() {
+        *v = v.map(|c| f16_bits_to_f32(f32_to_f16_bits(c)));
+    }
+}
+
+/// Packs `volumes` into one set of pools; `max_3d` is the adapter's 3D texture limit.
+pub fn pack_scene(volumes: &[VolumeInstance], max_3d: u32) -> Result<PackedScene, PackError> {
+    let max = super::shader_defs::MAX_VIEW_VOLUMES;
+    if volumes.len() > max as usize {
+        return Err(PackError::TooManyVolumes { count: volumes.len(), max });
+    }
+    // A roughly cubic atlas: side ≈ cbrt(total texels), at least the largest slot.
+    let total: f64 = volumes.iter().map(|v| v.tree.bricks.slots() as f64 * (v.tree.bricks.side() as f64).powi(3)).sum();
+    let largest = volumes.iter().map(|v| v.tree.bricks.side()).max().unwrap_or(1);
+    let width = ((total.cbrt().ceil() as u32).max(largest) * 5 / 4).next_multiple_of(16).min(max_3d).max(largest);
+    let mut packed = PackedScene::default();
+    let mut origin_z = 0u32;
+    let mut packings = Vec::new();
+    for v in volumes {
+        let side = v.tree.bricks.side();
+        let per = (width / side).max(1);
+        let layers = v.tree.bricks.slots().div_ceil(per * per);
+        packings.push(GpuBrickPacking { per_x: per, per_y: per, origin_z, side });
+        origin_z += layers * side;
+    }
+    let depth = origin_z.max(1);
+    if depth > max_3d {
+        return Err(PackError::AtlasTooDeep { needed: depth, limit: max_3d });
+    }
+    packed.atlas_size = [width, width, depth];
+    packed.atlas = vec![[0u16; 4]; width as usize * width as usize * depth as usize];
+    packed.tf_table.push([0.0; 4]);
+    for (i, (v, packing)) in volumes.iter().zip(&packings).enumerate() {
+        let tree = &v.tree;
+        let node_offset = packed.nodes.len() as u32;
+        packed.nodes.extend(tree.nodes.nodes().iter().map(|n| [n.child, n.data]));
+        let side = tree.bricks.side();
+        for slot in 0..tree.bricks.slots() {
+            let o = packing.slot_origin(slot);
+            for z in 0..side {
+                for y in 0..side {
+                    for x in 0..side {
+                        let voxel = tree.bricks.voxel(slot, x, y, z);
+                        if let Some(bad) = voxel.iter().find(|c| !(c.abs() <= F16_MAX)) {
+                            return Err(PackError::F16Overflow { volume: i, value: *bad });
+                        }
+                        let idx = (o[0] + x) as usize + width as usize * ((o[1] + y) as usize + width as usize * (o[2] + z) as usize);
+                        packed.atlas[idx] = voxel.map(f32_to_f16_bits);
+                    }
+                }
+            }
+        }
+        let tf_offset = match (&v.transfer, tree.info.kind) {
+            (Some(t), VoxelKind::Scalar) => {
+                let offset = packed.tf_table.len() as u32;
+                packed.tf_table.extend_from_slice(t.1.texels());
+                offset
+            }
+            _ => 0,
+        };
+        let normal = v.normal_from_local();
+        packed.volumes.push(GpuVolume {
+            volume_from_world: Mat4::from(v.world_from_volume.inverse()).to_cols_array_2d(),
+            normal_from_local: mat3_padded(normal),
+            n: tree.info.n,
+            m: tree.info.m,
+            kind: match tree.info.kind {
+                VoxelKind::Material => 0,
+                VoxelKind::Scalar => 1,
+            },
+            node_offset,
+            packing: *packing,
+            sigma_scale: tree.info.sigma_scale,
+            tf_offset,
+            _pad: [0; 2],
+        });
+    }
+    Ok(packed)
+}
+
+fn mat3_padded(m: Mat3) -> [[f32; 4]; 3] {
+    let c = m.to_cols_array_2d();
+    [[c[0][0], c[0][1], c[0][2], 0.0], [c[1][0], c[1][1], c[1][2], 0.0], [c[2][0], c[2][1], c[2][2], 0.0]]
+}

@@ -1,0 +1,339 @@
+//! The GPU ray-cast pass: pools in the render world, per-view bind groups, and
+//! `voxel_raycast_pass`, a system in Bevy 0.19's `Core3d` schedule (its replacement for
+//! render-graph nodes), ordered after the opaque pass so rays stop at mesh depth and the
+//! volumes composite over what is behind them; transparent meshes draw afterwards.
+//!
+//! Pools: the node pool is one storage buffer of `vec2<u32>` nodes, the brick pool one
+//! `Rgba16Float` 3D texture sampled with hardware trilinear filtering
+//! ([`super::pack`]). They are packed and uploaded when the set of working sets changes;
+//! per frame only the volume table (transforms) and per-view uniforms are written.
+
+use bevy::core_pipeline::core_3d::main_opaque_pass_3d;
+use bevy::core_pipeline::core_3d::main_transparent_pass_3d;
+use bevy::core_pipeline::{Core3d, Core3dSystems};
+use bevy::math::{Affine3A, Mat4};
+use bevy::prelude::*;
+use bevy::render::camera::ExtractedCamera;
+use bevy::render::render_resource::binding_types::{sampler, storage_buffer_read_only_sized, texture_3d, texture_depth_2d, uniform_buffer_sized};
+use bevy::render::render_resource::*;
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery};
+use bevy::render::sync_world::RenderEntity;
+use bevy::render::view::{ExtractedView, Msaa, ViewDepthTexture, ViewTarget};
+use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, RenderSystems};
+use bevy::shader::{Shader, ShaderDefVal};
+
+use super::gpu_types::{GpuRayParams, GpuViewParams, GpuVolume};
+use super::pack::{pack_scene, PackedScene};
+use super::shader_defs::shader_defs;
+use crate::plugin::{VolumeWorkingSet, VoxelCamera};
+use crate::reference::instance::VolumeInstance;
+
+/// WGSL sources, embedded so the plugin works from any working directory.
+const LIBRARIES: &[(&str, &str)] = &[
+    ("gv/node.wgsl", include_str!("../../shaders/gv/node.wgsl")),
+    ("gv/addressing.wgsl", include_str!("../../shaders/gv/addressing.wgsl")),
+    ("gv/brick.wgsl", include_str!("../../shaders/gv/brick.wgsl")),
+    ("gv/shading.wgsl", include_str!("../../shaders/gv/shading.wgsl")),
+    ("gv/bindings.wgsl", include_str!("../../shaders/gv/bindings.wgsl")),
+    ("gv/transfer.wgsl", include_str!("../../shaders/gv/transfer.wgsl")),
+    ("gv/traverse.wgsl", include_str!("../../shaders/gv/traverse.wgsl")),
+];
+const RAYCAST: &str = include_str!("../../shaders/raycast.wgsl");
+
+/// The ray-cast pass and its pools.
+pub struct VoxelRaycastPlugin;
+
+#[derive(Resource)]
+/// Keeps the embedded shaders alive (imports resolve only while the libraries are loaded).
+struct ShaderHandles {
+    _libraries: Vec<Handle<Shader>>,
+    _raycast: Handle<Shader>,
+}
+
+impl Plugin for VoxelRaycastPlugin {
+    fn build(&self, app: &mut App) {
+        let mut shaders = app.world_mut().resource_mut::<Assets<Shader>>();
+        let libraries = LIBRARIES.iter().map(|(path, src)| shaders.add(Shader::from_wgsl(*src, *path))).collect();
+        let raycast = shaders.add(Shader::from_wgsl(RAYCAST, "raycast.wgsl"));
+        let handles = ShaderHandles { _libraries: libraries, _raycast: raycast.clone() };
+        app.insert_resource(handles);
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+        render_app
+            .insert_resource(RaycastShader(raycast))
+            .init_resource::<ExtractedVolumes>()
+            .init_resource::<SpecializedRenderPipelines<RaycastPipeline>>()
+            .add_systems(RenderStartup, init_raycast_pipeline)
+            .add_systems(ExtractSchedule, (extract_volumes, extract_voxel_cameras))
+            .add_systems(Render, (prepare_pools.in_set(RenderSystems::PrepareResources), prepare_views.in_set(RenderSystems::PrepareBindGroups)))
+            .add_systems(Core3d, voxel_raycast_pass.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass));
+    }
+}
+
+#[derive(Resource, Clone)]
+struct RaycastShader(Handle<Shader>);
+
+/// This frame's volumes, in entity order.
+#[derive(Resource, Default)]
+struct ExtractedVolumes {
+    volumes: Vec<(Entity, VolumeInstance)>,
+}
+
+fn extract_volumes(mut out: ResMut<ExtractedVolumes>, volumes: Extract<Query<(Entity, &VolumeWorkingSet, &GlobalTransform, &InheritedVisibility)>>) {
+    out.volumes.clear();
+    for (e, ws, xf, vis) in &volumes {
+        if !vis.get() {
+            continue; // hidden volumes are not drawn
+        }
+        let mut instance = ws.0.clone();
+        instance.world_from_volume = xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5));
+        out.volumes.push((e, instance));
+    }
+    out.volumes.sort_by_key(|(e, _)| *e);
+}
+
+/// Settings of a voxel camera in the render world.
+#[derive(Component, Clone, Copy)]
+struct ExtractedVoxelCamera(VoxelCamera);
+
+fn extract_voxel_cameras(mut commands: Commands, cameras: Extract<Query<(RenderEntity, &VoxelCamera)>>) {
+    for (e, settings) in &cameras {
+        commands.entity(e).insert(ExtractedVoxelCamera(*settings));
+    }
+}
+
+/// The GPU pools of the current working sets.
+#[derive(Resource)]
+pub struct GpuPools {
+    /// Which trees are packed (entity, tree pointer).
+    key: Vec<(Entity, usize)>,
+    nodes: Buffer,
+    volumes: Buffer,
+    volume_templates: Vec<GpuVolume>,
+    atlas_view: TextureView,
+    sampler: Sampler,
+    tf: Buffer,
+    /// Bytes uploaded by the last (re)pack.
+    pub uploaded_bytes: u64,
+}
+
+fn prepare_pools(mut commands: Commands, device: Res<RenderDevice>, queue: Res<RenderQueue>, extracted: Res<ExtractedVolumes>, pools: Option<ResMut<GpuPools>>) {
+    if extracted.volumes.is_empty() {
+        return;
+    }
+    let key: Vec<(Entity, usize)> = extracted.volumes.iter().map(|(e, v)| (*e, std::sync::Arc::as_ptr(&v.tree) as usize)).collect();
+    let instances: Vec<VolumeInstance> = extracted.volumes.iter().map(|(_, v)| v.clone()).collect();
+    if let Some(mut pools) = pools {
+        if pools.key == key {
+            // Same trees: only transforms may have moved.
+            let mut table = pools.volume_templates.clone();
+            for (g, v) in table.iter_mut().zip(&instances) {
+                g.volume_from_world = Mat4::from(v.world_from_volume.inverse()).to_cols_array_2d();
+                let n = v.normal_from_local().to_cols_array_2d();
+                g.normal_from_local = [[n[0][0], n[0][1], n[0][2], 0.0], [n[1][0], n[1][1], n[1][2], 0.0], [n[2][0], n[2][1], n[2][2], 0.0]];
+            }
+            queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
+            pools.volume_templates = table;
+            return;
+        }
+    }
+    let max_3d = device.limits().max_texture_dimension_3d;
+    let packed: PackedScene = match pack_scene(&instances, max_3d) {
+        Ok(p) => p,
+        Err(e) => {
+            error!("gigavoxels: {e}");
+            return;
+        }
+    };
+    let storage = |label: &str, bytes: &[u8]| device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::STORAGE | BufferUsages::COPY_DST });
+    let nodes = storage("gv_nodes", bytemuck::cast_slice(&packed.nodes));
+    let volumes = storage("gv_volumes", bytemuck::cast_slice(&packed.volumes));
+    let tf = storage("gv_transfer", bytemuck::cast_slice(&packed.tf_table));
+    let [w, h, d] = packed.atlas_size;
+    let atlas = device.create_texture_with_data(
+        &queue,
+        &TextureDescriptor {
+            label: Some("gv_brick_atlas"),
+            size: Extent3d { width: w, height: h, depth_or_array_layers: d },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: TextureDimension::D3,
+            format: TextureFormat::Rgba16Float,
+            usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
+            view_formats: &[],
+        },
+        TextureDataOrder::LayerMajor,
+        bytemuck::cast_slice(&packed.atlas),
+    );
+    let sampler = device.create_sampler(&SamplerDescriptor {
+        label: Some("gv_brick_sampler"),
+        mag_filter: FilterMode::Linear,
+        min_filter: FilterMode::Linear,
+        address_mode_u: AddressMode::ClampToEdge,
+        address_mode_v: AddressMode::ClampToEdge,
+        address_mode_w: AddressMode::ClampToEdge,
+        ..Default::default()
+    });
+    let uploaded_bytes = (packed.nodes.len() * 8 + packed.atlas.len() * 8 + packed.tf_table.len() * 16 + packed.volumes.len() * std::mem::size_of::<GpuVolume>()) as u64;
+    commands.insert_resource(GpuPools {
+        key,
+        nodes,
+        volumes,
+        volume_templates: packed.volumes.clone(),
+        atlas_view: atlas.create_view(&TextureViewDescriptor::default()),
+        sampler,
+        tf,
+        uploaded_bytes,
+    });
+}
+
+#[derive(Resource)]
+struct RaycastPipeline {
+    pools_layout: BindGroupLayoutDescriptor,
+    view_layout: BindGroupLayoutDescriptor,
+    shader: Handle<Shader>,
+}
+
+fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>) {
+    let pools_layout = BindGroupLayoutDescriptor::new(
+        "gv_pools",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::FRAGMENT | ShaderStages::COMPUTE,
+            (
+                uniform_buffer_sized(false, None),
+                storage_buffer_read_only_sized(false, None),
+                storage_buffer_read_only_sized(false, None),
+                texture_3d(TextureSampleType::Float { filterable: true }),
+                sampler(SamplerBindingType::Filtering),
+                storage_buffer_read_only_sized(false, None),
+            ),
+        ),
+    );
+    let view_layout = BindGroupLayoutDescriptor::new("gv_view", &BindGroupLayoutEntries::sequential(ShaderStages::FRAGMENT, (uniform_buffer_sized(false, None), texture_depth_2d())));
+    commands.insert_resource(RaycastPipeline { pools_layout, view_layout, shader: shader.0.clone() });
+}
+
+impl SpecializedRenderPipeline for RaycastPipeline {
+    type Key = TextureFormat;
+
+    fn specialize(&self, format: TextureFormat) -> RenderPipelineDescriptor {
+        let shader_defs: Vec<ShaderDefVal> = shader_defs().into_iter().map(|(k, v)| ShaderDefVal::UInt(k.into(), v)).collect();
+        RenderPipelineDescriptor {
+            label: Some("gv_raycast".into()),
+            layout: vec![self.pools_layout.clone(), self.view_layout.clone()],
+            vertex: VertexState { shader: self.shader.clone(), shader_defs: shader_defs.clone(), entry_point: Some("vertex".into()), buffers: vec![] },
+            fragment: Some(FragmentState {
+                shader: self.shader.clone(),
+                shader_defs,
+                entry_point: Some("fragment".into()),
+                targets: vec![Some(ColorTargetState {
+                    format,
+                    // Premultiplied volume colour over what the opaque pass drew.
+                    blend: Some(BlendState {
+                        color: BlendComponent { src_factor: BlendFactor::One, dst_factor: BlendFactor::OneMinusSrcAlpha, operation: BlendOperation::Add },
+                        alpha: BlendComponent { src_factor: BlendFactor::One, dst_factor: BlendFactor::OneMinusSrcAlpha, operation: BlendOperation::Add },
+                    }),
+                    write_mask: ColorWrites::ALL,
+                })],
+            }),
+            ..Default::default()
+        }
+    }
+}
+
+/// Per-view pipeline and bind groups of the ray-cast pass.
+#[derive(Component)]
+pub struct ViewRaycast {
+    pipeline: CachedRenderPipelineId,
+    pools: BindGroup,
+    view: BindGroup,
+}
+
+fn prepare_views(
+    mut commands: Commands,
+    device: Res<RenderDevice>,
+    cache: Res<PipelineCache>,
+    pipeline: Option<Res<RaycastPipeline>>,
+    mut pipelines: ResMut<SpecializedRenderPipelines<RaycastPipeline>>,
+    pools: Option<Res<GpuPools>>,
+    extracted: Res<ExtractedVolumes>,
+    views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ViewDepthTexture, &Msaa, &ExtractedVoxelCamera)>,
+    mut warned: Local<bool>,
+) {
+    let (Some(pipeline), Some(pools)) = (pipeline, pools) else { return };
+    for (entity, view, camera, depth, msaa, settings) in &views {
+        if *msaa != Msaa::Off {
+            if !*warned {
+                error!("gigavoxels: voxel cameras need `Msaa::Off` (the pass samples the depth buffer); this camera draws no volumes");
+                *warned = true;
+            }
+            commands.entity(entity).remove::<ViewRaycast>();
+            continue;
+        }
+        let Some(size) = camera.physical_viewport_size else { continue };
+        let s = settings.0;
+        let params = GpuRayParams {
+            light_dir: s.light_dir.to_array(),
+            step: s.step,
+            lod_bias: s.lod_bias,
+            opacity_threshold: s.opacity_threshold,
+            max_iterations: s.max_iterations,
+            shading: s.shading as u32,
+            mip_filtering: s.mip_filtering as u32,
+            volume_count: extracted.volumes.len() as u32,
+            _pad: [0; 2],
+        };
+        let clip_from_world = view.clip_from_world.unwrap_or_else(|| view.clip_from_view * view.world_from_view.to_matrix().inverse());
+        let world_from_clip = clip_from_world.inverse();
+        let (_, rotation, position) = view.world_from_view.to_scale_rotation_translation();
+        // Perspective: clip_from_view[1][1] = 1 / tan(fov/2), near = clip_from_view[3][2].
+        let tan_half = 1.0 / view.clip_from_view.y_axis.y;
+        let gv_view = GpuViewParams {
+            world_from_clip: world_from_clip.to_cols_array_2d(),
+            clip_from_world: clip_from_world.to_cols_array_2d(),
+            camera_position: position.to_array(),
+            slope: 2.0 * tan_half / size.y as f32,
+            forward: (rotation * Vec3::NEG_Z).to_array(),
+            near: view.clip_from_view.w_axis.z,
+            viewport: [view.viewport.x as f32, view.viewport.y as f32, view.viewport.z as f32, view.viewport.w as f32],
+        };
+        let uniform = |label: &str, bytes: &[u8]| device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::UNIFORM });
+        let params_buf = uniform("gv_params", bytemuck::bytes_of(&params));
+        let view_buf = uniform("gv_view", bytemuck::bytes_of(&gv_view));
+        let pools_group = device.create_bind_group(
+            "gv_pools",
+            &cache.get_bind_group_layout(&pipeline.pools_layout),
+            &BindGroupEntries::sequential((
+                params_buf.as_entire_binding(),
+                pools.nodes.as_entire_binding(),
+                pools.volumes.as_entire_binding(),
+                &pools.atlas_view,
+                &pools.sampler,
+                pools.tf.as_entire_binding(),
+            )),
+        );
+        let view_group = device.create_bind_group("gv_view", &cache.get_bind_group_layout(&pipeline.view_layout), &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())));
+        let id = pipelines.specialize(&cache, &pipeline, view.target_format);
+        commands.entity(entity).insert(ViewRaycast { pipeline: id, pools: pools_group, view: view_group });
+    }
+}
+
+/// The ray-cast pass: one fullscreen triangle per voxel camera.
+pub fn voxel_raycast_pass(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ViewRaycast)>, cache: Res<PipelineCache>, mut ctx: RenderContext) {
+    let (camera, target, raycast) = view.into_inner();
+    let Some(pipeline) = cache.get_render_pipeline(raycast.pipeline) else { return };
+    let mut pass = ctx.begin_tracked_render_pass(RenderPassDescriptor {
+        label: Some("gv_raycast"),
+        color_attachments: &[Some(target.get_color_attachment())],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    if let Some(viewport) = camera.viewport.as_ref() {
+        pass.set_camera_viewport(viewport);
+    }
+    pass.set_render_pipeline(pipeline);
+    pass.set_bind_group(0, &raycast.pools, &[]);
+    pass.set_bind_group(1, &raycast.view, &[]);
+    pass.draw(0..3, 0..1);
+}

@@ -1,0 +1,30 @@
+//! Constants defined once in Rust and pushed to WGSL as shader defs (naga_oil `#{NAME}`).
+//! Float constants travel as their bit patterns (`bitcast<f32>(#{NAME_BITS}u)`), so the
+//! GPU uses exactly the CPU's value.
+
+use crate::reference::raycast::{MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR};
+use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
+use crate::structure::APRON;
+
+/// Visits recorded per ray by the contract kernel.
+pub const CONTRACT_MAX_VISITS: u32 = 256;
+/// Workgroup size of the contract kernel.
+pub const CONTRACT_WORKGROUP: u32 = 64;
+/// Most volumes one view composites.
+pub const MAX_VIEW_VOLUMES: u32 = 8;
+
+/// `(name, value)` of every unsigned shader def the WGSL libraries use.
+pub fn shader_defs() -> Vec<(&'static str, u32)> {
+    vec![
+        ("NODE_POINTER_MASK", NODE_POINTER_MASK),
+        ("NODE_TERMINAL_BIT", NODE_TERMINAL_BIT),
+        ("NODE_CONSTANT_BIT", NODE_CONSTANT_BIT),
+        ("APRON", APRON),
+        ("MIN_DIR_BITS", MIN_DIR.to_bits()),
+        ("PRECISION_FLOOR_BITS", PRECISION_FLOOR.to_bits()),
+        ("ON_PLANE_ULPS", ON_PLANE_ULPS as u32),
+        ("GV_MAX_VISITS", CONTRACT_MAX_VISITS),
+        ("GV_CONTRACT_WORKGROUP", CONTRACT_WORKGROUP),
+        ("GV_MAX_VIEW_VOLUMES", MAX_VIEW_VOLUMES),
+    ]
+}

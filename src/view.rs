@@ -1,0 +1,64 @@
+//! `gigavoxels view`: a window on a scene with a fly camera.
+
+use bevy::input::mouse::AccumulatedMouseMotion;
+use bevy::prelude::*;
+
+use crate::plugin::{GigaVoxelsPlugin, VoxelCamera, VoxelVolume};
+use crate::scene::load::read_scene;
+
+/// A simple fly camera: WASD to move, Q/E down/up, right mouse button to look, shift = fast.
+#[derive(Component)]
+pub struct FlyCamera {
+    pub speed: f32,
+    pub yaw: f32,
+    pub pitch: f32,
+}
+
+/// Opens the window; returns when it closes.
+pub fn run(scene: &str) -> Result<(), String> {
+    let (desc, _) = read_scene(scene).map_err(|e| e.to_string())?;
+    crate::render::headless::find_adapter().map_err(|e| format!("{e}: `view` needs a GPU (use `render --renderer cpu` without one)"))?;
+    let mut app = App::new();
+    app.add_plugins((DefaultPlugins.set(WindowPlugin { primary_window: Some(Window { title: format!("gigavoxels — {scene}"), ..default() }), ..default() }), GigaVoxelsPlugin));
+    let cam = desc.camera;
+    let bg = desc.settings.background;
+    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    let (yaw, pitch, _) = transform.rotation.to_euler(EulerRot::YXZ);
+    app.world_mut().spawn((
+        Camera { clear_color: bevy::camera::ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
+        Projection::Perspective(PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, ..default() }),
+        transform,
+        Msaa::Off,
+        VoxelCamera { lod_bias: desc.settings.lod_bias, step: desc.settings.step, opacity_threshold: desc.settings.opacity_threshold, ..default() },
+        FlyCamera { speed: 1.0, yaw, pitch },
+    ));
+    for v in &desc.volumes {
+        let r = v.rotation_degrees.map(f32::to_radians);
+        app.world_mut().spawn((
+            VoxelVolume { producer: v.producer.clone() },
+            Transform { translation: Vec3::from(v.translation), rotation: Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]), scale: Vec3::from(v.scale) },
+        ));
+    }
+    app.add_systems(Update, fly_camera);
+    app.run();
+    Ok(())
+}
+
+fn fly_camera(time: Res<Time>, keys: Res<ButtonInput<KeyCode>>, buttons: Res<ButtonInput<MouseButton>>, motion: Res<AccumulatedMouseMotion>, mut q: Query<(&mut Transform, &mut FlyCamera)>) {
+    for (mut t, mut fly) in &mut q {
+        if buttons.pressed(MouseButton::Right) {
+            fly.yaw -= motion.delta.x * 0.003;
+            fly.pitch = (fly.pitch - motion.delta.y * 0.003).clamp(-1.54, 1.54);
+            t.rotation = Quat::from_euler(EulerRot::YXZ, fly.yaw, fly.pitch, 0.0);
+        }
+        let mut d = Vec3::ZERO;
+        let (f, r) = (t.forward().as_vec3(), t.right().as_vec3());
+        for (k, v) in [(KeyCode::KeyW, f), (KeyCode::KeyS, -f), (KeyCode::KeyD, r), (KeyCode::KeyA, -r), (KeyCode::KeyE, Vec3::Y), (KeyCode::KeyQ, -Vec3::Y)] {
+            if keys.pressed(k) {
+                d += v;
+            }
+        }
+        let fast = if keys.pressed(KeyCode::ShiftLeft) { 4.0 } else { 1.0 };
+        t.translation += d.normalize_or_zero() * fly.speed * fast * time.delta_secs();
+    }
+}

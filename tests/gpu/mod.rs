@@ -1,0 +1,81 @@
+//! Test-side GPU helpers: composing the WGSL with naga_oil (the composer Bevy uses), and a
+//! wgpu device on the system's adapter (lavapipe in CI).
+#![allow(dead_code)]
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use gigavoxels::render::shader_defs::shader_defs;
+use naga_oil::compose::{ComposableModuleDescriptor, Composer, NagaModuleDescriptor, ShaderDefValue, ShaderLanguage, ShaderType};
+
+/// Import libraries in dependency order (each only imports earlier ones).
+pub const LIBRARIES: &[&str] = &["gv/node.wgsl", "gv/addressing.wgsl", "gv/brick.wgsl", "gv/shading.wgsl", "gv/bindings.wgsl", "gv/transfer.wgsl", "gv/traverse.wgsl"];
+/// Entry shaders.
+pub const ENTRIES: &[&str] = &["raycast.wgsl", "raycast_contract.wgsl"];
+
+pub fn shader_dir() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders"))
+}
+
+pub fn defs(extra: &[&str]) -> HashMap<String, ShaderDefValue> {
+    let mut d: HashMap<String, ShaderDefValue> = shader_defs().into_iter().map(|(k, v)| (k.to_string(), ShaderDefValue::UInt(v))).collect();
+    for e in extra {
+        d.insert(e.to_string(), ShaderDefValue::Bool(true));
+    }
+    d
+}
+
+/// Composes `entry` with every library, as Bevy would with the same shader defs.
+pub fn compose(entry: &str, extra_defs: &[&str]) -> Result<naga::Module, String> {
+    let mut composer = Composer::default();
+    let defs = defs(extra_defs);
+    for lib in LIBRARIES {
+        let path = shader_dir().join(lib);
+        let source = std::fs::read_to_string(&path).map_err(|e| format!("{lib}: {e}"))?;
+        let added = composer.add_composable_module(ComposableModuleDescriptor {
+            source: &source,
+            file_path: lib,
+            language: ShaderLanguage::Wgsl,
+            shader_defs: defs.clone(),
+            ..Default::default()
+        });
+        if let Err(e) = added {
+            return Err(format!("{lib}: {}", e.emit_to_string(&composer)));
+        }
+    }
+    let source = std::fs::read_to_string(shader_dir().join(entry)).map_err(|e| format!("{entry}: {e}"))?;
+    let made = composer.make_naga_module(NagaModuleDescriptor { source: &source, file_path: entry, shader_type: ShaderType::Wgsl, shader_defs: defs, ..Default::default() });
+    made.map_err(|e| format!("{entry}: {}", e.emit_to_string(&composer)))
+}
+
+/// Validates a composed module.
+pub fn validate(module: &naga::Module) -> Result<naga::valid::ModuleInfo, String> {
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default()).validate(module).map_err(|e| format!("{e:?}"))
+}
+
+/// Byte offsets of the members of the struct whose (possibly naga_oil-decorated) name is `name`.
+pub fn struct_layout(module: &naga::Module, name: &str) -> Option<(Vec<(String, u32)>, u32)> {
+    for (_, ty) in module.types.iter() {
+        let Some(ty_name) = &ty.name else { continue };
+        let undecorated = ty_name.split("X_naga_oil").next().unwrap_or(ty_name);
+        if undecorated != name {
+            continue;
+        }
+        if let naga::TypeInner::Struct { members, span } = &ty.inner {
+            let m = members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset)).collect();
+            return Some((m, *span));
+        }
+    }
+    None
+}
+
+/// The system's wgpu adapter and device. Under `CI=true` a missing adapter fails the test
+/// (lavapipe is the adapter there); elsewhere too, since tests never silently skip.
+pub fn device() -> (wgpu::Adapter, wgpu::Device, wgpu::Queue) {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::VULKAN, ..wgpu::InstanceDescriptor::new_without_display_handle() });
+    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, ..Default::default() }))
+        .unwrap_or_else(|e| panic!("no Vulkan adapter ({e}); install mesa-vulkan-drivers (scripts/test.sh does)"));
+    let limits = adapter.limits();
+    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("gigavoxels-test"), required_limits: limits, ..Default::default() })).expect("device");
+    (adapter, device, queue)
+}
