@@ -4,6 +4,7 @@
 
 #import gv::traverse::{raycast_volume, LocalRay, Accum, RayStats, Shade}
 #import gv::bindings::params
+#import gv::view::{GpuViewParams, pixel_ray, volume_ray}
 
 struct GpuContractRay {
     origin: vec3<f32>,
@@ -45,4 +46,29 @@ fn contract(@builtin(global_invocation_id) id: vec3<u32>) {
     let sh = Shade(normalize(params.light_dir), -r.dir);
     let t = raycast_volume(r.volume, ray, sh, i, &acc, &stats);
     results[i] = GpuContractResult(acc.colour, acc.transmittance, stats.visited, stats.fetches, stats.samples, stats.cap_hits, t, 0u, 0u, 0u);
+}
+
+// Ray setup twin: the local ray of `view_volume` through every pixel of the view.
+@group(1) @binding(4) var<uniform> view: GpuViewParams;
+@group(1) @binding(5) var<storage, read_write> view_rays: array<GpuContractRay>;
+
+@compute @workgroup_size(#{GV_CONTRACT_WORKGROUP})
+fn view_rays_kernel(@builtin(global_invocation_id) id: vec3<u32>) {
+    let w = u32(view.viewport.z);
+    let h = u32(view.viewport.w);
+    let vol_count = params.volume_count;
+    let i = id.x;
+    if i >= w * h * vol_count {
+        return;
+    }
+    let pixel = i / vol_count;
+    let vi = i % vol_count;
+    let frag = vec2<f32>(f32(pixel % w) + 0.5, f32(pixel / w) + 0.5) + view.viewport.xy;
+    let vr = volume_ray(view, vi, pixel_ray(view, frag), 3.0e38);
+    let r = vr.ray;
+    var flag = 0u;
+    if vr.hit {
+        flag = 1u;
+    }
+    view_rays[i] = GpuContractRay(r.origin, r.t_start, r.dir, r.t_end, r.t_near, r.slope, r.min_cell, flag);
 }

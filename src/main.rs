@@ -95,7 +95,12 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     let (image, mut stats) = match args.renderer {
         Renderer::Gpu => match gigavoxels::render::headless::render_gpu(&scene.desc, 10, true) {
             Ok(frame) => {
-                let mut st = gigavoxels::reference::render::FrameStats { renderer: "gpu".into(), width: frame.image.width, height: frame.image.height, ..Default::default() };
+                let mut st = gigavoxels::reference::render::FrameStats {
+                    renderer: "gpu".into(),
+                    width: frame.image.width,
+                    height: frame.image.height,
+                    ..Default::default()
+                };
                 st.rays = frame.image.width as u64 * frame.image.height as u64;
                 st.time_ms = frame.frame_ms;
                 st.rays_per_second = st.rays as f64 / (frame.frame_ms / 1e3);

@@ -2,7 +2,7 @@
 //! volume's working set, and the GPU ray-cast pass.
 //!
 //! ```text
-//!  main world (Update)                         render world
+//!  main world (PostUpdate)                     render world
 //!  ───────────────────                         ─────────────────────────────────────────
 //!  VoxelVolume + Transform                     ExtractSchedule: extract_volumes, extract_cameras
 //!    └─ preload_volumes (GigaVoxelsSystems::     Render/PrepareResources: prepare_pools (pack +
@@ -24,8 +24,8 @@ use crate::reference::camera::CameraFrame;
 use crate::reference::instance::VolumeInstance;
 use crate::reference::preload::CameraLod;
 use crate::reference::transfer::TransferFunction;
-use crate::scene::load::make_producer;
 use crate::scene::ProducerDesc;
+use crate::scene::load::make_producer;
 use crate::structure::tree::TreeLimits;
 use crate::structure::{VolumeTree, VoxelKind};
 
@@ -110,9 +110,10 @@ pub struct GigaVoxelsCorePlugin;
 
 impl Plugin for GigaVoxelsCorePlugin {
     fn build(&self, app: &mut App) {
+        // After transform propagation: the preload needs this frame's GlobalTransforms.
         app.init_resource::<GigaVoxelsLimits>()
-            .configure_sets(Update, GigaVoxelsSystems::Preload)
-            .add_systems(Update, (enable_depth_sampling, preload_volumes).chain().in_set(GigaVoxelsSystems::Preload));
+            .configure_sets(PostUpdate, GigaVoxelsSystems::Preload.after(bevy::transform::TransformSystems::Propagate))
+            .add_systems(PostUpdate, (enable_depth_sampling, preload_volumes).chain().in_set(GigaVoxelsSystems::Preload));
     }
 }
 
@@ -173,12 +174,20 @@ fn preload_volumes(
 }
 
 /// Produces a volume's tree down to the LOD a camera needs.
-pub fn build_working_set(producer: &ProducerDesc, world_from_entity: bevy::math::Affine3A, frame: CameraFrame, size: UVec2, lod_bias: f32, limits: GigaVoxelsLimits) -> Result<VolumeInstance, String> {
+pub fn build_working_set(
+    producer: &ProducerDesc,
+    world_from_entity: bevy::math::Affine3A,
+    frame: CameraFrame,
+    size: UVec2,
+    lod_bias: f32,
+    limits: GigaVoxelsLimits,
+) -> Result<VolumeInstance, String> {
     let (producer, tf): (Arc<dyn BrickProducer>, Option<TransferFunction>) = make_producer(producer, std::path::Path::new(".")).map_err(|e| e.to_string())?;
     let world_from_volume = world_from_entity * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
     let info = producer.info();
     let policy = CameraLod::new(frame, world_from_volume, size.x, size.y, lod_bias, info.n, info.m);
-    let tree = VolumeTree::build(producer.as_ref(), &policy, TreeLimits { node_tiles: limits.node_tiles, brick_slots: limits.brick_slots }).map_err(|e| e.to_string())?;
+    let tree = VolumeTree::build(producer.as_ref(), &policy, TreeLimits { node_tiles: limits.node_tiles, brick_slots: limits.brick_slots })
+        .map_err(|e| e.to_string())?;
     let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None };
     Ok(match (info.kind, tf) {
         (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),

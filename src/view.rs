@@ -19,7 +19,10 @@ pub fn run(scene: &str) -> Result<(), String> {
     let (desc, _) = read_scene(scene).map_err(|e| e.to_string())?;
     crate::render::headless::find_adapter().map_err(|e| format!("{e}: `view` needs a GPU (use `render --renderer cpu` without one)"))?;
     let mut app = App::new();
-    app.add_plugins((DefaultPlugins.set(WindowPlugin { primary_window: Some(Window { title: format!("gigavoxels — {scene}"), ..default() }), ..default() }), GigaVoxelsPlugin));
+    app.add_plugins((
+        DefaultPlugins.set(WindowPlugin { primary_window: Some(Window { title: format!("gigavoxels — {scene}"), ..default() }), ..default() }),
+        GigaVoxelsPlugin,
+    ));
     let cam = desc.camera;
     let bg = desc.settings.background;
     let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
@@ -44,7 +47,13 @@ pub fn run(scene: &str) -> Result<(), String> {
     Ok(())
 }
 
-fn fly_camera(time: Res<Time>, keys: Res<ButtonInput<KeyCode>>, buttons: Res<ButtonInput<MouseButton>>, motion: Res<AccumulatedMouseMotion>, mut q: Query<(&mut Transform, &mut FlyCamera)>) {
+fn fly_camera(
+    time: Res<Time>,
+    keys: Res<ButtonInput<KeyCode>>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    mut q: Query<(&mut Transform, &mut FlyCamera)>,
+) {
     for (mut t, mut fly) in &mut q {
         if buttons.pressed(MouseButton::Right) {
             fly.yaw -= motion.delta.x * 0.003;

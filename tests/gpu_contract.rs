@@ -10,14 +10,14 @@ use std::sync::Arc;
 
 use bevy::math::{Affine3A, Vec3};
 use common::Rng;
+use gigavoxels::production::BrickProducer;
 use gigavoxels::production::explicit::ExplicitVolume;
 use gigavoxels::production::menger::Menger;
 use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::production::shapes::Shape;
 use gigavoxels::production::volume_file::ScalarGrid;
-use gigavoxels::production::BrickProducer;
 use gigavoxels::reference::instance::VolumeInstance;
-use gigavoxels::reference::raycast::{raycast_volume, unit_box_interval, Accum, LocalRay, RayStats, Visit, VolumeMaterial, PRECISION_FLOOR};
+use gigavoxels::reference::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, Visit, VolumeMaterial, raycast_volume, unit_box_interval};
 use gigavoxels::reference::settings::RenderSettings;
 use gigavoxels::reference::shading::ShadeParams;
 use gigavoxels::reference::transfer::TransferFunction;
@@ -59,10 +59,26 @@ fn cpu_trace(v: &VolumeInstance, ray: &LocalRay, settings: &RenderSettings) -> C
     let mat = VolumeMaterial {
         kind: v.tree.info.kind,
         transfer: v.transfer.as_ref().map(|t| &t.1),
-        shade: ShadeParams { enabled: settings.shading, light: Vec3::from(settings.light_dir).normalize(), view: -ray.dir, normal_from_local: v.normal_from_local() },
+        shade: ShadeParams {
+            enabled: settings.shading,
+            light: Vec3::from(settings.light_dir).normalize(),
+            view: -ray.dir,
+            normal_from_local: v.normal_from_local(),
+        },
     };
     let (mut acc, mut stats, mut visits) = (Accum::default(), RayStats::default(), Vec::new());
-    let t = raycast_volume(&v.tree, &mat, ray, settings.step, settings.mip_filtering, settings.opacity_threshold, settings.max_iterations, &mut acc, &mut stats, |x| visits.push(x));
+    let t = raycast_volume(
+        &v.tree,
+        &mat,
+        ray,
+        settings.step,
+        settings.mip_filtering,
+        settings.opacity_threshold,
+        settings.max_iterations,
+        &mut acc,
+        &mut stats,
+        |x| visits.push(x),
+    );
     CpuRay { acc, stats, visits, t }
 }
 
@@ -87,7 +103,6 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     let (adapter, device, queue) = gpu::device();
     println!("adapter: {}", adapter.get_info().name);
     let volumes = scene();
-    let packed = pack_scene(&volumes, adapter.limits().max_texture_dimension_3d).unwrap();
     let settings = RenderSettings { opacity_threshold: 1.0, ..RenderSettings::default() };
     let params = GpuRayParams {
         light_dir: settings.light_dir,
@@ -102,6 +117,46 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     };
     let mut rng = Rng(99);
     let batch = rays(&mut rng, volumes.len());
+
+    let (visits, counts, results) = run_contract(&device, &queue, adapter.limits().max_texture_dimension_3d, &volumes, &batch, params);
+
+    let (mut worst_t, mut worst_c, mut total_visits) = (0f32, 0f32, 0usize);
+    for (i, (vol, ray)) in batch.iter().enumerate() {
+        let cpu = cpu_trace(&volumes[*vol], ray, &settings);
+        let g = &results[i];
+        assert!(counts[i] as usize <= CONTRACT_MAX_VISITS as usize, "ray {i}: more visits than recorded");
+        let gpu_seq: Vec<(u32, [u32; 3], u32)> =
+            visits[i * CONTRACT_MAX_VISITS as usize..][..counts[i] as usize].iter().map(|v| (v.level, v.coord, v.index)).collect();
+        let cpu_seq: Vec<(u32, [u32; 3], u32)> = cpu.visits.iter().map(|v| (v.key.level, v.key.coord.map(|c| c as u32), v.index)).collect();
+        assert_eq!(gpu_seq, cpu_seq, "ray {i} (volume {vol}): node sequence differs");
+        for (gv, cv) in visits[i * CONTRACT_MAX_VISITS as usize..][..counts[i] as usize].iter().zip(&cpu.visits) {
+            // Same f32 operations on both sides: t lists agree to a few ulps.
+            assert!((gv.t_in - cv.t0).abs() <= 4.0 * f32::EPSILON * cv.t0.abs().max(1.0), "ray {i}: t0 {} vs {}", gv.t_in, cv.t0);
+            assert!((gv.t_out - cv.t1).abs() <= 4.0 * f32::EPSILON * cv.t1.abs().max(1.0), "ray {i}: t1 {} vs {}", gv.t_out, cv.t1);
+        }
+        assert_eq!((g.visited, g.cap_hits), (cpu.stats.nodes as u32, 0), "ray {i}");
+        assert_eq!(g.samples, cpu.stats.samples as u32, "ray {i}: sample count");
+        worst_t = worst_t.max((g.transmittance - cpu.acc.transmittance).abs());
+        worst_c = worst_c.max((Vec3::from(g.colour) - cpu.acc.colour).abs().max_element());
+        assert!((g.t_stop - cpu.t).abs() <= 4.0 * f32::EPSILON * cpu.t.abs().max(1.0), "ray {i}: stop {} vs {}", g.t_stop, cpu.t);
+        total_visits += cpu.visits.len();
+    }
+    println!("{} rays, {total_visits} visits equal; worst |ΔT| {worst_t:.2e}, worst |Δcolour| {worst_c:.2e}", batch.len());
+    // Colour and transmittance: the atlas holds the same f16 values the mirror reads; the
+    // remaining difference is hardware filtering precision and exp/log ulps.
+    assert!(worst_t <= 2e-3 && worst_c <= 2e-3, "ΔT {worst_t}, Δcolour {worst_c}");
+}
+
+/// Runs the contract kernel on `batch` over `volumes`; returns (visits, counts, results).
+fn run_contract(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    max_3d: u32,
+    volumes: &[VolumeInstance],
+    batch: &[(usize, LocalRay)],
+    params: GpuRayParams,
+) -> (Vec<GpuVisit>, Vec<u32>, Vec<GpuContractResult>) {
+    let packed = pack_scene(volumes, max_3d).unwrap();
     let gpu_rays: Vec<GpuContractRay> = batch
         .iter()
         .map(|(v, r)| GpuContractRay {
@@ -115,7 +170,6 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
             volume: *v as u32,
         })
         .collect();
-
     let module = gpu::compose("raycast_contract.wgsl", &["GV_RECORD_VISITS"]).unwrap();
     let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("contract"), source: wgpu::ShaderSource::Naga(Cow::Owned(module)) });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -126,8 +180,18 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
         compilation_options: Default::default(),
         cache: None,
     });
-    let storage = |label: &str, bytes: &[u8]| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC });
-    let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&params), usage: wgpu::BufferUsages::UNIFORM });
+    let storage = |label: &str, bytes: &[u8]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        })
+    };
+    let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("params"),
+        contents: bytemuck::bytes_of(&params),
+        usage: wgpu::BufferUsages::UNIFORM,
+    });
     let nodes_buf = storage("nodes", bytemuck::cast_slice(&packed.nodes));
     let volumes_buf = storage("volumes", bytemuck::cast_slice(&packed.volumes));
     let tf_buf = storage("tf", bytemuck::cast_slice(&packed.tf_table));
@@ -192,7 +256,12 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
         pass.dispatch_workgroups((n as u32).div_ceil(CONTRACT_WORKGROUP), 1, 1);
     }
     let read = |buf: &wgpu::Buffer, encoder: &mut wgpu::CommandEncoder| {
-        let staging = device.create_buffer(&wgpu::BufferDescriptor { label: None, size: buf.size(), usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: buf.size(),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         encoder.copy_buffer_to_buffer(buf, 0, &staging, 0, buf.size());
         staging
     };
@@ -207,28 +276,177 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     let counts: Vec<u32> = bytemuck::cast_slice(&fetch(&sc)).to_vec();
     let results: Vec<GpuContractResult> = bytemuck::cast_slice(&fetch(&sr)).to_vec();
 
-    let (mut worst_t, mut worst_c, mut total_visits) = (0f32, 0f32, 0usize);
-    for (i, (vol, ray)) in batch.iter().enumerate() {
-        let cpu = cpu_trace(&volumes[*vol], ray, &settings);
-        let g = &results[i];
-        assert!(counts[i] as usize <= CONTRACT_MAX_VISITS as usize, "ray {i}: more visits than recorded");
-        let gpu_seq: Vec<(u32, [u32; 3], u32)> = visits[i * CONTRACT_MAX_VISITS as usize..][..counts[i] as usize].iter().map(|v| (v.level, v.coord, v.index)).collect();
-        let cpu_seq: Vec<(u32, [u32; 3], u32)> = cpu.visits.iter().map(|v| (v.key.level, v.key.coord.map(|c| c as u32), v.index)).collect();
-        assert_eq!(gpu_seq, cpu_seq, "ray {i} (volume {vol}): node sequence differs");
-        for (gv, cv) in visits[i * CONTRACT_MAX_VISITS as usize..][..counts[i] as usize].iter().zip(&cpu.visits) {
-            // Same f32 operations on both sides: t lists agree to a few ulps.
-            assert!((gv.t_in - cv.t0).abs() <= 4.0 * f32::EPSILON * cv.t0.abs().max(1.0), "ray {i}: t0 {} vs {}", gv.t_in, cv.t0);
-            assert!((gv.t_out - cv.t1).abs() <= 4.0 * f32::EPSILON * cv.t1.abs().max(1.0), "ray {i}: t1 {} vs {}", gv.t_out, cv.t1);
+    (visits, counts, results)
+}
+
+/// Compares the kernel with the mirror on every pixel ray of a built-in scene at 64², over
+/// the scene's preloaded (camera-LOD) trees, with the scene's own settings.
+fn camera_contract(name: &str) -> (usize, f32, f32) {
+    let (adapter, device, queue) = gpu::device();
+    let mut desc = gigavoxels::scene::builtin::scene(name).unwrap();
+    desc.settings.width = 64;
+    desc.settings.height = 64;
+    let scene = gigavoxels::scene::load::build_scene(desc, std::path::Path::new(".")).unwrap();
+    let volumes: Vec<VolumeInstance> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
+    let s = scene.desc.settings;
+    let frame = scene.desc.camera.frame().unwrap();
+    let mut batch = Vec::new();
+    for y in 0..s.height {
+        for x in 0..s.width {
+            let ray = frame.ray(x, y, s.width, s.height);
+            for hit in gigavoxels::reference::render::volume_hits(&volumes, &ray, s.lod_bias) {
+                batch.push((hit.volume, hit.ray));
+            }
         }
-        assert_eq!((g.visited, g.cap_hits), (cpu.stats.nodes as u32, 0), "ray {i}");
-        assert_eq!(g.samples, cpu.stats.samples as u32, "ray {i}: sample count");
-        worst_t = worst_t.max((g.transmittance - cpu.acc.transmittance).abs());
-        worst_c = worst_c.max((Vec3::from(g.colour) - cpu.acc.colour).abs().max_element());
-        assert!((g.t_stop - cpu.t).abs() <= 4.0 * f32::EPSILON * cpu.t.abs().max(1.0), "ray {i}: stop {} vs {}", g.t_stop, cpu.t);
-        total_visits += cpu.visits.len();
     }
-    println!("{} rays, {total_visits} visits equal; worst |ΔT| {worst_t:.2e}, worst |Δcolour| {worst_c:.2e}", batch.len());
-    // Colour and transmittance: the atlas holds the same f16 values the mirror reads; the
-    // remaining difference is hardware filtering precision and exp/log ulps.
-    assert!(worst_t <= 2e-3 && worst_c <= 2e-3, "ΔT {worst_t}, Δcolour {worst_c}");
+    let params = GpuRayParams {
+        light_dir: s.light_dir,
+        step: s.step,
+        lod_bias: s.lod_bias,
+        opacity_threshold: s.opacity_threshold,
+        max_iterations: s.max_iterations,
+        shading: s.shading as u32,
+        mip_filtering: s.mip_filtering as u32,
+        volume_count: volumes.len() as u32,
+        _pad: [0; 2],
+    };
+    let (_, _, results) = run_contract(&device, &queue, adapter.limits().max_texture_dimension_3d, &volumes, &batch, params);
+    let (mut worst_t, mut worst_c, mut mismatched) = (0f32, 0f32, 0);
+    for (i, (vol, ray)) in batch.iter().enumerate() {
+        // Each volume separately from full transmittance: the per-volume kernel contract.
+        let cpu = cpu_trace(&volumes[*vol], ray, &s);
+        let g = &results[i];
+        let dt = (g.transmittance - cpu.acc.transmittance).abs();
+        let dc = (Vec3::from(g.colour) - cpu.acc.colour).abs().max_element();
+        if dt > 2e-3 || dc > 2e-3 || g.visited as u64 != cpu.stats.nodes {
+            mismatched += 1;
+            if mismatched <= 3 {
+                println!(
+                    "{name} ray {i}: gpu T {} c {:?} visited {} samples {}; cpu T {} c {:?} visited {} samples {}",
+                    g.transmittance, g.colour, g.visited, g.samples, cpu.acc.transmittance, cpu.acc.colour, cpu.stats.nodes, cpu.stats.samples
+                );
+            }
+        }
+        worst_t = worst_t.max(dt);
+        worst_c = worst_c.max(dc);
+    }
+    println!("{name}: {} rays, {mismatched} mismatched, worst |ΔT| {worst_t:.2e}, |Δcolour| {worst_c:.2e}", batch.len());
+    (mismatched, worst_t, worst_c)
+}
+
+#[test]
+fn camera_rays_over_preloaded_trees_match_the_mirror() {
+    for name in ["default", "cloud", "brain"] {
+        let (mismatched, worst_t, worst_c) = camera_contract(name);
+        assert_eq!(mismatched, 0, "{name}: worst |ΔT| {worst_t}, |Δcolour| {worst_c}");
+    }
+}
+
+#[test]
+fn pass_ray_setup_matches_the_cpu_camera() {
+    // The fragment pass builds rays by unprojecting Bevy's matrices; the CPU builds them from
+    // the camera basis. Both must give the same local rays (origin, direction, interval,
+    // near floor and cone slope) for every pixel and volume.
+    use bevy::camera::CameraProjection;
+    use bevy::prelude::{PerspectiveProjection, Transform};
+    let (adapter, device, queue) = gpu::device();
+    let mut desc = gigavoxels::scene::builtin::scene("default").unwrap();
+    let (w, h) = (64u32, 64u32);
+    desc.settings.width = w;
+    desc.settings.height = h;
+    let scene = gigavoxels::scene::load::build_scene(desc, std::path::Path::new(".")).unwrap();
+    let cam = scene.desc.camera;
+    let projection = PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, aspect_ratio: w as f32 / h as f32, ..Default::default() };
+    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    let view = gigavoxels::render::pass::view_params(
+        projection.get_clip_from_view(),
+        transform.compute_affine(),
+        bevy::math::UVec4::new(0, 0, w, h),
+        bevy::math::UVec2::new(w, h),
+    );
+    let volumes = &scene.volumes;
+    let packed = pack_scene(volumes, adapter.limits().max_texture_dimension_3d).unwrap();
+    let s = scene.desc.settings;
+    let params = GpuRayParams { lod_bias: s.lod_bias, volume_count: volumes.len() as u32, ..Default::default() };
+    let module = gpu::compose("raycast_contract.wgsl", &["GV_RECORD_VISITS"]).unwrap();
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: None, source: wgpu::ShaderSource::Naga(Cow::Owned(module)) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: None,
+        layout: None,
+        module: &shader,
+        entry_point: Some("view_rays_kernel"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let n = (w * h) as usize * volumes.len();
+    let uniform = |b: &[u8]| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: b, usage: wgpu::BufferUsages::UNIFORM });
+    let storage = |b: &[u8]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents: b,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        })
+    };
+    let (pb, vb) = (uniform(bytemuck::bytes_of(&params)), storage(bytemuck::cast_slice(&packed.volumes)));
+    let (view_b, out) = (uniform(bytemuck::bytes_of(&view)), storage(&vec![0u8; n * std::mem::size_of::<GpuContractRay>()]));
+    let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: pb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: vb.as_entire_binding() },
+        ],
+    });
+    let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(1),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 4, resource: view_b.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 5, resource: out.as_entire_binding() },
+        ],
+    });
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: out.size(),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &g0, &[]);
+        pass.set_bind_group(1, &g1, &[]);
+        pass.dispatch_workgroups((n as u32).div_ceil(CONTRACT_WORKGROUP), 1, 1);
+    }
+    enc.copy_buffer_to_buffer(&out, 0, &staging, 0, out.size());
+    queue.submit([enc.finish()]);
+    staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let gpu: Vec<GpuContractRay> = bytemuck::cast_slice(&staging.slice(..).get_mapped_range()).to_vec();
+    let frame = cam.frame().unwrap();
+    let (mut worst_dir, mut worst_slope, mut worst_near, mut hits) = (0f32, 0f32, 0f32, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let ray = frame.ray(x, y, w, h);
+            let cpu_hits = gigavoxels::reference::render::volume_hits(volumes, &ray, s.lod_bias);
+            for vi in 0..volumes.len() {
+                let g = &gpu[(y * w + x) as usize * volumes.len() + vi];
+                let c = cpu_hits.iter().find(|h| h.volume == vi);
+                assert_eq!(g.volume == 1, c.is_some(), "pixel ({x},{y}) volume {vi}: hit disagreement");
+                if let Some(c) = c {
+                    hits += 1;
+                    worst_dir = worst_dir.max((Vec3::from(g.dir) - c.ray.dir).abs().max_element());
+                    worst_slope = worst_slope.max((g.slope / c.ray.slope - 1.0).abs());
+                    worst_near = worst_near.max((g.t_near / c.ray.t_near - 1.0).abs());
+                }
+            }
+        }
+    }
+    println!("{hits} volume rays: worst |Δdir| {worst_dir:.2e}, slope rel {worst_slope:.2e}, t_near rel {worst_near:.2e}");
+    // f32 unprojection through world_from_clip versus the camera basis: a few ulps.
+    // f32 unprojection through world_from_clip vs the camera basis. Calibrated on llvmpipe: 1.2e-5
+    // (≈100 ulps, the inverse matrix); over 4 units of depth that moves a sample by 5e-5, 1%
+    // of a 1/256 voxel. Slope is exact, t_near within 6e-6.
+    assert!(worst_dir <= 5e-5 && worst_slope <= 1e-6 && worst_near <= 1e-4);
 }

@@ -27,7 +27,8 @@ fn every_library_is_used_by_an_entry() {
         let name = format!("gv::{}", lib.trim_start_matches("gv/").trim_end_matches(".wgsl"));
         assert!(entries.contains(&name) || libs.contains(&format!("#import {name}")), "{lib} is never imported");
     }
-    let on_disk: Vec<_> = std::fs::read_dir(gpu::shader_dir().join("gv")).unwrap().map(|e| format!("gv/{}", e.unwrap().file_name().to_string_lossy())).collect();
+    let on_disk: Vec<_> =
+        std::fs::read_dir(gpu::shader_dir().join("gv")).unwrap().map(|e| format!("gv/{}", e.unwrap().file_name().to_string_lossy())).collect();
     for f in on_disk {
         assert!(gpu::LIBRARIES.contains(&f.as_str()), "{f} is not in the composed library list");
     }

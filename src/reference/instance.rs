@@ -61,6 +61,15 @@ impl VolumeInstance {
     pub fn normal_from_local(&self) -> Mat3 {
         Mat3::from(self.world_from_volume.matrix3).inverse().transpose()
     }
+    /// The same volume with its bricks rounded through f16, exactly as the GPU's
+    /// `Rgba16Float` atlas holds them: the CPU twin of a GPU frame reads the same voxels.
+    pub fn with_gpu_bricks(mut self) -> Self {
+        let mut tree = (*self.tree).clone();
+        crate::render::pack::quantize_bricks_f16(&mut tree);
+        self.tree = Arc::new(tree);
+        self
+    }
+
     pub fn with_transfer(mut self, tf: TransferFunction) -> Self {
         let table = PreIntegratedTable::build(&tf, TRANSFER_RESOLUTION);
         self.transfer = Some(Arc::new((tf, table)));

@@ -12,15 +12,15 @@ use bevy::app::{PluginGroup, ScheduleRunnerPlugin};
 use bevy::camera::{ClearColorConfig, RenderTarget};
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
+use bevy::render::RenderPlugin;
 use bevy::render::render_resource::{PollType, TextureFormat, TextureUsages};
 use bevy::render::renderer::{RenderAdapterInfo, RenderDevice};
 use bevy::render::settings::{Backends, RenderCreation, WgpuSettings};
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
-use bevy::render::RenderPlugin;
 use bevy::window::ExitCondition;
 
 use crate::plugin::{GigaVoxelsPlugin, VolumeWorkingSet, VoxelCamera, VoxelVolume};
-use crate::reference::image::{srgb_to_linear, Image as GvImage};
+use crate::reference::image::{Image as GvImage, srgb_to_linear};
 use crate::scene::SceneDesc;
 
 /// A frame rendered on the GPU.
@@ -31,6 +31,8 @@ pub struct GpuFrame {
     pub frame_ms: f64,
     /// Frames measured for `frame_ms`.
     pub frames: u32,
+    /// Each volume's working set as the GPU drew it (spawn order).
+    pub working_sets: Vec<crate::reference::instance::VolumeInstance>,
 }
 
 /// Why no GPU frame was produced.
@@ -44,7 +46,10 @@ pub enum GpuError {
 
 /// Checks for a wgpu adapter before starting Bevy (which would panic without one).
 pub fn find_adapter() -> Result<String, GpuError> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN), ..wgpu::InstanceDescriptor::new_without_display_handle() });
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN),
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
     let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| GpuError::NoAdapter(e.to_string()))?;
     Ok(adapter.get_info().name)
 }
@@ -65,7 +70,10 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     let mut plugins = DefaultPlugins
         .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
         .set(RenderPlugin {
-            render_creation: RenderCreation::Automatic(Box::new(WgpuSettings { backends: Some(Backends::from_env().unwrap_or(Backends::VULKAN)), ..default() })),
+            render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
+                backends: Some(Backends::from_env().unwrap_or(Backends::VULKAN)),
+                ..default()
+            })),
             synchronous_pipeline_compilation: true,
             ..default()
         })
@@ -87,7 +95,13 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     app.world_mut().spawn((
         Camera { clear_color: ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
         RenderTarget::Image(target.clone().into()),
-        Projection::Perspective(PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, far: 1000.0, aspect_ratio: w as f32 / h as f32, ..default() }),
+        Projection::Perspective(PerspectiveProjection {
+            fov: cam.fov_y_degrees.to_radians(),
+            near: cam.near,
+            far: 1000.0,
+            aspect_ratio: w as f32 / h as f32,
+            ..default()
+        }),
         Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up)),
         Msaa::Off,
         Tonemapping::None,
@@ -129,7 +143,9 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
             }
         }
         if ready && requested.is_none() && frame >= 2 {
-            app.world_mut().spawn(Screenshot::image(target.clone())).observe(|ev: On<ScreenshotCaptured>, mut c: ResMut<Captured>| c.0 = Some(ev.image.clone()));
+            app.world_mut()
+                .spawn(Screenshot::image(target.clone()))
+                .observe(|ev: On<ScreenshotCaptured>, mut c: ResMut<Captured>| c.0 = Some(ev.image.clone()));
             requested = Some(frame);
         }
         let done = app.world().resource::<Captured>().0.is_some();
@@ -137,6 +153,13 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
             break;
         }
     }
+    let working_sets: Vec<crate::reference::instance::VolumeInstance> = {
+        let world = app.world_mut();
+        let mut q = world.query::<(Entity, &VolumeWorkingSet)>();
+        let mut v: Vec<_> = q.iter(world).map(|(e, w)| (e, w.0.clone())).collect();
+        v.sort_by_key(|(e, _)| *e);
+        v.into_iter().map(|(_, w)| w).collect()
+    };
     let captured = app.world_mut().resource_mut::<Captured>().0.take().ok_or_else(|| GpuError::Failed("no frame was captured in 2000 updates".into()))?;
     let rgba = captured.try_into_dynamic().map_err(|e| GpuError::Failed(format!("captured image: {e}")))?.to_rgba8();
     let mut image = GvImage::new(w, h);
@@ -145,5 +168,5 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     }
     times.sort_by(f64::total_cmp);
     let frame_ms = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-    Ok(GpuFrame { image, adapter, frame_ms, frames: times.len() as u32 })
+    Ok(GpuFrame { image, adapter, frame_ms, frames: times.len() as u32, working_sets })
 }

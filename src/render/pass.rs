@@ -23,7 +23,7 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, R
 use bevy::shader::{Shader, ShaderDefVal};
 
 use super::gpu_types::{GpuRayParams, GpuViewParams, GpuVolume};
-use super::pack::{pack_scene, PackedScene};
+use super::pack::{PackedScene, pack_scene};
 use super::shader_defs::shader_defs;
 use crate::plugin::{VolumeWorkingSet, VoxelCamera};
 use crate::reference::instance::VolumeInstance;
@@ -37,6 +37,7 @@ const LIBRARIES: &[(&str, &str)] = &[
     ("gv/bindings.wgsl", include_str!("../../shaders/gv/bindings.wgsl")),
     ("gv/transfer.wgsl", include_str!("../../shaders/gv/transfer.wgsl")),
     ("gv/traverse.wgsl", include_str!("../../shaders/gv/traverse.wgsl")),
+    ("gv/view.wgsl", include_str!("../../shaders/gv/view.wgsl")),
 ];
 const RAYCAST: &str = include_str!("../../shaders/raycast.wgsl");
 
@@ -116,7 +117,13 @@ pub struct GpuPools {
     pub uploaded_bytes: u64,
 }
 
-fn prepare_pools(mut commands: Commands, device: Res<RenderDevice>, queue: Res<RenderQueue>, extracted: Res<ExtractedVolumes>, pools: Option<ResMut<GpuPools>>) {
+fn prepare_pools(
+    mut commands: Commands,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+    extracted: Res<ExtractedVolumes>,
+    pools: Option<ResMut<GpuPools>>,
+) {
     if extracted.volumes.is_empty() {
         return;
     }
@@ -144,7 +151,9 @@ fn prepare_pools(mut commands: Commands, device: Res<RenderDevice>, queue: Res<R
             return;
         }
     };
-    let storage = |label: &str, bytes: &[u8]| device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::STORAGE | BufferUsages::COPY_DST });
+    let storage = |label: &str, bytes: &[u8]| {
+        device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::STORAGE | BufferUsages::COPY_DST })
+    };
     let nodes = storage("gv_nodes", bytemuck::cast_slice(&packed.nodes));
     let volumes = storage("gv_volumes", bytemuck::cast_slice(&packed.volumes));
     let tf = storage("gv_transfer", bytemuck::cast_slice(&packed.tf_table));
@@ -173,7 +182,8 @@ fn prepare_pools(mut commands: Commands, device: Res<RenderDevice>, queue: Res<R
         address_mode_w: AddressMode::ClampToEdge,
         ..Default::default()
     });
-    let uploaded_bytes = (packed.nodes.len() * 8 + packed.atlas.len() * 8 + packed.tf_table.len() * 16 + packed.volumes.len() * std::mem::size_of::<GpuVolume>()) as u64;
+    let uploaded_bytes =
+        (packed.nodes.len() * 8 + packed.atlas.len() * 8 + packed.tf_table.len() * 16 + packed.volumes.len() * std::mem::size_of::<GpuVolume>()) as u64;
     commands.insert_resource(GpuPools {
         key,
         nodes,
@@ -208,7 +218,10 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>) {
             ),
         ),
     );
-    let view_layout = BindGroupLayoutDescriptor::new("gv_view", &BindGroupLayoutEntries::sequential(ShaderStages::FRAGMENT, (uniform_buffer_sized(false, None), texture_depth_2d())));
+    let view_layout = BindGroupLayoutDescriptor::new(
+        "gv_view",
+        &BindGroupLayoutEntries::sequential(ShaderStages::FRAGMENT, (uniform_buffer_sized(false, None), texture_depth_2d())),
+    );
     commands.insert_resource(RaycastPipeline { pools_layout, view_layout, shader: shader.0.clone() });
 }
 
@@ -282,21 +295,10 @@ fn prepare_views(
             volume_count: extracted.volumes.len() as u32,
             _pad: [0; 2],
         };
-        let clip_from_world = view.clip_from_world.unwrap_or_else(|| view.clip_from_view * view.world_from_view.to_matrix().inverse());
-        let world_from_clip = clip_from_world.inverse();
-        let (_, rotation, position) = view.world_from_view.to_scale_rotation_translation();
-        // Perspective: clip_from_view[1][1] = 1 / tan(fov/2), near = clip_from_view[3][2].
-        let tan_half = 1.0 / view.clip_from_view.y_axis.y;
-        let gv_view = GpuViewParams {
-            world_from_clip: world_from_clip.to_cols_array_2d(),
-            clip_from_world: clip_from_world.to_cols_array_2d(),
-            camera_position: position.to_array(),
-            slope: 2.0 * tan_half / size.y as f32,
-            forward: (rotation * Vec3::NEG_Z).to_array(),
-            near: view.clip_from_view.w_axis.z,
-            viewport: [view.viewport.x as f32, view.viewport.y as f32, view.viewport.z as f32, view.viewport.w as f32],
+        let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
+        let uniform = |label: &str, bytes: &[u8]| {
+            device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::UNIFORM })
         };
-        let uniform = |label: &str, bytes: &[u8]| device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::UNIFORM });
         let params_buf = uniform("gv_params", bytemuck::bytes_of(&params));
         let view_buf = uniform("gv_view", bytemuck::bytes_of(&gv_view));
         let pools_group = device.create_bind_group(
@@ -311,9 +313,30 @@ fn prepare_views(
                 pools.tf.as_entire_binding(),
             )),
         );
-        let view_group = device.create_bind_group("gv_view", &cache.get_bind_group_layout(&pipeline.view_layout), &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())));
+        let view_group = device.create_bind_group(
+            "gv_view",
+            &cache.get_bind_group_layout(&pipeline.view_layout),
+            &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())),
+        );
         let id = pipelines.specialize(&cache, &pipeline, view.target_format);
         commands.entity(entity).insert(ViewRaycast { pipeline: id, pools: pools_group, view: view_group });
+    }
+}
+
+/// The per-view uniform of the pass from a camera's projection, transform and viewport
+/// (perspective projections: `clip_from_view[1][1] = 1/tan(fov/2)`, near = `clip_from_view[3][2]`).
+pub fn view_params(clip_from_view: Mat4, world_from_view: Affine3A, viewport: UVec4, size: UVec2) -> GpuViewParams {
+    let clip_from_world = clip_from_view * Mat4::from(world_from_view.inverse());
+    let (_, rotation, position) = world_from_view.to_scale_rotation_translation();
+    let tan_half = 1.0 / clip_from_view.y_axis.y;
+    GpuViewParams {
+        world_from_clip: clip_from_world.inverse().to_cols_array_2d(),
+        clip_from_world: clip_from_world.to_cols_array_2d(),
+        camera_position: position.to_array(),
+        slope: 2.0 * tan_half / size.y as f32,
+        forward: (rotation * Vec3::NEG_Z).to_array(),
+        near: clip_from_view.w_axis.z,
+        viewport: [viewport.x as f32, viewport.y as f32, viewport.z as f32, viewport.w as f32],
     }
 }
 

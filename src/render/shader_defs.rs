@@ -3,8 +3,8 @@
 //! GPU uses exactly the CPU's value.
 
 use crate::reference::raycast::{MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR};
-use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
 use crate::structure::APRON;
+use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
 
 /// Visits recorded per ray by the contract kernel.
 pub const CONTRACT_MAX_VISITS: u32 = 256;

@@ -9,7 +9,8 @@ use gigavoxels::render::shader_defs::shader_defs;
 use naga_oil::compose::{ComposableModuleDescriptor, Composer, NagaModuleDescriptor, ShaderDefValue, ShaderLanguage, ShaderType};
 
 /// Import libraries in dependency order (each only imports earlier ones).
-pub const LIBRARIES: &[&str] = &["gv/node.wgsl", "gv/addressing.wgsl", "gv/brick.wgsl", "gv/shading.wgsl", "gv/bindings.wgsl", "gv/transfer.wgsl", "gv/traverse.wgsl"];
+pub const LIBRARIES: &[&str] =
+    &["gv/node.wgsl", "gv/addressing.wgsl", "gv/brick.wgsl", "gv/shading.wgsl", "gv/bindings.wgsl", "gv/transfer.wgsl", "gv/traverse.wgsl", "gv/view.wgsl"];
 /// Entry shaders.
 pub const ENTRIES: &[&str] = &["raycast.wgsl", "raycast_contract.wgsl"];
 
@@ -44,7 +45,13 @@ pub fn compose(entry: &str, extra_defs: &[&str]) -> Result<naga::Module, String>
         }
     }
     let source = std::fs::read_to_string(shader_dir().join(entry)).map_err(|e| format!("{entry}: {e}"))?;
-    let made = composer.make_naga_module(NagaModuleDescriptor { source: &source, file_path: entry, shader_type: ShaderType::Wgsl, shader_defs: defs, ..Default::default() });
+    let made = composer.make_naga_module(NagaModuleDescriptor {
+        source: &source,
+        file_path: entry,
+        shader_type: ShaderType::Wgsl,
+        shader_defs: defs,
+        ..Default::default()
+    });
     made.map_err(|e| format!("{entry}: {}", e.emit_to_string(&composer)))
 }
 
@@ -73,9 +80,16 @@ pub fn struct_layout(module: &naga::Module, name: &str) -> Option<(Vec<(String, 
 /// (lavapipe is the adapter there); elsewhere too, since tests never silently skip.
 pub fn device() -> (wgpu::Adapter, wgpu::Device, wgpu::Queue) {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::VULKAN, ..wgpu::InstanceDescriptor::new_without_display_handle() });
-    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, ..Default::default() }))
-        .unwrap_or_else(|e| panic!("no Vulkan adapter ({e}); install mesa-vulkan-drivers (scripts/test.sh does)"));
+    let adapter = bevy::tasks::block_on(
+        instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, ..Default::default() }),
+    )
+    .unwrap_or_else(|e| panic!("no Vulkan adapter ({e}); install mesa-vulkan-drivers (scripts/test.sh does)"));
     let limits = adapter.limits();
-    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("gigavoxels-test"), required_limits: limits, ..Default::default() })).expect("device");
+    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("gigavoxels-test"),
+        required_limits: limits,
+        ..Default::default()
+    }))
+    .expect("device");
     (adapter, device, queue)
 }
