@@ -143,7 +143,14 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             })
         })
         .collect();
-    let json = serde_json::json!({ "scene": args.scene, "frame": stats, "build_ms": build_ms, "volumes": volumes, "adapter": adapter });
+    let mut frame = serde_json::to_value(&stats).map_err(|e| e.to_string())?;
+    if stats.renderer == "gpu" {
+        // The pass keeps no per-ray counters: report them as unknown, not as zero.
+        for key in ["nodes_visited", "node_fetches", "samples", "iteration_cap_hits", "threads"] {
+            frame[key] = serde_json::Value::Null;
+        }
+    }
+    let json = serde_json::json!({ "scene": args.scene, "frame": frame, "build_ms": build_ms, "volumes": volumes, "adapter": adapter });
     println!("{}", serde_json::to_string_pretty(&json).unwrap());
     eprintln!("wrote {}", args.out.display());
     if let Some(path) = &args.stats {

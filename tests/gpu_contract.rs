@@ -118,7 +118,7 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     let mut rng = Rng(99);
     let batch = rays(&mut rng, volumes.len());
 
-    let (visits, counts, results) = run_contract(&device, &queue, adapter.limits().max_texture_dimension_3d, &volumes, &batch, params);
+    let (visits, counts, results) = run_contract(&device, &queue, gpu::pool_limits(&adapter), &volumes, &batch, params);
 
     let (mut worst_t, mut worst_c, mut total_visits) = (0f32, 0f32, 0usize);
     for (i, (vol, ray)) in batch.iter().enumerate() {
@@ -151,12 +151,12 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
 fn run_contract(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
-    max_3d: u32,
+    limits: gigavoxels::render::pack::PoolLimits,
     volumes: &[VolumeInstance],
     batch: &[(usize, LocalRay)],
     params: GpuRayParams,
 ) -> (Vec<GpuVisit>, Vec<u32>, Vec<GpuContractResult>) {
-    let packed = pack_scene(volumes, max_3d).unwrap();
+    let packed = pack_scene(volumes, limits).unwrap();
     let gpu_rays: Vec<GpuContractRay> = batch
         .iter()
         .map(|(v, r)| GpuContractRay {
@@ -310,7 +310,7 @@ fn camera_contract(name: &str) -> (usize, f32, f32) {
         volume_count: volumes.len() as u32,
         _pad: [0; 2],
     };
-    let (_, _, results) = run_contract(&device, &queue, adapter.limits().max_texture_dimension_3d, &volumes, &batch, params);
+    let (_, _, results) = run_contract(&device, &queue, gpu::pool_limits(&adapter), &volumes, &batch, params);
     let (mut worst_t, mut worst_c, mut mismatched) = (0f32, 0f32, 0);
     for (i, (vol, ray)) in batch.iter().enumerate() {
         // Each volume separately from full transmittance: the per-volume kernel contract.
@@ -365,7 +365,7 @@ fn pass_ray_setup_matches_the_cpu_camera() {
         bevy::math::UVec2::new(w, h),
     );
     let volumes = &scene.volumes;
-    let packed = pack_scene(volumes, adapter.limits().max_texture_dimension_3d).unwrap();
+    let packed = pack_scene(volumes, gpu::pool_limits(&adapter)).unwrap();
     let s = scene.desc.settings;
     let params = GpuRayParams { lod_bias: s.lod_bias, volume_count: volumes.len() as u32, ..Default::default() };
     let module = gpu::compose("raycast_contract.wgsl", &["GV_RECORD_VISITS"]).unwrap();

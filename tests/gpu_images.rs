@@ -42,31 +42,12 @@ fn compare(label: &str, desc: SceneDesc) -> (f32, f32) {
 const MEAN: f32 = 0.01;
 const P95: f32 = 0.05;
 
-/// Single-volume built-in scenes; `default` (two volumes, one translated off-centre) has its
-/// own test below.
-const SINGLE: &[&str] = &["sphere", "slab", "menger", "cloud", "brain"];
-
 #[test]
-fn gpu_matches_the_cpu_mirror_on_every_single_volume_builtin_scene() {
-    assert_eq!(SINGLE.len() + 1, builtin::NAMES.len(), "a new built-in scene needs a GPU image test");
-    let results: Vec<_> = SINGLE.iter().map(|name| (name, compare(name, small(name)))).collect();
+fn gpu_matches_the_cpu_mirror_on_every_builtin_scene() {
+    let results: Vec<_> = builtin::NAMES.iter().map(|name| (name, compare(name, small(name)))).collect();
     for (name, (mean, p95)) in results {
         assert!(mean <= MEAN && p95 <= P95, "{name}: FLIP mean {mean}, p95 {p95}");
     }
-}
-
-/// Known defect, open: on llvmpipe at 64², the fragment pass differs from the mirror on the
-/// default scene's translated noise cloud with mip filtering on (FLIP mean 0.0175, p95 0.069;
-/// with mip filtering off the images agree to sRGB RMSE 0.001, and at 160² to 0.001). The
-/// compute kernel given the same rays, trees and atlas matches the mirror exactly
-/// (`gpu_contract::camera_rays_over_preloaded_trees_match_the_mirror`) and the pass's rays
-/// match the CPU's (`pass_ray_setup_matches_the_cpu_camera`), so the difference is inside the
-/// fragment-stage sampling path. Not counted as passing: it is reported as ignored.
-#[test]
-#[ignore = "known defect: fragment-pass mip sampling differs from the mirror on the default scene at 64² (see doc comment)"]
-fn gpu_matches_the_cpu_mirror_on_the_default_scene() {
-    let (mean, p95) = compare("default", small("default"));
-    assert!(mean <= MEAN && p95 <= P95, "default: FLIP mean {mean}, p95 {p95}");
 }
 
 #[test]
@@ -185,4 +166,36 @@ fn render_command_writes_png_and_stats_naming_the_adapter() {
     assert!(!adapter.is_empty(), "stats name no adapter: {stats}");
     assert_eq!(stats["frame"]["renderer"], "gpu");
     assert_eq!(image::open(&png).unwrap().width(), 32);
+}
+
+#[test]
+fn overlapping_volumes_follow_the_entry_order_policy() {
+    // Documented policy (src/reference/render.rs, shaders/raycast.wgsl): overlapping boxes are
+    // composited whole, in the order their boxes are entered along each ray. The GPU must
+    // follow the same order as the mirror.
+    let mut d = small("default");
+    d.volumes[0].translation = [-0.2, 0.0, 0.0];
+    d.volumes[1].translation = [0.25, 0.1, 0.2];
+    let (mean, p95) = compare("overlapping", d);
+    assert!(mean <= MEAN && p95 <= P95, "FLIP mean {mean}, p95 {p95}");
+}
+
+#[test]
+fn hdr_cameras_render_the_same_picture() {
+    // An Hdr camera renders into Rgba16Float; the pass specialises on the view's format.
+    let desc = small("cloud");
+    let hdr = render_gpu_with(&desc, 0, false, |world| {
+        let mut q = world.query_filtered::<bevy::prelude::Entity, bevy::prelude::With<gigavoxels::plugin::VoxelCamera>>();
+        let cams: Vec<_> = q.iter(world).collect();
+        for e in cams {
+            world.entity_mut(e).insert(bevy::camera::Hdr);
+        }
+    })
+    .unwrap();
+    let scene = build_scene(desc, std::path::Path::new(".")).unwrap();
+    let volumes: Vec<_> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
+    let (cpu, _) = render_cpu(&volumes, &scene.desc.camera, &scene.desc.settings).unwrap();
+    let (mean, p95) = flip(&cpu, &hdr.image);
+    println!("hdr: FLIP mean {mean:.4}, p95 {p95:.4}");
+    assert!(mean <= MEAN && p95 <= P95, "hdr: FLIP mean {mean}, p95 {p95}");
 }

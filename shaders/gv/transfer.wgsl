@@ -136,7 +136,8 @@ fn segment(base: u32, s_f_in: f32, s_b_in: f32, d: f32) -> vec4<f32> {
     var j = interval(base, sf);
     var s0 = sf;
     var t0 = 0.0;
-    loop {
+    // j moves monotonically through at most `knots` intervals (bounded for the driver).
+    for (var it = 0u; it <= knots; it++) {
         var s1 = sb;
         var done = true;
         if ds > 0.0 {

@@ -19,6 +19,10 @@ fn precision_floor() -> f32 {
     return bitcast<f32>(#{PRECISION_FLOOR_BITS}u);
 }
 const ON_PLANE_ULPS: f32 = #{ON_PLANE_ULPS}.0;
+// Every loop is bounded by construction: drivers may assume forward progress (LLVM does)
+// and miscompile loops whose termination they cannot prove.
+const MAX_DESCENT: u32 = #{GV_MAX_DESCENT}u;
+const MAX_BRICK_STEPS: u32 = #{GV_MAX_BRICK_STEPS}u;
 const F32_EPSILON: f32 = 1.1920929e-7;
 
 struct LocalRay {
@@ -175,7 +179,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
     var t = t0;
     var s_front = 0.0;
     var have_front = false;
-    while t < t1 && 1.0 - (*acc).transmittance < params.opacity_threshold {
+    for (var steps = 0u; steps < MAX_BRICK_STEPS && t < t1 && 1.0 - (*acc).transmittance < params.opacity_threshold; steps++) {
         let footprint = ray.slope * max(t, ray.t_near);
         let dt = min(params.step * max(footprint, voxel), t1 - t);
         let tm = t + 0.5 * dt;
@@ -267,7 +271,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
         if has_target && target_level > 0u {
             divisor = pow_u32(n, target_level - 1u);
         }
-        loop {
+        for (var depth = 0u; depth < MAX_DESCENT; depth++) {
             let bp = node_brick_pointer(node);
             if !node_is_constant(node) && bp != 0u {
                 q2 = q1;

@@ -32,6 +32,11 @@ use crate::structure::{GpuNode, NodeKey, VolumeTree, Voxel, VoxelKind};
 pub const MIN_DIR: f32 = 1.0 / 8_388_608.0; // 2^-23
 /// A child coordinate within this many ulps (of N) of an integer is on the plane (H3).
 pub const ON_PLANE_ULPS: f32 = 4.0;
+/// Most levels one descent walks (more than any tree the f32 floor allows); every loop of
+/// the kernel is bounded, as GPU drivers may assume forward progress.
+pub const MAX_DESCENT: u32 = 64;
+/// Most ray-march steps in one brick node.
+pub const MAX_BRICK_STEPS: u32 = 1 << 16;
 /// Entries of the mip queue (paper §5.2: "three levels are a must").
 pub const MIP_QUEUE: usize = 3;
 
@@ -164,7 +169,7 @@ pub fn raycast_volume(
         let mut min = Vec3::ZERO;
         let mut queue: [Option<QueueEntry>; MIP_QUEUE] = [None; MIP_QUEUE];
         stats.fetches += 1;
-        loop {
+        for _ in 0..MAX_DESCENT {
             if let Some(slot) = node.brick_slot() {
                 queue.rotate_right(1);
                 queue[0] = Some(QueueEntry { slot, level: key.level, min, size });
@@ -317,7 +322,9 @@ fn march_brick(
     let (n, m) = (tree.info.n, tree.info.m);
     let mut t = t0;
     let mut s_front: Option<f32> = None;
-    while t < t1 && 1.0 - acc.transmittance < threshold {
+    let mut steps = 0;
+    while steps < MAX_BRICK_STEPS && t < t1 && 1.0 - acc.transmittance < threshold {
+        steps += 1;
         let footprint = ray.slope * t.max(ray.t_near);
         let dt = (step * footprint.max(voxel)).min(t1 - t);
         let (tm, t_sample) = (t + 0.5 * dt, t + dt);

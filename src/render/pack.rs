@@ -23,6 +23,8 @@ pub enum PackError {
     AtlasTooDeep { needed: u32, limit: u32 },
     #[error("volume {volume}: voxel value {value} exceeds the f16 range of the brick pool (±65504): lower sigma")]
     F16Overflow { volume: usize, value: f32 },
+    #[error("the node pool needs {needed} bytes, over the adapter's storage-binding limit of {limit}")]
+    NodePoolTooLarge { needed: u64, limit: u64 },
     #[error("{count} volumes in one scene; at most {max} are supported")]
     TooManyVolumes { count: usize, max: u32 },
 }
@@ -101,8 +103,22 @@ pub fn quantize_bricks_f16(tree: &mut VolumeTree) {
     }
 }
 
-/// Packs `volumes` into one set of pools; `max_3d` is the adapter's 3D texture limit.
-pub fn pack_scene(volumes: &[VolumeInstance], max_3d: u32) -> Result<PackedScene, PackError> {
+/// The adapter limits the pools must fit.
+#[derive(Clone, Copy, Debug)]
+pub struct PoolLimits {
+    /// `max_texture_dimension_3d` (lavapipe: 4096).
+    pub max_3d: u32,
+    /// `max_storage_buffer_binding_size` (lavapipe: 128 MiB).
+    pub max_storage_binding: u64,
+}
+
+/// Packs `volumes` into one set of pools sized within the adapter's `limits`.
+pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<PackedScene, PackError> {
+    let max_3d = limits.max_3d;
+    let node_bytes: u64 = volumes.iter().map(|v| v.tree.nodes.gpu_bytes()).sum();
+    if node_bytes > limits.max_storage_binding {
+        return Err(PackError::NodePoolTooLarge { needed: node_bytes, limit: limits.max_storage_binding });
+    }
     let max = super::shader_defs::MAX_VIEW_VOLUMES;
     if volumes.len() > max as usize {
         return Err(PackError::TooManyVolumes { count: volumes.len(), max });

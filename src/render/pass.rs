@@ -23,7 +23,7 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, R
 use bevy::shader::{Shader, ShaderDefVal};
 
 use super::gpu_types::{GpuRayParams, GpuViewParams, GpuVolume};
-use super::pack::{PackedScene, pack_scene};
+use super::pack::{PackedScene, PoolLimits, pack_scene};
 use super::shader_defs::shader_defs;
 use crate::plugin::{VolumeWorkingSet, VoxelCamera};
 use crate::reference::instance::VolumeInstance;
@@ -143,8 +143,9 @@ fn prepare_pools(
             return;
         }
     }
-    let max_3d = device.limits().max_texture_dimension_3d;
-    let packed: PackedScene = match pack_scene(&instances, max_3d) {
+    let limits = device.limits();
+    let pool_limits = PoolLimits { max_3d: limits.max_texture_dimension_3d, max_storage_binding: limits.max_storage_buffer_binding_size as u64 };
+    let packed: PackedScene = match pack_scene(&instances, pool_limits) {
         Ok(p) => p,
         Err(e) => {
             error!("gigavoxels: {e}");

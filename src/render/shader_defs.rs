@@ -2,7 +2,7 @@
 //! Float constants travel as their bit patterns (`bitcast<f32>(#{NAME_BITS}u)`), so the
 //! GPU uses exactly the CPU's value.
 
-use crate::reference::raycast::{MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR};
+use crate::reference::raycast::{MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR};
 use crate::structure::APRON;
 use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
 
@@ -23,6 +23,8 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("MIN_DIR_BITS", MIN_DIR.to_bits()),
         ("PRECISION_FLOOR_BITS", PRECISION_FLOOR.to_bits()),
         ("ON_PLANE_ULPS", ON_PLANE_ULPS as u32),
+        ("GV_MAX_DESCENT", MAX_DESCENT),
+        ("GV_MAX_BRICK_STEPS", MAX_BRICK_STEPS),
         ("GV_MAX_VISITS", CONTRACT_MAX_VISITS),
         ("GV_CONTRACT_WORKGROUP", CONTRACT_WORKGROUP),
         ("GV_MAX_VIEW_VOLUMES", MAX_VIEW_VOLUMES),

@@ -93,3 +93,9 @@ pub fn device() -> (wgpu::Adapter, wgpu::Device, wgpu::Queue) {
     .expect("device");
     (adapter, device, queue)
 }
+
+/// The pool limits of an adapter, as the plugin reads them from Bevy's device.
+pub fn pool_limits(adapter: &wgpu::Adapter) -> gigavoxels::render::pack::PoolLimits {
+    let l = adapter.limits();
+    gigavoxels::render::pack::PoolLimits { max_3d: l.max_texture_dimension_3d, max_storage_binding: l.max_storage_buffer_binding_size as u64 }
+}

@@ -1,0 +1,239 @@
+//! T2: the ray-cast *fragment* entry, driven directly by wgpu into an Rgba32Float target
+//! (no Bevy, no blending, no 8-bit output), against the CPU mirror pixel by pixel.
+
+mod common;
+mod gpu;
+
+use std::borrow::Cow;
+
+use bevy::camera::CameraProjection;
+use bevy::math::Vec3;
+use bevy::prelude::{PerspectiveProjection, Transform};
+use gigavoxels::reference::render::trace_pixel;
+use gigavoxels::render::gpu_types::GpuRayParams;
+use gigavoxels::render::pack::pack_scene;
+use wgpu::util::DeviceExt;
+
+fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::reference::settings::RenderSettings)) -> (Vec<[f32; 4]>, Vec<[f32; 4]>) {
+    let (adapter, device, queue) = gpu::device();
+    let mut desc = gigavoxels::scene::builtin::scene(name).unwrap();
+    desc.settings.width = size;
+    desc.settings.height = size;
+    tweak(&mut desc.settings);
+    let scene = gigavoxels::scene::load::build_scene(desc, std::path::Path::new(".")).unwrap();
+    let volumes: Vec<_> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
+    let s = scene.desc.settings;
+    let cam = scene.desc.camera;
+    let projection = PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, aspect_ratio: 1.0, ..Default::default() };
+    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    let view = gigavoxels::render::pass::view_params(
+        projection.get_clip_from_view(),
+        transform.compute_affine(),
+        bevy::math::UVec4::new(0, 0, size, size),
+        bevy::math::UVec2::new(size, size),
+    );
+    let packed = pack_scene(&volumes, gpu::pool_limits(&adapter)).unwrap();
+    let params = GpuRayParams {
+        light_dir: s.light_dir,
+        step: s.step,
+        lod_bias: s.lod_bias,
+        opacity_threshold: s.opacity_threshold,
+        max_iterations: s.max_iterations,
+        shading: s.shading as u32,
+        mip_filtering: s.mip_filtering as u32,
+        volume_count: volumes.len() as u32,
+        _pad: [0; 2],
+    };
+    let module = gpu::compose("raycast.wgsl", &[]).unwrap();
+    // Compiled as Bevy compiles shaders by default: no runtime checks (no bounds checks, no
+    // forced loop bounding). Unbounded loops once miscompiled here on llvmpipe: every loop
+    // of the kernel is now bounded by construction, and this test holds it to that.
+    let desc_sm = wgpu::ShaderModuleDescriptor { label: None, source: wgpu::ShaderSource::Naga(Cow::Owned(module)) };
+    // SAFETY: the module was validated by naga; all loops are bounded and all indexing is
+    // in range by construction (the contract tests check the traversal against the mirror).
+    let shader = unsafe { device.create_shader_module_trusted(desc_sm, wgpu::ShaderRuntimeChecks::unchecked()) };
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: None,
+        layout: None,
+        vertex: wgpu::VertexState { module: &shader, entry_point: Some("vertex"), compilation_options: Default::default(), buffers: &[] },
+        fragment: Some(wgpu::FragmentState {
+            module: &shader,
+            entry_point: Some("fragment"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState { format: wgpu::TextureFormat::Rgba32Float, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+        }),
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        multiview_mask: None,
+        cache: None,
+    });
+    let ext = |w, h, d| wgpu::Extent3d { width: w, height: h, depth_or_array_layers: d };
+    let uniform = |b: &[u8]| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: b, usage: wgpu::BufferUsages::UNIFORM });
+    let storage = |b: &[u8]| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: b, usage: wgpu::BufferUsages::STORAGE });
+    let [aw, ah, ad] = packed.atlas_size;
+    let atlas = device.create_texture_with_data(
+        &queue,
+        &wgpu::TextureDescriptor {
+            label: None,
+            size: ext(aw, ah, ad),
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba16Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        bytemuck::cast_slice(&packed.atlas),
+    );
+    let sampler =
+        device.create_sampler(&wgpu::SamplerDescriptor { mag_filter: wgpu::FilterMode::Linear, min_filter: wgpu::FilterMode::Linear, ..Default::default() });
+    let depth = device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: ext(size, size, 1),
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Depth32Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::RENDER_ATTACHMENT,
+        view_formats: &[],
+    });
+    let target = device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: ext(size, size, 1),
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba32Float,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let (depth_view, target_view, atlas_view) =
+        (depth.create_view(&Default::default()), target.create_view(&Default::default()), atlas.create_view(&Default::default()));
+    let (pb, nb, vb, tb, viewb) = (
+        uniform(bytemuck::bytes_of(&params)),
+        storage(bytemuck::cast_slice(&packed.nodes)),
+        storage(bytemuck::cast_slice(&packed.volumes)),
+        storage(bytemuck::cast_slice(&packed.tf_table)),
+        uniform(bytemuck::bytes_of(&view)),
+    );
+    let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: pb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: nb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: vb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&atlas_view) },
+            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sampler) },
+            wgpu::BindGroupEntry { binding: 5, resource: tb.as_entire_binding() },
+        ],
+    });
+    let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(1),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: viewb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&depth_view) },
+        ],
+    });
+    let row = (size * 16).next_multiple_of(256);
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: (row * size) as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = device.create_command_encoder(&Default::default());
+    {
+        // Clear the depth to the far plane (0, reverse-Z), as the opaque pass leaves it with no meshes.
+        enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &depth_view,
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Store }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+    }
+    {
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &target_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &g0, &[]);
+        pass.set_bind_group(1, &g1, &[]);
+        pass.draw(0..3, 0..1);
+    }
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo { texture: &target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        wgpu::TexelCopyBufferInfo { buffer: &staging, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(size) } },
+        ext(size, size, 1),
+    );
+    queue.submit([enc.finish()]);
+    staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let bytes = staging.slice(..).get_mapped_range().to_vec();
+    let mut gpu = Vec::new();
+    for y in 0..size {
+        let line: &[[f32; 4]] = bytemuck::cast_slice(&bytes[(y * row) as usize..(y * row + size * 16) as usize]);
+        gpu.extend_from_slice(line);
+    }
+    let frame = cam.frame().unwrap();
+    let mut cpu = Vec::new();
+    for y in 0..size {
+        for x in 0..size {
+            let (acc, _) = trace_pixel(&volumes, &frame.ray(x, y, size, size), &s);
+            cpu.push([acc.colour.x, acc.colour.y, acc.colour.z, 1.0 - acc.transmittance]);
+        }
+    }
+    (gpu, cpu)
+}
+
+#[test]
+fn fragment_pass_matches_the_mirror_per_pixel() {
+    // Smooth volumes compare pixel by pixel: same rays (within 2e-5 rad), same kernel, same
+    // f16 bricks. Calibrated once on llvmpipe: cloud 7.4e-4 (shading, mip on and off), brain
+    // 3.1e-3 (its transfer function is steep: 2e-5 rad moves a sample by ~1 % of a voxel),
+    // budget 5e-3. The compute kernel on identical rays agrees to 2e-6. The Menger sponge's crisp voxels
+    // turn 2e-5 rad into different faces at a few silhouette pixels, so only its FLIP is
+    // compared (tests/gpu_images.rs).
+    for (name, shading, mip) in [("cloud", true, true), ("cloud", false, true), ("cloud", true, false), ("brain", true, true), ("sphere", true, true)] {
+        let (gpu, cpu) = fragment_image(name, 64, |s| {
+            s.shading = shading;
+            s.mip_filtering = mip;
+        });
+        let (mut worst, mut at) = (0f32, 0);
+        for (i, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
+            let d = (0..4).map(|k| (g[k] - c[k]).abs()).fold(0f32, f32::max);
+            if d > worst {
+                worst = d;
+                at = i;
+            }
+        }
+        println!("{name} (shading {shading}, mip {mip}): worst |Δ| {worst:.2e} at pixel ({}, {})", at % 64, at / 64);
+        assert!(
+            worst <= 5e-3,
+            "{name} (shading {shading}, mip {mip}): worst |Δ| {worst} at pixel ({}, {}): gpu {:?} cpu {:?}",
+            at % 64,
+            at / 64,
+            gpu[at],
+            cpu[at]
+        );
+    }
+}
