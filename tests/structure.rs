@@ -103,8 +103,10 @@ fn brick_pool_atlas_and_capacity() {
     assert_eq!(pool.push(&vec![[1.0; 4]; len]), Some(0));
     assert_eq!(pool.push(&vec![[2.0; 4]; len]), Some(1));
     assert_eq!(pool.push(&vec![[3.0; 4]; len]), None);
-    assert_eq!(pool.atlas_origin(1, 4), [6, 0, 0]);
-    assert_eq!(pool.atlas_origin(5, 2), [6, 0, 6]);
+    // Atlas placement (per-volume packing): slot 5 of 2 × 2 slots per layer is in layer 1.
+    let packing = gigavoxels::render::gpu_types::GpuBrickPacking { per_x: 2, per_y: 2, origin_z: 12, side: pool.side() };
+    assert_eq!(packing.slot_origin(1), [6, 0, 12]);
+    assert_eq!(packing.slot_origin(5), [6, 0, 18]);
     assert_eq!(pool.sample(1, [0.3, 0.9, 0.0]), [2.0; 4]);
 }
 

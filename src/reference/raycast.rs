@@ -26,7 +26,7 @@ use super::shading::{ShadeParams, shade};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
 use crate::structure::voxel::decode_constant;
-use crate::structure::{GpuNode, NodeKey, VolumeTree, Voxel, VoxelKind};
+use crate::structure::{NodeKey, VolumeTree, Voxel, VoxelKind};
 
 /// Smallest magnitude of a direction component (H1).
 pub const MIN_DIR: f32 = 1.0 / 8_388_608.0; // 2^-23
@@ -378,19 +378,4 @@ fn gradient(tree: &VolumeTree, e: &QueueEntry, p: Vec3, ch: usize) -> Vec3 {
     let h = 0.5 * e.size / tree.info.m as f32;
     let s = |q: Vec3| sample_entry(tree, e, q)[ch];
     Vec3::new(s(p + Vec3::X * h) - s(p - Vec3::X * h), s(p + Vec3::Y * h) - s(p - Vec3::Y * h), s(p + Vec3::Z * h) - s(p - Vec3::Z * h)) / (2.0 * h)
-}
-
-/// The node a point falls in at the deepest level present (for tests).
-pub fn locate(tree: &VolumeTree, p: Vec3) -> (u32, NodeKey, GpuNode) {
-    let n = tree.info.n;
-    let (mut key, mut index, mut node, mut size) = (NodeKey::ROOT, 0, tree.nodes.get(0), 1.0f32);
-    while !node.is_constant() && node.child_tile() != 0 {
-        let min = Vec3::new(key.coord[0] as f32, key.coord[1] as f32, key.coord[2] as f32) * size;
-        let o: [u32; 3] = std::array::from_fn(|a| (((p[a] - min[a]) / size * n as f32).floor()).clamp(0.0, n as f32 - 1.0) as u32);
-        key = key.child(n, o);
-        index = node.child_tile() * n * n * n + child_index(n, o);
-        node = tree.nodes.get(index);
-        size /= n as f32;
-    }
-    (index, key, node)
 }

@@ -113,8 +113,6 @@ pub struct GpuPools {
     atlas_view: TextureView,
     sampler: Sampler,
     tf: Buffer,
-    /// Bytes uploaded by the last (re)pack.
-    pub uploaded_bytes: u64,
 }
 
 fn prepare_pools(
@@ -183,8 +181,6 @@ fn prepare_pools(
         address_mode_w: AddressMode::ClampToEdge,
         ..Default::default()
     });
-    let uploaded_bytes =
-        (packed.nodes.len() * 8 + packed.atlas.len() * 8 + packed.tf_table.len() * 16 + packed.volumes.len() * std::mem::size_of::<GpuVolume>()) as u64;
     commands.insert_resource(GpuPools {
         key,
         nodes,
@@ -193,7 +189,6 @@ fn prepare_pools(
         atlas_view: atlas.create_view(&TextureViewDescriptor::default()),
         sampler,
         tf,
-        uploaded_bytes,
     });
 }
 

@@ -9,8 +9,8 @@
 //!  stored voxel x  ↔  interior voxel x - APRON  ↔  global voxel c·M + x - APRON
 //!  node-local u ∈ [0,1]  ↔  texel coordinate APRON + u·M   (voxel centres at +0.5)
 //!
-//!  GPU atlas (3D texture, Rgba16Float): slot s sits at texel origin
-//!      S · (s mod A, (s / A) mod A, s / A²),   A = slots per atlas axis
+//!  GPU atlas (3D texture, Rgba16Float): per volume, slots of S^3 texels laid per_x × per_y
+//!  per layer, layers stacked along z (crate::render::pack, GpuBrickPacking::slot_origin)
 //! ```
 //! The CPU keeps each slot contiguous (the same voxels in the same order as the atlas
 //! block), and [`BrickPool::sample`] is the twin of the hardware trilinear fetch.
@@ -104,13 +104,6 @@ impl BrickPool {
             out[c] = l(l(x00, x10, f[1]), l(x01, x11, f[1]), f[2]);
         }
         out
-    }
-
-    /// Atlas texel origin of a slot in an atlas of `slots_per_axis`^3 slots.
-    pub fn atlas_origin(&self, slot: u32, slots_per_axis: u32) -> [u32; 3] {
-        let a = slots_per_axis;
-        let s = self.side();
-        [s * (slot % a), s * ((slot / a) % a), s * (slot / (a * a))]
     }
 
     /// Bytes on the GPU at 8 bytes per voxel (Rgba16Float).

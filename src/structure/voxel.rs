@@ -65,9 +65,3 @@ pub fn decode_constant(rgba8: u32, kind: VoxelKind, sigma_scale: f32) -> Voxel {
 pub fn material(rgb: [f32; 3], sigma: f32) -> Voxel {
     [rgb[0] * sigma, rgb[1] * sigma, rgb[2] * sigma, sigma]
 }
-
-/// True when the voxel contributes nothing (σ = 0 for materials; the TF decides for scalars,
-/// so a scalar voxel is "empty" only when the producer says so).
-pub fn is_zero(v: Voxel) -> bool {
-    v == [0.0; 4]
-}
