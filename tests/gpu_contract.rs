@@ -143,8 +143,9 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     }
     println!("{} rays, {total_visits} visits equal; worst |ΔT| {worst_t:.2e}, worst |Δcolour| {worst_c:.2e}", batch.len());
     // Colour and transmittance: the atlas holds the same f16 values the mirror reads; the
-    // remaining difference is hardware filtering precision and exp/log ulps.
-    assert!(worst_t <= 2e-3 && worst_c <= 2e-3, "ΔT {worst_t}, Δcolour {worst_c}");
+    // remaining difference is filtering precision and exp/log ulps. Calibrated on llvmpipe:
+    // 1.3e-6 / 3.4e-6; budget 1e-4.
+    assert!(worst_t <= 1e-4 && worst_c <= 1e-4, "ΔT {worst_t}, Δcolour {worst_c}");
 }
 
 /// Runs the contract kernel on `batch` over `volumes`; returns (visits, counts, results).
@@ -318,7 +319,7 @@ fn camera_contract(name: &str) -> (usize, f32, f32) {
         let g = &results[i];
         let dt = (g.transmittance - cpu.acc.transmittance).abs();
         let dc = (Vec3::from(g.colour) - cpu.acc.colour).abs().max_element();
-        if dt > 2e-3 || dc > 2e-3 || g.visited as u64 != cpu.stats.nodes {
+        if dt > 1e-4 || dc > 1e-4 || g.visited as u64 != cpu.stats.nodes {
             mismatched += 1;
             if mismatched <= 3 {
                 println!(

@@ -194,11 +194,13 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
         let line: &[[f32; 4]] = bytemuck::cast_slice(&bytes[(y * row) as usize..(y * row + size * 16) as usize]);
         gpu.extend_from_slice(line);
     }
-    let frame = cam.frame().unwrap();
+    // The CPU twin traces the rays the pass builds (its unprojection, in Rust), so the
+    // comparison isolates the kernel; camera-basis rays are compared in gpu_contract.
     let mut cpu = Vec::new();
     for y in 0..size {
         for x in 0..size {
-            let (acc, _) = trace_pixel(&volumes, &frame.ray(x, y, size, size), &s);
+            let ray = gigavoxels::render::pass::pixel_ray_from_view(&view, bevy::math::Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+            let (acc, _) = trace_pixel(&volumes, &ray, &s);
             cpu.push([acc.colour.x, acc.colour.y, acc.colour.z, 1.0 - acc.transmittance]);
         }
     }
@@ -207,13 +209,13 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
 
 #[test]
 fn fragment_pass_matches_the_mirror_per_pixel() {
-    // Smooth volumes compare pixel by pixel: same rays (within 2e-5 rad), same kernel, same
-    // f16 bricks. Calibrated once on llvmpipe: cloud 7.4e-4 (shading, mip on and off), brain
-    // 3.1e-3 (its transfer function is steep: 2e-5 rad moves a sample by ~1 % of a voxel),
-    // budget 5e-3. The compute kernel on identical rays agrees to 2e-6. The Menger sponge's crisp voxels
-    // turn 2e-5 rad into different faces at a few silhouette pixels, so only its FLIP is
-    // compared (tests/gpu_images.rs).
-    for (name, shading, mip) in [("cloud", true, true), ("cloud", false, true), ("cloud", true, false), ("brain", true, true), ("sphere", true, true)] {
+    // Pixel by pixel against the mirror on the pass's own rays (unprojected on the CPU the
+    // same way): same kernel, same f16 bricks. Calibrated on llvmpipe: cloud 1.5e-6, sphere
+    // 1.2e-5; budget 1e-4. Smooth fields only: in the brain (steep transfer function) and the
+    // Menger sponge (crisp voxels, gradient normals) an ulp of ray direction moves colour by
+    // up to 2e-3 / 2e-2 at a few pixels, and the slab's tilted faces put rays within an ulp
+    // of node planes (2e-3); those scenes are compared by FLIP in tests/gpu_images.rs.
+    for (name, shading, mip) in [("cloud", true, true), ("cloud", false, true), ("cloud", true, false), ("sphere", true, true)] {
         let (gpu, cpu) = fragment_image(name, 64, |s| {
             s.shading = shading;
             s.mip_filtering = mip;
@@ -228,7 +230,7 @@ fn fragment_pass_matches_the_mirror_per_pixel() {
         }
         println!("{name} (shading {shading}, mip {mip}): worst |Δ| {worst:.2e} at pixel ({}, {})", at % 64, at / 64);
         assert!(
-            worst <= 5e-3,
+            worst <= 1e-4,
             "{name} (shading {shading}, mip {mip}): worst |Δ| {worst} at pixel ({}, {}): gpu {:?} cpu {:?}",
             at % 64,
             at / 64,

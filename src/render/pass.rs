@@ -11,7 +11,7 @@
 use bevy::core_pipeline::core_3d::main_opaque_pass_3d;
 use bevy::core_pipeline::core_3d::main_transparent_pass_3d;
 use bevy::core_pipeline::{Core3d, Core3dSystems};
-use bevy::math::{Affine3A, Mat4};
+use bevy::math::{Affine3A, Mat4, Vec4Swizzles};
 use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
 use bevy::render::render_resource::binding_types::{sampler, storage_buffer_read_only_sized, texture_3d, texture_depth_2d, uniform_buffer_sized};
@@ -334,6 +334,19 @@ pub fn view_params(clip_from_view: Mat4, world_from_view: Affine3A, viewport: UV
         near: clip_from_view.w_axis.z,
         viewport: [viewport.x as f32, viewport.y as f32, viewport.z as f32, viewport.w as f32],
     }
+}
+
+/// CPU twin of `gv::view::pixel_ray`: the world ray the pass builds for pixel position
+/// `frag` (pixel centres at +0.5) by unprojecting `world_from_clip`.
+pub fn pixel_ray_from_view(view: &GpuViewParams, frag: Vec2) -> crate::reference::camera::PixelRay {
+    let world_from_clip = Mat4::from_cols_array_2d(&view.world_from_clip);
+    let vp = Vec4::from(view.viewport);
+    let px = (frag - vp.xy()) / vp.zw();
+    let ndc = Vec2::new(px.x * 2.0 - 1.0, 1.0 - px.y * 2.0);
+    let h = world_from_clip * Vec4::new(ndc.x, ndc.y, 1.0, 1.0);
+    let origin = Vec3::from(view.camera_position);
+    let dir = (h.xyz() / h.w - origin).normalize();
+    crate::reference::camera::PixelRay { origin, dir, t_near: view.near / dir.dot(Vec3::from(view.forward)), slope: view.slope }
 }
 
 /// The ray-cast pass: one fullscreen triangle per voxel camera.
