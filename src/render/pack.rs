@@ -172,10 +172,9 @@ pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<Pack
             }
             _ => 0,
         };
-        let normal = v.normal_from_local();
-        packed.volumes.push(GpuVolume {
-            volume_from_world: Mat4::from(v.world_from_volume.inverse()).to_cols_array_2d(),
-            normal_from_local: mat3_padded(normal),
+        let mut gpu = GpuVolume {
+            volume_from_world: [[0.0; 4]; 4],
+            normal_from_local: [[0.0; 4]; 3],
             n: tree.info.n,
             m: tree.info.m,
             kind: match tree.info.kind {
@@ -187,9 +186,18 @@ pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<Pack
             sigma_scale: tree.info.sigma_scale,
             tf_offset,
             _pad: [0; 2],
-        });
+        };
+        set_transform(&mut gpu, v);
+        packed.volumes.push(gpu);
     }
     Ok(packed)
+}
+
+/// Writes a volume's current frame (`volume_from_world`, normal matrix) into its GPU entry;
+/// the only part of the volume table that changes while the trees stay.
+pub fn set_transform(gpu: &mut GpuVolume, v: &VolumeInstance) {
+    gpu.volume_from_world = Mat4::from(v.world_from_volume.inverse()).to_cols_array_2d();
+    gpu.normal_from_local = mat3_padded(v.normal_from_local());
 }
 
 fn mat3_padded(m: Mat3) -> [[f32; 4]; 3] {

@@ -23,7 +23,7 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, R
 use bevy::shader::{Shader, ShaderDefVal};
 
 use super::gpu_types::{GpuRayParams, GpuViewParams, GpuVolume};
-use super::pack::{PackedScene, PoolLimits, pack_scene};
+use super::pack::{PackedScene, PoolLimits, pack_scene, set_transform};
 use super::shader_defs::shader_defs;
 use crate::plugin::{VolumeWorkingSet, VoxelCamera};
 use crate::reference::instance::VolumeInstance;
@@ -132,9 +132,7 @@ fn prepare_pools(
             // Same trees: only transforms may have moved.
             let mut table = pools.volume_templates.clone();
             for (g, v) in table.iter_mut().zip(&instances) {
-                g.volume_from_world = Mat4::from(v.world_from_volume.inverse()).to_cols_array_2d();
-                let n = v.normal_from_local().to_cols_array_2d();
-                g.normal_from_local = [[n[0][0], n[0][1], n[0][2], 0.0], [n[1][0], n[1][1], n[1][2], 0.0], [n[2][0], n[2][1], n[2][2], 0.0]];
+                set_transform(g, v);
             }
             queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
             pools.volume_templates = table;
