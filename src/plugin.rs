@@ -65,7 +65,13 @@ pub struct VoxelCamera {
 
 impl Default for VoxelCamera {
     fn default() -> Self {
-        let s = crate::reference::settings::RenderSettings::default();
+        VoxelCamera::from(&crate::reference::settings::RenderSettings::default())
+    }
+}
+
+/// The GPU camera of a scene's render settings (the CPU renderer's settings, same meaning).
+impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
+    fn from(s: &crate::reference::settings::RenderSettings) -> Self {
         VoxelCamera {
             lod_bias: s.lod_bias,
             step: s.step,

@@ -32,7 +32,7 @@ pub fn run(scene: &str) -> Result<(), String> {
         Projection::Perspective(PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, ..default() }),
         transform,
         Msaa::Off,
-        VoxelCamera { lod_bias: desc.settings.lod_bias, step: desc.settings.step, opacity_threshold: desc.settings.opacity_threshold, ..default() },
+        VoxelCamera::from(&desc.settings),
         FlyCamera { speed: 1.0, yaw, pitch },
     ));
     for v in &desc.volumes {

@@ -104,17 +104,7 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     println!("adapter: {}", adapter.get_info().name);
     let volumes = scene();
     let settings = RenderSettings { opacity_threshold: 1.0, ..RenderSettings::default() };
-    let params = GpuRayParams {
-        light_dir: settings.light_dir,
-        step: settings.step,
-        lod_bias: 1.0,
-        opacity_threshold: settings.opacity_threshold,
-        max_iterations: settings.max_iterations,
-        shading: settings.shading as u32,
-        mip_filtering: settings.mip_filtering as u32,
-        volume_count: volumes.len() as u32,
-        _pad: [0; 2],
-    };
+    let params = GpuRayParams::new(&gigavoxels::plugin::VoxelCamera::from(&settings), volumes.len() as u32);
     let mut rng = Rng(99);
     let batch = rays(&mut rng, volumes.len());
 
@@ -188,56 +178,12 @@ fn run_contract(
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         })
     };
-    let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some("params"),
-        contents: bytemuck::bytes_of(&params),
-        usage: wgpu::BufferUsages::UNIFORM,
-    });
-    let nodes_buf = storage("nodes", bytemuck::cast_slice(&packed.nodes));
-    let volumes_buf = storage("volumes", bytemuck::cast_slice(&packed.volumes));
-    let tf_buf = storage("tf", bytemuck::cast_slice(&packed.tf_table));
-    let [w, h, d] = packed.atlas_size;
-    let atlas = device.create_texture_with_data(
-        &queue,
-        &wgpu::TextureDescriptor {
-            label: Some("atlas"),
-            size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: d },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba16Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        },
-        wgpu::util::TextureDataOrder::LayerMajor,
-        bytemuck::cast_slice(&packed.atlas),
-    );
-    let atlas_view = atlas.create_view(&Default::default());
-    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-        mag_filter: wgpu::FilterMode::Linear,
-        min_filter: wgpu::FilterMode::Linear,
-        address_mode_u: wgpu::AddressMode::ClampToEdge,
-        address_mode_v: wgpu::AddressMode::ClampToEdge,
-        address_mode_w: wgpu::AddressMode::ClampToEdge,
-        ..Default::default()
-    });
     let rays_buf = storage("rays", bytemuck::cast_slice(&gpu_rays));
     let n = gpu_rays.len();
     let visits_buf = storage("visits", &vec![0u8; n * CONTRACT_MAX_VISITS as usize * std::mem::size_of::<GpuVisit>()]);
     let counts_buf = storage("counts", &vec![0u8; n * 4]);
     let results_buf = storage("results", &vec![0u8; n * std::mem::size_of::<GpuContractResult>()]);
-    let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("pools"),
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: params_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: nodes_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: volumes_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&atlas_view) },
-            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sampler) },
-            wgpu::BindGroupEntry { binding: 5, resource: tf_buf.as_entire_binding() },
-        ],
-    });
+    let g0 = gpu::pools_bind_group(device, queue, &pipeline.get_bind_group_layout(0), &packed, &params);
     let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("contract"),
         layout: &pipeline.get_bind_group_layout(1),
@@ -300,17 +246,7 @@ fn camera_contract(name: &str) -> (usize, f32, f32) {
             }
         }
     }
-    let params = GpuRayParams {
-        light_dir: s.light_dir,
-        step: s.step,
-        lod_bias: s.lod_bias,
-        opacity_threshold: s.opacity_threshold,
-        max_iterations: s.max_iterations,
-        shading: s.shading as u32,
-        mip_filtering: s.mip_filtering as u32,
-        volume_count: volumes.len() as u32,
-        _pad: [0; 2],
-    };
+    let params = GpuRayParams::new(&gigavoxels::plugin::VoxelCamera::from(&s), volumes.len() as u32);
     let (_, _, results) = run_contract(&device, &queue, gpu::pool_limits(&adapter), &volumes, &batch, params);
     let (mut worst_t, mut worst_c, mut mismatched) = (0f32, 0f32, 0);
     for (i, (vol, ray)) in batch.iter().enumerate() {

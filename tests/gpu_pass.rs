@@ -33,17 +33,7 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
         bevy::math::UVec2::new(size, size),
     );
     let packed = pack_scene(&volumes, gpu::pool_limits(&adapter)).unwrap();
-    let params = GpuRayParams {
-        light_dir: s.light_dir,
-        step: s.step,
-        lod_bias: s.lod_bias,
-        opacity_threshold: s.opacity_threshold,
-        max_iterations: s.max_iterations,
-        shading: s.shading as u32,
-        mip_filtering: s.mip_filtering as u32,
-        volume_count: volumes.len() as u32,
-        _pad: [0; 2],
-    };
+    let params = GpuRayParams::new(&gigavoxels::plugin::VoxelCamera::from(&s), volumes.len() as u32);
     let module = gpu::compose("raycast.wgsl", &[]).unwrap();
     // Compiled as Bevy compiles shaders by default: no runtime checks (no bounds checks, no
     // forced loop bounding). Unbounded loops once miscompiled here on llvmpipe: every loop
@@ -70,25 +60,6 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
     });
     let ext = |w, h, d| wgpu::Extent3d { width: w, height: h, depth_or_array_layers: d };
     let uniform = |b: &[u8]| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: b, usage: wgpu::BufferUsages::UNIFORM });
-    let storage = |b: &[u8]| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: b, usage: wgpu::BufferUsages::STORAGE });
-    let [aw, ah, ad] = packed.atlas_size;
-    let atlas = device.create_texture_with_data(
-        &queue,
-        &wgpu::TextureDescriptor {
-            label: None,
-            size: ext(aw, ah, ad),
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba16Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        },
-        wgpu::util::TextureDataOrder::LayerMajor,
-        bytemuck::cast_slice(&packed.atlas),
-    );
-    let sampler =
-        device.create_sampler(&wgpu::SamplerDescriptor { mag_filter: wgpu::FilterMode::Linear, min_filter: wgpu::FilterMode::Linear, ..Default::default() });
     let depth = device.create_texture(&wgpu::TextureDescriptor {
         label: None,
         size: ext(size, size, 1),
@@ -109,27 +80,9 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
         usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         view_formats: &[],
     });
-    let (depth_view, target_view, atlas_view) =
-        (depth.create_view(&Default::default()), target.create_view(&Default::default()), atlas.create_view(&Default::default()));
-    let (pb, nb, vb, tb, viewb) = (
-        uniform(bytemuck::bytes_of(&params)),
-        storage(bytemuck::cast_slice(&packed.nodes)),
-        storage(bytemuck::cast_slice(&packed.volumes)),
-        storage(bytemuck::cast_slice(&packed.tf_table)),
-        uniform(bytemuck::bytes_of(&view)),
-    );
-    let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: pb.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: nb.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: vb.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&atlas_view) },
-            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sampler) },
-            wgpu::BindGroupEntry { binding: 5, resource: tb.as_entire_binding() },
-        ],
-    });
+    let (depth_view, target_view) = (depth.create_view(&Default::default()), target.create_view(&Default::default()));
+    let viewb = uniform(bytemuck::bytes_of(&view));
+    let g0 = gpu::pools_bind_group(&device, &queue, &pipeline.get_bind_group_layout(0), &packed, &params);
     let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,
         layout: &pipeline.get_bind_group_layout(1),

@@ -66,6 +66,23 @@ pub struct GpuRayParams {
     pub _pad: [u32; 2],
 }
 
+impl GpuRayParams {
+    /// The traversal settings of a voxel camera drawing `volume_count` volumes.
+    pub fn new(camera: &crate::plugin::VoxelCamera, volume_count: u32) -> Self {
+        GpuRayParams {
+            light_dir: camera.light_dir.to_array(),
+            step: camera.step,
+            lod_bias: camera.lod_bias,
+            opacity_threshold: camera.opacity_threshold,
+            max_iterations: camera.max_iterations,
+            shading: camera.shading as u32,
+            mip_filtering: camera.mip_filtering as u32,
+            volume_count,
+            _pad: [0; 2],
+        }
+    }
+}
+
 /// A ray of the contract-test kernel, in one volume's local space (`LocalRay` + volume).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

@@ -106,15 +106,7 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
         Msaa::Off,
         Tonemapping::None,
         DebandDither::Disabled,
-        VoxelCamera {
-            lod_bias: s.lod_bias,
-            step: s.step,
-            opacity_threshold: s.opacity_threshold,
-            shading: s.shading,
-            mip_filtering: s.mip_filtering,
-            light_dir: Vec3::from(s.light_dir),
-            max_iterations: s.max_iterations,
-        },
+        VoxelCamera::from(s),
     ));
     for v in &desc.volumes {
         let r = v.rotation_degrees.map(f32::to_radians);

@@ -277,18 +277,7 @@ fn prepare_views(
             continue;
         }
         let Some(size) = camera.physical_viewport_size else { continue };
-        let s = settings.0;
-        let params = GpuRayParams {
-            light_dir: s.light_dir.to_array(),
-            step: s.step,
-            lod_bias: s.lod_bias,
-            opacity_threshold: s.opacity_threshold,
-            max_iterations: s.max_iterations,
-            shading: s.shading as u32,
-            mip_filtering: s.mip_filtering as u32,
-            volume_count: extracted.volumes.len() as u32,
-            _pad: [0; 2],
-        };
+        let params = GpuRayParams::new(&settings.0, extracted.volumes.len() as u32);
         let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
         let uniform = |label: &str, bytes: &[u8]| {
             device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::UNIFORM })

@@ -99,3 +99,59 @@ pub fn pool_limits(adapter: &wgpu::Adapter) -> gigavoxels::render::pack::PoolLim
     let l = adapter.limits();
     gigavoxels::render::pack::PoolLimits { max_3d: l.max_texture_dimension_3d, max_storage_binding: l.max_storage_buffer_binding_size as u64 }
 }
+
+/// Uploads a packed scene's pools (params, nodes, volume table, f16 atlas, trilinear
+/// sampler, transfer tables) and binds them as group 0 for `layout` — the layout every
+/// traversal entry shares (`shaders/gv/bindings.wgsl`).
+pub fn pools_bind_group(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    layout: &wgpu::BindGroupLayout,
+    packed: &gigavoxels::render::pack::PackedScene,
+    params: &gigavoxels::render::gpu_types::GpuRayParams,
+) -> wgpu::BindGroup {
+    use wgpu::util::DeviceExt;
+    let buffer = |bytes: &[u8], usage| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytes, usage });
+    let storage = wgpu::BufferUsages::STORAGE;
+    let params = buffer(bytemuck::bytes_of(params), wgpu::BufferUsages::UNIFORM);
+    let nodes = buffer(bytemuck::cast_slice(&packed.nodes), storage);
+    let volumes = buffer(bytemuck::cast_slice(&packed.volumes), storage);
+    let tf = buffer(bytemuck::cast_slice(&packed.tf_table), storage);
+    let [w, h, d] = packed.atlas_size;
+    let atlas = device.create_texture_with_data(
+        queue,
+        &wgpu::TextureDescriptor {
+            label: Some("atlas"),
+            size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: d },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba16Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        bytemuck::cast_slice(&packed.atlas),
+    );
+    let atlas_view = atlas.create_view(&Default::default());
+    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        address_mode_u: wgpu::AddressMode::ClampToEdge,
+        address_mode_v: wgpu::AddressMode::ClampToEdge,
+        address_mode_w: wgpu::AddressMode::ClampToEdge,
+        ..Default::default()
+    });
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("pools"),
+        layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: nodes.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: volumes.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&atlas_view) },
+            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sampler) },
+            wgpu::BindGroupEntry { binding: 5, resource: tf.as_entire_binding() },
+        ],
+    })
+}
