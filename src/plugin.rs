@@ -84,21 +84,9 @@ impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
     }
 }
 
-/// Pool capacities per volume for the preload. VRAM: 8 B per node (`node_tiles · N^3 · 8`),
-/// `(M+2)^3 · 8` B per brick slot (Rgba16Float).
-#[derive(Resource, Clone, Copy, Debug)]
-pub struct GigaVoxelsLimits {
-    /// Node tiles per volume. Default 65536 (4 MiB of octree nodes).
-    pub node_tiles: u32,
-    /// Brick slots per volume. Default 16384 (128 MiB of 16^3 bricks).
-    pub brick_slots: u32,
-}
-
-impl Default for GigaVoxelsLimits {
-    fn default() -> Self {
-        GigaVoxelsLimits { node_tiles: 1 << 16, brick_slots: 1 << 14 }
-    }
-}
+/// Pool capacities per volume for the preload (their VRAM cost: [`TreeLimits`]).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct GigaVoxelsLimits(pub TreeLimits);
 
 /// The engine's main-world stages, chained; order your systems against them.
 #[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
@@ -192,8 +180,7 @@ pub fn build_working_set(
     let world_from_volume = world_from_entity * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
     let info = producer.info();
     let policy = CameraLod::new(frame, world_from_volume, size.x, size.y, lod_bias, info.n, info.m);
-    let tree = VolumeTree::build(producer.as_ref(), &policy, TreeLimits { node_tiles: limits.node_tiles, brick_slots: limits.brick_slots })
-        .map_err(|e| e.to_string())?;
+    let tree = VolumeTree::build(producer.as_ref(), &policy, limits.0).map_err(|e| e.to_string())?;
     let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None };
     Ok(match (info.kind, tf) {
         (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),

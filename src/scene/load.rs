@@ -14,7 +14,6 @@ use crate::reference::instance::{TransformError, VolumeInstance, world_from_volu
 use crate::reference::preload::CameraLod;
 use crate::reference::settings::SettingsError;
 use crate::reference::transfer::TransferFunction;
-use crate::structure::tree::TreeLimits;
 use crate::structure::{TreeError, VolumeTree, VoxelKind};
 
 /// Why a scene could not be loaded or built.
@@ -112,7 +111,7 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
         let info = producer.info();
         let s = &desc.settings;
         let policy = CameraLod::new(frame, world_from_volume, s.width, s.height, s.lod_bias, info.n, info.m);
-        let limits = TreeLimits { node_tiles: desc.limits.node_tiles, brick_slots: desc.limits.brick_slots };
+        let limits = desc.limits;
         let tree = VolumeTree::build(producer.as_ref(), &policy, limits).map_err(|source| SceneError::Tree { index, source })?;
         let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None };
         let instance = match (info.kind, tf) {

@@ -29,6 +29,7 @@ use crate::production::volume_file::RawSpec;
 use crate::reference::camera::Camera;
 use crate::reference::settings::RenderSettings;
 use crate::reference::transfer::TransferFunction;
+use crate::structure::TreeLimits;
 
 /// A whole scene as written in a file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,28 +39,12 @@ pub struct SceneDesc {
     pub settings: RenderSettings,
     pub volumes: Vec<VolumeDesc>,
     /// Pool capacities for the preload build.
-    pub limits: Limits,
+    pub limits: TreeLimits,
 }
 
 impl Default for SceneDesc {
     fn default() -> Self {
-        SceneDesc { camera: Camera::default(), settings: RenderSettings::default(), volumes: Vec::new(), limits: Limits::default() }
-    }
-}
-
-/// Pool capacities.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Limits {
-    /// Node tiles per volume. Default 65536.
-    pub node_tiles: u32,
-    /// Brick slots per volume. Default 16384.
-    pub brick_slots: u32,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits { node_tiles: 1 << 16, brick_slots: 1 << 14 }
+        SceneDesc { camera: Camera::default(), settings: RenderSettings::default(), volumes: Vec::new(), limits: TreeLimits::default() }
     }
 }
 

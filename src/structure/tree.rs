@@ -47,16 +47,20 @@ pub enum TreeError {
     InvalidVolume(String),
 }
 
-/// Pool capacities for a build.
-#[derive(Clone, Copy, Debug)]
+/// Pool capacities of one volume (its working set). GPU cost: 8 B per node, i.e.
+/// `node_tiles · N^3 · 8` B, and `(M+2)^3 · 8` B per brick slot (Rgba16Float).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TreeLimits {
+    /// Node tiles per volume. Default 65536 (4 MiB of octree nodes).
     pub node_tiles: u32,
+    /// Brick slots per volume. Default 16384 (128 MiB of 16^3 bricks).
     pub brick_slots: u32,
 }
 
 impl Default for TreeLimits {
     fn default() -> Self {
-        TreeLimits { node_tiles: 1 << 18, brick_slots: 1 << 14 }
+        TreeLimits { node_tiles: 1 << 16, brick_slots: 1 << 14 }
     }
 }
 
