@@ -247,6 +247,13 @@ impl SpecializedRenderPipeline for RaycastPipeline {
     }
 }
 
+/// Per-view uniform buffers of the pass (ray params and view), kept across frames.
+#[derive(Component, Clone)]
+struct RaycastUniforms {
+    params: Buffer,
+    view: Buffer,
+}
+
 /// Per-view pipeline and bind groups of the ray-cast pass.
 #[derive(Component)]
 pub struct ViewRaycast {
@@ -263,11 +270,12 @@ fn prepare_views(
     mut pipelines: ResMut<SpecializedRenderPipelines<RaycastPipeline>>,
     pools: Option<Res<GpuPools>>,
     extracted: Res<ExtractedVolumes>,
-    views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ViewDepthTexture, &Msaa, &ExtractedVoxelCamera)>,
+    queue: Res<RenderQueue>,
+    views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ViewDepthTexture, &Msaa, &ExtractedVoxelCamera, Option<&RaycastUniforms>)>,
     mut warned: Local<bool>,
 ) {
     let (Some(pipeline), Some(pools)) = (pipeline, pools) else { return };
-    for (entity, view, camera, depth, msaa, settings) in &views {
+    for (entity, view, camera, depth, msaa, settings, uniforms) in &views {
         if *msaa != Msaa::Off {
             if !*warned {
                 error!("gigavoxels: voxel cameras need `Msaa::Off` (the pass samples the depth buffer); this camera draws no volumes");
@@ -279,11 +287,27 @@ fn prepare_views(
         let Some(size) = camera.physical_viewport_size else { continue };
         let params = GpuRayParams::new(&settings.0, extracted.volumes.len() as u32);
         let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
-        let uniform = |label: &str, bytes: &[u8]| {
-            device.create_buffer_with_data(&BufferInitDescriptor { label: Some(label), contents: bytes, usage: BufferUsages::UNIFORM })
+        // Uniform buffers live with the view and are rewritten in place each frame.
+        let uniforms = match uniforms {
+            Some(u) => {
+                queue.write_buffer(&u.params, 0, bytemuck::bytes_of(&params));
+                queue.write_buffer(&u.view, 0, bytemuck::bytes_of(&gv_view));
+                u.clone()
+            }
+            None => {
+                let uniform = |label: &str, bytes: &[u8]| {
+                    device.create_buffer_with_data(&BufferInitDescriptor {
+                        label: Some(label),
+                        contents: bytes,
+                        usage: BufferUsages::UNIFORM | BufferUsages::COPY_DST,
+                    })
+                };
+                let u = RaycastUniforms { params: uniform("gv_params", bytemuck::bytes_of(&params)), view: uniform("gv_view", bytemuck::bytes_of(&gv_view)) };
+                commands.entity(entity).insert(u.clone());
+                u
+            }
         };
-        let params_buf = uniform("gv_params", bytemuck::bytes_of(&params));
-        let view_buf = uniform("gv_view", bytemuck::bytes_of(&gv_view));
+        let (params_buf, view_buf) = (&uniforms.params, &uniforms.view);
         let pools_group = device.create_bind_group(
             "gv_pools",
             &cache.get_bind_group_layout(&pipeline.pools_layout),
