@@ -128,6 +128,14 @@ fn enable_depth_sampling(mut cameras: Query<&mut Camera3d, Added<VoxelCamera>>) 
     }
 }
 
+/// The Bevy projection and transform of a scene camera rendering `width × height`.
+pub fn bevy_camera(cam: &crate::reference::camera::Camera, width: u32, height: u32) -> (PerspectiveProjection, Transform) {
+    let projection =
+        PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, far: 1000.0, aspect_ratio: width as f32 / height as f32, ..default() };
+    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    (projection, transform)
+}
+
 /// The CPU camera frame of a Bevy camera (perspective only).
 pub fn camera_frame(transform: &GlobalTransform, projection: &Projection) -> Option<CameraFrame> {
     let Projection::Perspective(p) = projection else { return None };

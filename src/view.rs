@@ -25,22 +25,19 @@ pub fn run(scene: &str) -> Result<(), String> {
     ));
     let cam = desc.camera;
     let bg = desc.settings.background;
-    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    // The window's size sets the aspect ratio once it opens; the preload uses the live camera.
+    let (projection, transform) = crate::plugin::bevy_camera(&cam, desc.settings.width, desc.settings.height);
     let (yaw, pitch, _) = transform.rotation.to_euler(EulerRot::YXZ);
     app.world_mut().spawn((
         Camera { clear_color: bevy::camera::ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
-        Projection::Perspective(PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, ..default() }),
+        Projection::Perspective(projection),
         transform,
         Msaa::Off,
         VoxelCamera::from(&desc.settings),
         FlyCamera { speed: 1.0, yaw, pitch },
     ));
     for v in &desc.volumes {
-        let r = v.rotation_degrees.map(f32::to_radians);
-        app.world_mut().spawn((
-            VoxelVolume { producer: v.producer.clone() },
-            Transform { translation: Vec3::from(v.translation), rotation: Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]), scale: Vec3::from(v.scale) },
-        ));
+        app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
     }
     app.add_systems(Update, fly_camera);
     app.run();

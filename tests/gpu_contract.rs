@@ -17,9 +17,8 @@ use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::production::shapes::Shape;
 use gigavoxels::production::volume_file::ScalarGrid;
 use gigavoxels::reference::instance::VolumeInstance;
-use gigavoxels::reference::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, Visit, VolumeMaterial, raycast_volume, unit_box_interval};
+use gigavoxels::reference::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, Visit, unit_box_interval};
 use gigavoxels::reference::settings::RenderSettings;
-use gigavoxels::reference::shading::ShadeParams;
 use gigavoxels::reference::transfer::TransferFunction;
 use gigavoxels::render::gpu_types::*;
 use gigavoxels::render::pack::{pack_scene, quantize_bricks_f16};
@@ -56,29 +55,9 @@ struct CpuRay {
 }
 
 fn cpu_trace(v: &VolumeInstance, ray: &LocalRay, settings: &RenderSettings) -> CpuRay {
-    let mat = VolumeMaterial {
-        kind: v.tree.info.kind,
-        transfer: v.transfer.as_ref().map(|t| &t.1),
-        shade: ShadeParams {
-            enabled: settings.shading,
-            light: Vec3::from(settings.light_dir).normalize(),
-            view: -ray.dir,
-            normal_from_local: v.normal_from_local(),
-        },
-    };
+    // The kernel lights along the local ray (`-r.dir`), as the contract entry does.
     let (mut acc, mut stats, mut visits) = (Accum::default(), RayStats::default(), Vec::new());
-    let t = raycast_volume(
-        &v.tree,
-        &mat,
-        ray,
-        settings.step,
-        settings.mip_filtering,
-        settings.opacity_threshold,
-        settings.max_iterations,
-        &mut acc,
-        &mut stats,
-        |x| visits.push(x),
-    );
+    let t = gigavoxels::reference::render::trace_volume(v, ray, -ray.dir, settings, &mut acc, &mut stats, |x| visits.push(x));
     CpuRay { acc, stats, visits, t }
 }
 
@@ -285,7 +264,6 @@ fn pass_ray_setup_matches_the_cpu_camera() {
     // the camera basis. Both must give the same local rays (origin, direction, interval,
     // near floor and cone slope) for every pixel and volume.
     use bevy::camera::CameraProjection;
-    use bevy::prelude::{PerspectiveProjection, Transform};
     let (adapter, device, queue) = gpu::device();
     let mut desc = gigavoxels::scene::builtin::scene("default").unwrap();
     let (w, h) = (64u32, 64u32);
@@ -293,8 +271,7 @@ fn pass_ray_setup_matches_the_cpu_camera() {
     desc.settings.height = h;
     let scene = gigavoxels::scene::load::build_scene(desc, std::path::Path::new(".")).unwrap();
     let cam = scene.desc.camera;
-    let projection = PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, aspect_ratio: w as f32 / h as f32, ..Default::default() };
-    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    let (projection, transform) = gigavoxels::plugin::bevy_camera(&cam, w, h);
     let view = gigavoxels::render::pass::view_params(
         projection.get_clip_from_view(),
         transform.compute_affine(),

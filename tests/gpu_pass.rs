@@ -7,8 +7,6 @@ mod gpu;
 use std::borrow::Cow;
 
 use bevy::camera::CameraProjection;
-use bevy::math::Vec3;
-use bevy::prelude::{PerspectiveProjection, Transform};
 use gigavoxels::reference::render::trace_pixel;
 use gigavoxels::render::gpu_types::GpuRayParams;
 use gigavoxels::render::pack::pack_scene;
@@ -24,8 +22,7 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
     let volumes: Vec<_> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
     let s = scene.desc.settings;
     let cam = scene.desc.camera;
-    let projection = PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, aspect_ratio: 1.0, ..Default::default() };
-    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    let (projection, transform) = gigavoxels::plugin::bevy_camera(&cam, size, size);
     let view = gigavoxels::render::pass::view_params(
         projection.get_clip_from_view(),
         transform.compute_affine(),

@@ -77,30 +77,36 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
     hits
 }
 
+/// Traces one volume's local ray with the f32 mirror, lit as seen along `view_dir` (world,
+/// towards the eye); `visit` sees every integrated node. Returns where the ray stopped.
+pub fn trace_volume(
+    v: &VolumeInstance,
+    ray: &LocalRay,
+    view_dir: Vec3,
+    settings: &RenderSettings,
+    acc: &mut Accum,
+    stats: &mut RayStats,
+    visit: impl FnMut(super::raycast::Visit),
+) -> f32 {
+    let mat = VolumeMaterial {
+        kind: v.tree.info.kind,
+        transfer: v.transfer.as_ref().map(|t| &t.1),
+        shade: ShadeParams {
+            enabled: settings.shading,
+            light: Vec3::from(settings.light_dir).normalize_or_zero(),
+            view: view_dir,
+            normal_from_local: v.normal_from_local(),
+        },
+    };
+    raycast_volume(&v.tree, &mat, ray, settings.step, settings.mip_filtering, settings.opacity_threshold, settings.max_iterations, acc, stats, visit)
+}
+
 /// Traces one pixel's ray through all volumes with the f32 mirror.
 pub fn trace_pixel(volumes: &[VolumeInstance], ray: &PixelRay, settings: &RenderSettings) -> (Accum, RayStats) {
     let mut acc = Accum::default();
     let mut stats = RayStats::default();
-    let light = Vec3::from(settings.light_dir).normalize_or_zero();
     for hit in volume_hits(volumes, ray, settings.lod_bias) {
-        let v = &volumes[hit.volume];
-        let mat = VolumeMaterial {
-            kind: v.tree.info.kind,
-            transfer: v.transfer.as_ref().map(|t| &t.1),
-            shade: ShadeParams { enabled: settings.shading, light, view: -ray.dir, normal_from_local: v.normal_from_local() },
-        };
-        raycast_volume(
-            &v.tree,
-            &mat,
-            &hit.ray,
-            settings.step,
-            settings.mip_filtering,
-            settings.opacity_threshold,
-            settings.max_iterations,
-            &mut acc,
-            &mut stats,
-            |_| {},
-        );
+        trace_volume(&volumes[hit.volume], &hit.ray, -ray.dir, settings, &mut acc, &mut stats, |_| {});
         if 1.0 - acc.transmittance >= settings.opacity_threshold {
             break;
         }

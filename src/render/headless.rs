@@ -89,31 +89,21 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     let mut target = bevy::image::Image::new_target_texture(w, h, TextureFormat::Rgba8UnormSrgb, None);
     target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
     let target = app.world_mut().resource_mut::<Assets<bevy::image::Image>>().add(target);
-    let cam = &desc.camera;
+    let (projection, transform) = crate::plugin::bevy_camera(&desc.camera, w, h);
     let bg = desc.settings.background;
     let s = &desc.settings;
     app.world_mut().spawn((
         Camera { clear_color: ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
         RenderTarget::Image(target.clone().into()),
-        Projection::Perspective(PerspectiveProjection {
-            fov: cam.fov_y_degrees.to_radians(),
-            near: cam.near,
-            far: 1000.0,
-            aspect_ratio: w as f32 / h as f32,
-            ..default()
-        }),
-        Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up)),
+        Projection::Perspective(projection),
+        transform,
         Msaa::Off,
         Tonemapping::None,
         DebandDither::Disabled,
         VoxelCamera::from(s),
     ));
     for v in &desc.volumes {
-        let r = v.rotation_degrees.map(f32::to_radians);
-        app.world_mut().spawn((
-            VoxelVolume { producer: v.producer.clone() },
-            Transform { translation: Vec3::from(v.translation), rotation: Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]), scale: Vec3::from(v.scale) },
-        ));
+        app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
     }
     setup(app.world_mut());
     let adapter = app.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone()).unwrap_or_default();

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use bevy::math::{EulerRot, Quat, Vec3};
+use bevy::math::Vec3;
 
 use super::{FileVolumeDesc, ProducerDesc, SceneDesc, builtin};
 use crate::production::BrickProducer;
@@ -104,10 +104,8 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
     let mut volumes = Vec::new();
     for (index, v) in desc.volumes.iter().enumerate() {
         let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
-        let r = v.rotation_degrees.map(f32::to_radians);
-        let rotation = Quat::from_euler(EulerRot::XYZ, r[0], r[1], r[2]);
         let world_from_volume =
-            world_from_volume(Vec3::from(v.translation), rotation, Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
+            world_from_volume(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
         let info = producer.info();
         let s = &desc.settings;
         let policy = CameraLod::new(frame, world_from_volume, s.width, s.height, s.lod_bias, info.n, info.m);

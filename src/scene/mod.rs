@@ -61,6 +61,19 @@ pub struct VolumeDesc {
     pub scale: [f32; 3],
 }
 
+impl VolumeDesc {
+    /// The rotation as a quaternion (XYZ Euler degrees).
+    pub fn rotation(&self) -> bevy::math::Quat {
+        let r = self.rotation_degrees.map(f32::to_radians);
+        bevy::math::Quat::from_euler(bevy::math::EulerRot::XYZ, r[0], r[1], r[2])
+    }
+
+    /// The entity transform of the volume's cube.
+    pub fn transform(&self) -> bevy::prelude::Transform {
+        bevy::prelude::Transform { translation: self.translation.into(), rotation: self.rotation(), scale: self.scale.into() }
+    }
+}
+
 impl Default for VolumeDesc {
     fn default() -> Self {
         VolumeDesc { producer: ProducerDesc::Shape(Shape::default()), translation: [0.0; 3], rotation_degrees: [0.0; 3], scale: [1.0; 3] }
