@@ -5,6 +5,9 @@
 // src/reference/render.rs::trace_pixel (plus the depth clip, which the CPU scene lacks).
 
 #import gv::traverse::{raycast_volume, LocalRay, Accum, RayStats, Shade}
+#ifdef GV_NODE_LISTS
+#import gv::traverse::{begin_node_list, node_list}
+#endif
 #import gv::bindings::params
 #import gv::view::{GpuViewParams, pixel_ray, volume_ray, unproject}
 
@@ -19,8 +22,22 @@ fn vertex(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     return vec4<f32>(uv * 2.0 - 1.0, 0.0, 1.0);
 }
 
+#ifdef GV_NODE_LISTS
+struct FragOut {
+    @location(0) colour: vec4<f32>,
+    @location(1) list_a: vec4<u32>,
+    @location(2) list_b: vec4<u32>,
+    @location(3) list_c: vec4<u32>,
+}
+
+@fragment
+fn fragment(@builtin(position) frag: vec4<f32>) -> FragOut {
+    let px = vec2<u32>(frag.xy);
+    begin_node_list(((px.x & 1u) + 2u * (px.y & 1u) + params.frame) % 4u);
+#else
 @fragment
 fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+#endif
     let pr = pixel_ray(view, frag.xy);
     // Opaque meshes already drawn: stop at their depth (0 = nothing, the far plane).
     let depth = textureLoad(depth_texture, vec2<i32>(frag.xy), 0);
@@ -62,5 +79,10 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             break;
         }
     }
+#ifdef GV_NODE_LISTS
+    let l = node_list;
+    return FragOut(vec4<f32>(acc.colour, 1.0 - acc.transmittance), vec4(l[0], l[1], l[2], l[3]), vec4(l[4], l[5], l[6], l[7]), vec4(l[8], l[9], l[10], l[11]));
+#else
     return vec4<f32>(acc.colour, 1.0 - acc.transmittance);
+#endif
 }

@@ -7,10 +7,12 @@
 //! Reading order: [`structure`] is the data, [`production`] fills it, [`reference`] draws
 //! it on the CPU (the twin that defines "correct"), [`scene`] describes what to draw.
 
+pub mod cache;
 pub mod plugin;
 pub mod production;
 pub mod reference;
 pub mod render;
 pub mod scene;
+pub mod streaming;
 pub mod structure;
 pub mod view;

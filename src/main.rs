@@ -69,6 +69,28 @@ struct RenderArgs {
     /// Oracle steps per finest voxel.
     #[arg(long, default_value_t = 8.0)]
     oversample: f64,
+    /// How the GPU and CPU renderers get their data: ray-guided streaming from empty pools
+    /// (rendered until the rays stop asking) or the preload of the camera's LOD.
+    #[arg(long, value_enum, default_value = "streaming")]
+    residency: ResidencyArg,
+    /// Most frames a streaming render runs before it captures.
+    #[arg(long, default_value_t = 200)]
+    max_frames: u32,
+    /// Streaming feedback: frame stamps in usage arrays, or the paper's per-ray node lists.
+    #[arg(long, value_enum, default_value = "usage-stamps")]
+    feedback: FeedbackArg,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum FeedbackArg {
+    UsageStamps,
+    NodeLists,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum ResidencyArg {
+    Streaming,
+    Preload,
 }
 
 impl Default for RenderArgs {
@@ -92,9 +114,17 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     let scene = build_scene(desc, &dir).map_err(|e| e.to_string())?;
     let build_ms = build_start.elapsed().as_secs_f64() * 1e3;
     let mut adapter = None;
+    let mut streaming = None;
     let (image, mut stats) = match args.renderer {
-        Renderer::Gpu => match gigavoxels::render::headless::render_gpu(&scene.desc, 10, true) {
+        Renderer::Gpu => match gigavoxels::render::headless::render_gpu_opts(&scene.desc, &gpu_options(args, &scene.desc), |_| {}) {
             Ok(frame) => {
+                if args.residency == ResidencyArg::Streaming {
+                    streaming = Some(serde_json::json!({
+                        "feedback": if args.feedback == FeedbackArg::NodeLists { "node_lists" } else { "usage_stamps" },
+                        "frames_to_converge": frame.converged_at,
+                        "per_frame": frame.stream,
+                    }));
+                }
                 let mut st = gigavoxels::reference::render::FrameStats {
                     renderer: "gpu".into(),
                     width: frame.image.width,
@@ -113,6 +143,19 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             }
             Err(e) => return Err(e.to_string()),
         },
+        Renderer::Cpu if args.residency == ResidencyArg::Streaming => {
+            let start = std::time::Instant::now();
+            let mut volumes = gigavoxels::scene::load::stream_scene(&scene.desc, &dir).map_err(|e| e.to_string())?;
+            let d = &scene.desc;
+            let (image, frames) =
+                gigavoxels::cache::stream::stream_cpu(&mut volumes, &d.camera, &d.settings, &d.streaming, gpu_options(args, d).feedback, args.max_frames, 2);
+            let converged = frames.iter().rposition(|f| f.requests > 0).map_or(frames.first().map(|f| f.frame), |i| frames.get(i + 1).map(|f| f.frame));
+            streaming = Some(serde_json::json!({ "feedback": "cpu_twin", "frames_to_converge": converged, "per_frame": frames }));
+            let mut st = gigavoxels::reference::render::FrameStats { renderer: "cpu".into(), width: image.width, height: image.height, ..Default::default() };
+            st.rays = image.width as u64 * image.height as u64;
+            st.time_ms = start.elapsed().as_secs_f64() * 1e3 / frames.len().max(1) as f64;
+            (image, st)
+        }
         Renderer::Cpu => render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?,
         Renderer::Oracle => {
             let start = std::time::Instant::now();
@@ -150,13 +193,25 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             frame[key] = serde_json::Value::Null;
         }
     }
-    let json = serde_json::json!({ "scene": args.scene, "frame": frame, "build_ms": build_ms, "volumes": volumes, "adapter": adapter });
+    let json = serde_json::json!({ "scene": args.scene, "frame": frame, "build_ms": build_ms, "volumes": volumes, "adapter": adapter, "streaming": streaming });
     println!("{}", serde_json::to_string_pretty(&json).unwrap());
     eprintln!("wrote {}", args.out.display());
     if let Some(path) = &args.stats {
         std::fs::write(path, serde_json::to_string_pretty(&json).unwrap()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     Ok(())
+}
+
+fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavoxels::render::headless::GpuOptions {
+    let residency = match args.residency {
+        ResidencyArg::Streaming => gigavoxels::plugin::Residency::Streaming(desc.streaming),
+        ResidencyArg::Preload => gigavoxels::plugin::Residency::Preload,
+    };
+    let feedback = match args.feedback {
+        FeedbackArg::UsageStamps => gigavoxels::cache::FeedbackMode::UsageStamps,
+        FeedbackArg::NodeLists => gigavoxels::cache::FeedbackMode::NodeLists,
+    };
+    gigavoxels::render::headless::GpuOptions { measure: 10, with_log: true, residency, max_frames: args.max_frames, feedback }
 }
 
 fn main() -> ExitCode {

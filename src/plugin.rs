@@ -10,8 +10,9 @@
 //!       voxel camera needs → VolumeWorkingSet    Render/PrepareBindGroups: prepare_views
 //!  VoxelCamera (+ Camera3d, Msaa::Off)         Core3d: voxel_raycast_pass after main_opaque_pass_3d
 //! ```
-//! Streaming (feedback → LRU → request → produce → upload) replaces the preload in a later
-//! stage; the pass and the pools stay the same.
+//! With [`Residency::Streaming`] (the default) the preload is replaced by the streaming
+//! stages of [`crate::streaming`] (feedback → LRU → request → produce → upload); the pass
+//! draws from fixed pools that the uploads fill.
 
 use std::sync::Arc;
 
@@ -61,6 +62,8 @@ pub struct VoxelCamera {
     pub light_dir: Vec3,
     /// kd-restart iteration cap per ray and volume. Default 4096.
     pub max_iterations: u32,
+    /// How this camera's rays report what they use and need when streaming. Default usage stamps.
+    pub feedback: crate::cache::FeedbackMode,
 }
 
 impl Default for VoxelCamera {
@@ -80,6 +83,7 @@ impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
             mip_filtering: s.mip_filtering,
             light_dir: Vec3::from(s.light_dir),
             max_iterations: s.max_iterations,
+            feedback: crate::cache::FeedbackMode::default(),
         }
     }
 }
@@ -88,12 +92,25 @@ impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct GigaVoxelsLimits(pub TreeLimits);
 
-/// The engine's main-world stages, chained; order your systems against them.
+/// The engine's main-world stages in `PostUpdate`, chained in this order after transform
+/// propagation; order your systems against them (timeline: [`crate::streaming`]).
 #[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
 pub enum GigaVoxelsSystems {
-    /// Builds each new volume's working set for the voxel camera (preload mode).
+    /// Builds each new volume's working set for the voxel camera ([`Residency::Preload`]).
     Preload,
+    /// Streaming: new volumes get an empty cache; compact feedback lists that arrived are decoded.
+    ReadFeedback,
+    /// Streaming: used tiles and bricks are stamped; subdivision requests collected.
+    UpdateLru,
+    /// Streaming: requests deduplicated, ordered, capped, handed to producer tasks.
+    Request,
+    /// Streaming: finished tasks collected without blocking and inserted (LRU eviction).
+    Produce,
+    /// Streaming: changed tiles and bricks prepared for the render world.
+    Upload,
 }
+
+pub use crate::streaming::Residency;
 
 /// Why a volume could not be prepared; logged once per volume.
 #[derive(Component, Debug)]
@@ -105,9 +122,15 @@ pub struct GigaVoxelsCorePlugin;
 impl Plugin for GigaVoxelsCorePlugin {
     fn build(&self, app: &mut App) {
         // After transform propagation: the preload needs this frame's GlobalTransforms.
+        use GigaVoxelsSystems::*;
+        let preload = |r: Res<Residency>| matches!(*r, Residency::Preload);
         app.init_resource::<GigaVoxelsLimits>()
-            .configure_sets(PostUpdate, GigaVoxelsSystems::Preload.after(bevy::transform::TransformSystems::Propagate))
-            .add_systems(PostUpdate, (enable_depth_sampling, preload_volumes).chain().in_set(GigaVoxelsSystems::Preload));
+            .configure_sets(
+                PostUpdate,
+                (Preload, ReadFeedback, UpdateLru, Request, Produce, Upload).chain().after(bevy::transform::TransformSystems::Propagate),
+            )
+            .add_systems(PostUpdate, (enable_depth_sampling, preload_volumes.run_if(preload)).chain().in_set(Preload))
+            .add_plugins(crate::streaming::StreamingPlugin);
     }
 }
 

@@ -57,7 +57,10 @@ struct CpuRay {
 fn cpu_trace(v: &VolumeInstance, ray: &LocalRay, settings: &RenderSettings) -> CpuRay {
     // The kernel lights along the local ray (`-r.dir`), as the contract entry does.
     let (mut acc, mut stats, mut visits) = (Accum::default(), RayStats::default(), Vec::new());
-    let t = gigavoxels::reference::render::trace_volume(v, ray, -ray.dir, settings, &mut acc, &mut stats, |x| visits.push(x));
+    let t = gigavoxels::reference::render::trace_volume(v, ray, -ray.dir, settings, &mut acc, &mut stats, |x| {
+        visits.push(x);
+        true
+    });
     CpuRay { acc, stats, visits, t }
 }
 

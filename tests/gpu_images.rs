@@ -2,23 +2,17 @@
 //! CI) and its pictures match the CPU mirror's (FLIP, nv-flip), for every built-in scene and
 //! the hard-case cameras; meshes in front hide volumes, meshes behind show through.
 
+mod common;
+
 use bevy::math::Vec3;
+use common::flip;
 use gigavoxels::reference::camera::Camera;
-use gigavoxels::reference::image::Image;
 use gigavoxels::reference::render::{render_cpu, trace_pixel};
 use gigavoxels::render::headless::{render_gpu, render_gpu_with};
 use gigavoxels::scene::load::build_scene;
 use gigavoxels::scene::{SceneDesc, builtin};
 
 const SIZE: u32 = 64;
-
-fn flip(reference: &Image, test: &Image) -> (f32, f32) {
-    let r = nv_flip::FlipImageRgb8::with_data(reference.width, reference.height, &reference.to_srgb8());
-    let t = nv_flip::FlipImageRgb8::with_data(test.width, test.height, &test.to_srgb8());
-    let map = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
-    let mut pool = nv_flip::FlipPool::from_image(&map);
-    (pool.mean(), pool.get_percentile(0.95, false))
-}
 
 fn small(name: &str) -> SceneDesc {
     let mut d = builtin::scene(name).unwrap();

@@ -11,11 +11,18 @@ use gigavoxels::render::gpu_types::*;
 fn every_entry_shader_composes_and_validates() {
     // Each entry with the shader defs its pipeline uses: the pass without visit recording,
     // the contract kernel with it (its visit buffers live where the pass binds depth).
-    for (entry, extra) in [("raycast.wgsl", &[][..]), ("raycast_contract.wgsl", &["GV_RECORD_VISITS"][..])] {
+    for (entry, extra) in [
+        ("raycast.wgsl", &[][..]),
+        ("raycast.wgsl", &["GV_FEEDBACK"][..]),
+        ("raycast.wgsl", &["GV_NODE_LISTS"][..]),
+        ("raycast_contract.wgsl", &["GV_RECORD_VISITS"][..]),
+        ("compact.wgsl", &[][..]),
+        ("compact_lists.wgsl", &[][..]),
+    ] {
         let module = gpu::compose(entry, extra).unwrap_or_else(|e| panic!("{entry} {extra:?}: {e}"));
         gpu::validate(&module).unwrap_or_else(|e| panic!("{entry} {extra:?}: {e}"));
     }
-    assert_eq!(gpu::ENTRIES.len(), 2, "a new entry shader needs a line above");
+    assert_eq!(gpu::ENTRIES.len(), 4, "a new entry shader needs a line above");
 }
 
 #[test]
@@ -58,6 +65,8 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("packing", offset_of!(GpuVolume, packing)),
             ("sigma_scale", offset_of!(GpuVolume, sigma_scale)),
             ("tf_offset", offset_of!(GpuVolume, tf_offset)),
+            ("tile_offset", offset_of!(GpuVolume, tile_offset)),
+            ("brick_offset", offset_of!(GpuVolume, brick_offset)),
         ],
         size_of::<GpuVolume>(),
     );
@@ -84,6 +93,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("shading", offset_of!(GpuRayParams, shading)),
             ("mip_filtering", offset_of!(GpuRayParams, mip_filtering)),
             ("volume_count", offset_of!(GpuRayParams, volume_count)),
+            ("frame", offset_of!(GpuRayParams, frame)),
         ],
         size_of::<GpuRayParams>(),
     );

@@ -14,8 +14,8 @@ struct GpuVolume {
     packing: BrickPacking,
     sigma_scale: f32,
     tf_offset: u32,
-    pad_a: u32,
-    pad_b: u32,
+    tile_offset: u32,
+    brick_offset: u32,
 }
 
 struct GpuRayParams {
@@ -27,8 +27,8 @@ struct GpuRayParams {
     shading: u32,
     mip_filtering: u32,
     volume_count: u32,
+    frame: u32,
     pad_a: u32,
-    pad_b: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: GpuRayParams;

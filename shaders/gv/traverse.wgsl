@@ -55,6 +55,53 @@ struct QueueEntry {
     valid: bool,
 }
 
+#ifdef GV_FEEDBACK
+// Streaming feedback (usage-stamp mode): the frame number is stored into the stamp of every
+// node tile integrated, every brick of its mip queue, and the node a ray wants subdivided.
+// CPU twin: the Visit fields `queue` and `request` (src/reference/raycast.rs), collected by
+// src/cache/stream.rs::render_with_feedback.
+@group(2) @binding(0) var<storage, read_write> tile_stamps: array<atomic<u32>>;
+@group(2) @binding(1) var<storage, read_write> brick_stamps: array<atomic<u32>>;
+@group(2) @binding(2) var<storage, read_write> request_stamps: array<atomic<u32>>;
+
+fn stamp_brick(vol: GpuVolume, q: QueueEntry) {
+    if q.valid {
+        atomicStore(&brick_stamps[vol.brick_offset + q.slot], params.frame);
+    }
+}
+#endif
+
+#ifdef GV_NODE_LISTS
+// Streaming feedback (node-list mode, paper §6.1.1): each ray keeps a list of LIST_LEN
+// entries, `global node + 1` with bit 31 = "subdivide", written to 3 Rgba32Uint targets by
+// the fragment entry. The rays of a 2×2 package record different slices of the nodes they
+// traverse (visit k is kept by the ray whose slice is k mod 4); the slice rotates with the
+// frame, a temporal window of 4 frames. CPU twin: src/cache/stream.rs (NodeLists).
+const LIST_LEN: u32 = #{GV_LIST_LEN}u;
+var<private> node_list: array<u32, LIST_LEN>;
+var<private> node_list_len: u32;
+var<private> list_slice: u32;
+var<private> list_visits: u32;
+
+fn list_push(e: u32) {
+    if node_list_len < LIST_LEN {
+        node_list[node_list_len] = e;
+        node_list_len += 1u;
+    } else if (e & 0x80000000u) != 0u {
+        node_list[LIST_LEN - 1u] = e; // a request outranks a use
+    }
+}
+
+fn begin_node_list(slice: u32) {
+    node_list_len = 0u;
+    list_visits = 0u;
+    list_slice = slice;
+    for (var i = 0u; i < LIST_LEN; i++) {
+        node_list[i] = 0u;
+    }
+}
+#endif
+
 #ifdef GV_RECORD_VISITS
 // Contract tests: every integrated node, per ray.
 struct GpuVisit {
@@ -246,6 +293,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
     var target_level = 0u;
     var target_coord = vec3<u32>(0u);
     var iterations = 0u;
+    var requested = false; // at most one subdivision request per ray
     while t < ray.t_end && 1.0 - (*acc).transmittance < params.opacity_threshold {
         if iterations == params.max_iterations {
             (*stats).cap_hits += 1u;
@@ -265,6 +313,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
         var q0 = empty_entry();
         var q1 = empty_entry();
         var q2 = empty_entry();
+        var request = false;
         (*stats).fetches += 1u;
         // Digit divisor of the target cell for the next level: N^(target_level - level - 1).
         var divisor = 1u;
@@ -278,7 +327,11 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                 q1 = q0;
                 q0 = QueueEntry(bp - 1u, level, minc, size, true);
             }
-            if node_is_constant(node) || node_is_terminal(node) || node_child_tile(node) == 0u || size / m <= footprint || size / nf < ray.min_cell {
+            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || size / nf < ray.min_cell {
+                break;
+            }
+            if node_child_tile(node) == 0u {
+                request = true; // finer data wanted but not resident
                 break;
             }
             var o: vec3<u32>;
@@ -334,6 +387,26 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
             visits[ray_id * MAX_VISITS + k] = GpuVisit(index, level, coord, t, t1);
         }
         visit_counts[ray_id] = k + 1u;
+#endif
+#ifdef GV_FEEDBACK
+        atomicStore(&tile_stamps[vol.tile_offset + index / (n * n * n)], params.frame);
+        stamp_brick(vol, q0);
+        stamp_brick(vol, q1);
+        stamp_brick(vol, q2);
+        if request && !requested {
+            atomicStore(&request_stamps[vol.node_offset + index], params.frame);
+            requested = true;
+        }
+#endif
+#ifdef GV_NODE_LISTS
+        if request && !requested {
+            list_push((vol.node_offset + index + 1u) | 0x80000000u);
+            requested = true;
+        }
+        if list_visits % 4u == list_slice {
+            list_push(vol.node_offset + index + 1u);
+        }
+        list_visits += 1u;
 #endif
 
         // 2. Integrate [t, t1] in this node.

@@ -71,8 +71,13 @@ impl VolumeInstance {
     }
 
     pub fn with_transfer(mut self, tf: TransferFunction) -> Self {
-        let table = PreIntegratedTable::build(&tf, TRANSFER_RESOLUTION);
-        self.transfer = Some(Arc::new((tf, table)));
+        self.transfer = Self::with_transfer_table(tf);
         self
+    }
+
+    /// A transfer function with its pre-integration table, as volumes hold it.
+    pub fn with_transfer_table(tf: TransferFunction) -> Option<Arc<(TransferFunction, PreIntegratedTable)>> {
+        let table = PreIntegratedTable::build(&tf, TRANSFER_RESOLUTION);
+        Some(Arc::new((tf, table)))
     }
 }

@@ -65,7 +65,7 @@ pub fn render_oracle(volumes: &[VolumeInstance], camera: &Camera, settings: &Ren
     settings.validate()?;
     let frame = camera.frame()?;
     let light = Vec3::from(settings.light_dir).normalize_or_zero();
-    let (image, _, _) = for_each_pixel(&frame, settings, |ray| {
+    let (image, _, _) = for_each_pixel(&frame, settings, |_, ray| {
         let mut acc = (DVec3::ZERO, 1.0f64);
         let mut stats = RayStats::default();
         for hit in volume_hits(volumes, ray, 1.0) {

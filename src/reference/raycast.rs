@@ -88,14 +88,24 @@ pub struct RayStats {
     pub cap_hits: u64,
 }
 
-/// One integrated node: its pool index, key and parameter interval.
+/// One integrated node: its pool index, key and parameter interval, and the feedback a
+/// ray gives about it (paper §5.3, §6.1): the brick slots of the mip queue it samples and
+/// whether it wanted finer data that is not resident (a subdivision request).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Visit {
     pub index: u32,
     pub key: NodeKey,
     pub t0: f32,
     pub t1: f32,
+    /// The node is not fine enough for the cone, has no child tile on the GPU, and is
+    /// neither constant nor terminal: the ray uses it (coarser) and asks for its children.
+    pub request: bool,
+    /// Brick slots of the mip queue, finest first ([`NO_SLOT`] where empty).
+    pub queue: [u32; MIP_QUEUE],
 }
+
+/// An empty mip-queue entry in [`Visit::queue`].
+pub const NO_SLOT: u32 = u32::MAX;
 
 /// What a volume's voxels mean and how to light them.
 pub struct VolumeMaterial<'a> {
@@ -130,7 +140,10 @@ pub fn safe_inverse(d: Vec3) -> Vec3 {
 
 /// Integrates one volume along `ray` into `acc`, stopping at `1 − transmittance ≥ threshold`;
 /// returns the parameter where it stopped.
-/// `visit` sees every integrated node (the contract tests compare these with the GPU's).
+/// `visit` sees every integrated node before it is integrated (the contract tests compare
+/// these with the GPU's, streaming collects its feedback); returning `false` stops the ray
+/// there, before that node (the exact mode of paper §5.3 stops rays on missing data and
+/// resumes them at the returned parameter once it is loaded).
 pub fn raycast_volume(
     tree: &VolumeTree,
     mat: &VolumeMaterial,
@@ -141,7 +154,7 @@ pub fn raycast_volume(
     max_iterations: u32,
     acc: &mut Accum,
     stats: &mut RayStats,
-    mut visit: impl FnMut(Visit),
+    mut visit: impl FnMut(Visit) -> bool,
 ) -> f32 {
     let n = tree.info.n;
     let m = tree.info.m as f32;
@@ -168,13 +181,18 @@ pub fn raycast_volume(
         let mut size = 1.0f32;
         let mut min = Vec3::ZERO;
         let mut queue: [Option<QueueEntry>; MIP_QUEUE] = [None; MIP_QUEUE];
+        let mut request = false;
         stats.fetches += 1;
         for _ in 0..MAX_DESCENT {
             if let Some(slot) = node.brick_slot() {
                 queue.rotate_right(1);
                 queue[0] = Some(QueueEntry { slot, level: key.level, min, size });
             }
-            if node.is_constant() || node.is_terminal() || node.child_tile() == 0 || size / m <= footprint || size / nf < ray.min_cell {
+            if node.is_constant() || node.is_terminal() || size / m <= footprint || size / nf < ray.min_cell {
+                break;
+            }
+            if node.child_tile() == 0 {
+                request = true; // finer data wanted but not resident
                 break;
             }
             let o: [u32; 3] = std::array::from_fn(|a| match target {
@@ -221,7 +239,10 @@ pub fn raycast_volume(
         }
         let t1 = t_exit.min(ray.t_end).max(t);
         stats.nodes += 1;
-        visit(Visit { index, key, t0: t, t1 });
+        let slots = queue.map(|e| e.map_or(NO_SLOT, |e| e.slot));
+        if !visit(Visit { index, key, t0: t, t1, request, queue: slots }) {
+            return t;
+        }
 
         // 2. Integrate [t, t1] in this node.
         if node.is_constant() {

@@ -86,7 +86,7 @@ pub fn trace_volume(
     settings: &RenderSettings,
     acc: &mut Accum,
     stats: &mut RayStats,
-    visit: impl FnMut(super::raycast::Visit),
+    visit: impl FnMut(super::raycast::Visit) -> bool,
 ) -> f32 {
     let mat = VolumeMaterial {
         kind: v.tree.info.kind,
@@ -106,7 +106,7 @@ pub fn trace_pixel(volumes: &[VolumeInstance], ray: &PixelRay, settings: &Render
     let mut acc = Accum::default();
     let mut stats = RayStats::default();
     for hit in volume_hits(volumes, ray, settings.lod_bias) {
-        trace_volume(&volumes[hit.volume], &hit.ray, -ray.dir, settings, &mut acc, &mut stats, |_| {});
+        trace_volume(&volumes[hit.volume], &hit.ray, -ray.dir, settings, &mut acc, &mut stats, |_| true);
         if 1.0 - acc.transmittance >= settings.opacity_threshold {
             break;
         }
@@ -114,8 +114,8 @@ pub fn trace_pixel(volumes: &[VolumeInstance], ray: &PixelRay, settings: &Render
     (acc, stats)
 }
 
-/// Runs `f` for every pixel on all cores; returns the image and summed stats.
-pub fn for_each_pixel(frame: &CameraFrame, settings: &RenderSettings, f: impl Fn(&PixelRay) -> (Accum, RayStats) + Sync) -> (Image, RayStats, usize) {
+/// Runs `f(pixel index, ray)` for every pixel (row-major) on all cores; returns the image and summed stats.
+pub fn for_each_pixel(frame: &CameraFrame, settings: &RenderSettings, f: impl Fn(u32, &PixelRay) -> (Accum, RayStats) + Sync) -> (Image, RayStats, usize) {
     let (w, h) = (settings.width, settings.height);
     let bg = Vec3::from(settings.background);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -136,7 +136,7 @@ pub fn for_each_pixel(frame: &CameraFrame, settings: &RenderSettings, f: impl Fn
                         for (j, out) in px.iter_mut().enumerate() {
                             let idx = *ci * rows_per_chunk * w as usize + j;
                             let ray = frame.ray(idx as u32 % w, idx as u32 / w, w, h);
-                            let (acc, rs) = f(&ray);
+                            let (acc, rs) = f(idx as u32, &ray);
                             let c = acc.colour + acc.transmittance * bg;
                             *out = [c.x, c.y, c.z, 1.0 - acc.transmittance];
                             stats.nodes += rs.nodes;
@@ -168,7 +168,7 @@ pub fn render_cpu(volumes: &[VolumeInstance], camera: &Camera, settings: &Render
     settings.validate()?;
     let frame = camera.frame()?;
     let start = Instant::now();
-    let (image, rs, threads) = for_each_pixel(&frame, settings, |ray| trace_pixel(volumes, ray, settings));
+    let (image, rs, threads) = for_each_pixel(&frame, settings, |_, ray| trace_pixel(volumes, ray, settings));
     let secs = start.elapsed().as_secs_f64();
     let rays = settings.width as u64 * settings.height as u64;
     let stats = FrameStats {

@@ -7,7 +7,7 @@
 //!   64  normal_from_local   mat3x3<f32> (3×vec4)     16 lod_bias 20 opacity_threshold
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
-//!  144  sigma_scale tf_offset _pad _pad               40 _pad _pad
+//!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame _pad
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -30,7 +30,10 @@ pub struct GpuVolume {
     pub sigma_scale: f32,
     /// First texel of this volume's transfer-function table (scalar volumes).
     pub tf_offset: u32,
-    pub _pad: [u32; 2],
+    /// First node tile of this volume in the feedback's tile stamps.
+    pub tile_offset: u32,
+    /// First brick slot of this volume in the feedback's brick stamps.
+    pub brick_offset: u32,
 }
 
 /// Where a volume's brick slots sit in the atlas (`shaders/gv/brick.wgsl`).
@@ -63,7 +66,9 @@ pub struct GpuRayParams {
     pub shading: u32,
     pub mip_filtering: u32,
     pub volume_count: u32,
-    pub _pad: [u32; 2],
+    /// Streaming frame number stamped by the feedback (0 without streaming).
+    pub frame: u32,
+    pub _pad: u32,
 }
 
 impl GpuRayParams {
@@ -78,7 +83,8 @@ impl GpuRayParams {
             shading: camera.shading as u32,
             mip_filtering: camera.mip_filtering as u32,
             volume_count,
-            _pad: [0; 2],
+            frame: 0,
+            _pad: 0,
         }
     }
 }

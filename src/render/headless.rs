@@ -19,9 +19,10 @@ use bevy::render::settings::{Backends, RenderCreation, WgpuSettings};
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
 use bevy::window::ExitCondition;
 
-use crate::plugin::{GigaVoxelsPlugin, VolumeWorkingSet, VoxelCamera, VoxelVolume};
+use crate::plugin::{GigaVoxelsPlugin, Residency, VolumeWorkingSet, VoxelCamera, VoxelVolume};
 use crate::reference::image::{Image as GvImage, srgb_to_linear};
 use crate::scene::SceneDesc;
+use crate::streaming::{StreamStats, VolumeStream};
 
 /// A frame rendered on the GPU.
 pub struct GpuFrame {
@@ -31,8 +32,32 @@ pub struct GpuFrame {
     pub frame_ms: f64,
     /// Frames measured for `frame_ms`.
     pub frames: u32,
-    /// Each volume's working set as the GPU drew it (spawn order).
+    /// Each volume's working set as the GPU drew it (spawn order): the preload's tree, or
+    /// the resident tree of the streaming cache.
     pub working_sets: Vec<crate::reference::instance::VolumeInstance>,
+    /// Streaming: every frame's counters, from the first.
+    pub stream: Vec<crate::streaming::StreamFrameStats>,
+    /// Streaming: the frame whose feedback first requested nothing after the last change.
+    pub converged_at: Option<u64>,
+}
+
+/// How a headless GPU render runs.
+#[derive(Clone, Debug)]
+pub struct GpuOptions {
+    /// Frames timed after the capture.
+    pub measure: u32,
+    pub with_log: bool,
+    pub residency: Residency,
+    /// Most updates before giving up (streaming: before capturing unconverged).
+    pub max_frames: u32,
+    /// The camera's streaming feedback mode.
+    pub feedback: crate::cache::FeedbackMode,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions { measure: 0, with_log: false, residency: Residency::Preload, max_frames: 2000, feedback: Default::default() }
+    }
 }
 
 /// Why no GPU frame was produced.
@@ -57,13 +82,21 @@ pub fn find_adapter() -> Result<String, GpuError> {
 #[derive(Resource, Default)]
 struct Captured(Option<bevy::image::Image>);
 
-/// Renders `desc` on the GPU; `measure` extra frames are timed after the capture.
+/// Renders `desc` on the GPU from preloaded trees; `measure` extra frames are timed after
+/// the capture.
 pub fn render_gpu(desc: &SceneDesc, measure: u32, with_log: bool) -> Result<GpuFrame, GpuError> {
     render_gpu_with(desc, measure, with_log, |_| {})
 }
 
 /// [`render_gpu`] with a hook that adds more to the world (meshes, lights) before the first frame.
 pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: impl FnOnce(&mut World)) -> Result<GpuFrame, GpuError> {
+    render_gpu_opts(desc, &GpuOptions { measure, with_log, ..GpuOptions::default() }, setup)
+}
+
+/// Renders `desc` on the GPU as `opts` says. Streaming starts from empty pools and captures
+/// once the rays stopped asking (or after `max_frames`).
+pub fn render_gpu_opts(desc: &SceneDesc, opts: &GpuOptions, setup: impl FnOnce(&mut World)) -> Result<GpuFrame, GpuError> {
+    let (measure, with_log) = (opts.measure, opts.with_log);
     find_adapter()?;
     let (w, h) = (desc.settings.width, desc.settings.height);
     let mut app = App::new();
@@ -82,6 +115,7 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     if !with_log {
         plugins = plugins.disable::<bevy::log::LogPlugin>();
     }
+    app.insert_resource(opts.residency.clone());
     app.add_plugins((plugins, ScheduleRunnerPlugin::default(), GigaVoxelsPlugin)).init_resource::<Captured>();
     app.finish();
     app.cleanup();
@@ -100,21 +134,35 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
         Msaa::Off,
         Tonemapping::None,
         DebandDither::Disabled,
-        VoxelCamera::from(s),
+        VoxelCamera { feedback: opts.feedback, ..VoxelCamera::from(s) },
     ));
     for v in &desc.volumes {
         app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
     }
     setup(app.world_mut());
     let adapter = app.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone()).unwrap_or_default();
+    let streaming = matches!(opts.residency, Residency::Streaming(_));
     let mut requested = None;
     let mut times = Vec::new();
-    for frame in 0..2000u32 {
+    let mut stream = Vec::new();
+    let (mut last_change, mut converged_at) = (0u64, None);
+    // A few frames beyond the limit deliver a capture requested at it.
+    let updates = opts.max_frames + 32;
+    for frame in 0..updates {
         let start = Instant::now();
         app.update();
         app.world().resource::<RenderDevice>().poll(PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("device poll: {e}")))?;
         let elapsed = start.elapsed().as_secs_f64() * 1e3;
-        let ready = {
+        let ready = if streaming {
+            let st = app.world().resource::<StreamStats>().0;
+            stream.push(st);
+            if st.requests > 0 || st.produced > 0 || st.in_flight > 0 {
+                last_change = st.frame;
+            } else if converged_at.is_none() && st.feedback_frame > last_change && st.feedback_frame > 0 {
+                converged_at = Some(st.feedback_frame);
+            }
+            converged_at.is_some() || frame >= opts.max_frames
+        } else {
             let world = app.world_mut();
             let mut q = world.query::<&VolumeWorkingSet>();
             q.iter(world).count() == desc.volumes.len()
@@ -137,12 +185,16 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     }
     let working_sets: Vec<crate::reference::instance::VolumeInstance> = {
         let world = app.world_mut();
-        let mut q = world.query::<(Entity, &VolumeWorkingSet)>();
-        let mut v: Vec<_> = q.iter(world).map(|(e, w)| (e, w.0.clone())).collect();
+        let mut v: Vec<_> = if streaming {
+            world.query::<(Entity, &VolumeStream)>().iter(world).map(|(e, s)| (e, s.volume.instance())).collect()
+        } else {
+            world.query::<(Entity, &VolumeWorkingSet)>().iter(world).map(|(e, w)| (e, w.0.clone())).collect()
+        };
         v.sort_by_key(|(e, _)| *e);
         v.into_iter().map(|(_, w)| w).collect()
     };
-    let captured = app.world_mut().resource_mut::<Captured>().0.take().ok_or_else(|| GpuError::Failed("no frame was captured in 2000 updates".into()))?;
+    let captured =
+        app.world_mut().resource_mut::<Captured>().0.take().ok_or_else(|| GpuError::Failed(format!("no frame was captured in {updates} updates")))?;
     let rgba = captured.try_into_dynamic().map_err(|e| GpuError::Failed(format!("captured image: {e}")))?.to_rgba8();
     let mut image = GvImage::new(w, h);
     for (i, p) in rgba.pixels().enumerate() {
@@ -150,5 +202,5 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
     }
     times.sort_by(f64::total_cmp);
     let frame_ms = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-    Ok(GpuFrame { image, adapter, frame_ms, frames: times.len() as u32, working_sets })
+    Ok(GpuFrame { image, adapter, frame_ms, frames: times.len() as u32, working_sets, stream, converged_at })
 }

@@ -112,10 +112,37 @@ pub struct PoolLimits {
     pub max_storage_binding: u64,
 }
 
-/// Packs `volumes` into one set of pools sized within the adapter's `limits`.
-pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<PackedScene, PackError> {
+/// What the pool layout needs of one volume: its description and its pool sizes.
+#[derive(Clone, Copy)]
+pub struct LayoutVolume<'a> {
+    pub info: crate::production::VolumeInfo,
+    /// Node tiles (the whole fixed pool when streaming).
+    pub tiles: u32,
+    /// Brick slots (the whole fixed pool when streaming).
+    pub slots: u32,
+    pub transfer: Option<&'a crate::reference::transfer::PreIntegratedTable>,
+}
+
+/// Where every volume's nodes, tiles and bricks sit in the shared pools.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PoolLayout {
+    /// The volume table, transforms not yet set ([`set_transform`]).
+    pub volumes: Vec<GpuVolume>,
+    pub atlas_size: [u32; 3],
+    /// Nodes, node tiles and brick slots of all volumes.
+    pub nodes: u32,
+    pub tiles: u32,
+    pub slots: u32,
+    /// Transfer-function texels (at least one, so the binding is never empty).
+    pub tf_table: Vec<[f32; 4]>,
+}
+
+/// Lays out `volumes` in one node buffer, one atlas and one transfer table within the
+/// adapter's `limits`: per volume, `node_offset` / `tile_offset` / `brick_offset` and the
+/// brick packing.
+pub fn layout_volumes(volumes: &[LayoutVolume], limits: PoolLimits) -> Result<PoolLayout, PackError> {
     let max_3d = limits.max_3d;
-    let node_bytes: u64 = volumes.iter().map(|v| v.tree.nodes.gpu_bytes()).sum();
+    let node_bytes: u64 = volumes.iter().map(|v| v.tiles as u64 * v.info.n.pow(3) as u64 * 8).sum();
     if node_bytes > limits.max_storage_binding {
         return Err(PackError::NodePoolTooLarge { needed: node_bytes, limit: limits.max_storage_binding });
     }
@@ -124,70 +151,89 @@ pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<Pack
         return Err(PackError::TooManyVolumes { count: volumes.len(), max });
     }
     // A roughly cubic atlas: side ≈ cbrt(total texels), at least the largest slot.
-    let total: f64 = volumes.iter().map(|v| v.tree.bricks.slots() as f64 * (v.tree.bricks.side() as f64).powi(3)).sum();
-    let largest = volumes.iter().map(|v| v.tree.bricks.side()).max().unwrap_or(1);
+    let total: f64 = volumes.iter().map(|v| v.slots as f64 * (v.info.brick_side() as f64).powi(3)).sum();
+    let largest = volumes.iter().map(|v| v.info.brick_side()).max().unwrap_or(1);
     let width = ((total.cbrt().ceil() as u32).max(largest) * 5 / 4).next_multiple_of(16).min(max_3d).max(largest);
-    let mut packed = PackedScene::default();
+    let mut layout = PoolLayout { tf_table: vec![[0.0; 4]], ..Default::default() };
     let mut origin_z = 0u32;
-    let mut packings = Vec::new();
     for v in volumes {
-        let side = v.tree.bricks.side();
+        let side = v.info.brick_side();
         let per = (width / side).max(1);
-        let layers = v.tree.bricks.slots().div_ceil(per * per);
-        packings.push(GpuBrickPacking { per_x: per, per_y: per, origin_z, side });
-        origin_z += layers * side;
+        let packing = GpuBrickPacking { per_x: per, per_y: per, origin_z, side };
+        origin_z += v.slots.div_ceil(per * per) * side;
+        let tf_offset = match (v.transfer, v.info.kind) {
+            (Some(t), VoxelKind::Scalar) => {
+                let offset = layout.tf_table.len() as u32;
+                layout.tf_table.extend_from_slice(t.texels());
+                offset
+            }
+            _ => 0,
+        };
+        layout.volumes.push(GpuVolume {
+            volume_from_world: [[0.0; 4]; 4],
+            normal_from_local: [[0.0; 4]; 3],
+            n: v.info.n,
+            m: v.info.m,
+            kind: match v.info.kind {
+                VoxelKind::Material => 0,
+                VoxelKind::Scalar => 1,
+            },
+            node_offset: layout.nodes,
+            packing,
+            sigma_scale: v.info.sigma_scale,
+            tf_offset,
+            tile_offset: layout.tiles,
+            brick_offset: layout.slots,
+        });
+        layout.nodes += v.tiles * v.info.n.pow(3);
+        layout.tiles += v.tiles;
+        layout.slots += v.slots;
     }
     let depth = origin_z.max(1);
     if depth > max_3d {
         return Err(PackError::AtlasTooDeep { needed: depth, limit: max_3d });
     }
-    packed.atlas_size = [width, width, depth];
-    packed.atlas = vec![[0u16; 4]; width as usize * width as usize * depth as usize];
-    packed.tf_table.push([0.0; 4]);
-    for (i, (v, packing)) in volumes.iter().zip(&packings).enumerate() {
+    layout.atlas_size = [width, width, depth];
+    Ok(layout)
+}
+
+/// A brick slot as `Rgba16Float` texels (x fastest), checked against the f16 range.
+pub fn brick_texels(voxels: &[crate::structure::Voxel], volume: usize) -> Result<Vec<[u16; 4]>, PackError> {
+    voxels
+        .iter()
+        .map(|v| match v.iter().find(|c| !(c.abs() <= F16_MAX)) {
+            Some(bad) => Err(PackError::F16Overflow { volume, value: *bad }),
+            None => Ok(v.map(f32_to_f16_bits)),
+        })
+        .collect()
+}
+
+/// Packs `volumes` into one set of pools sized within the adapter's `limits`.
+pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<PackedScene, PackError> {
+    let layout_in: Vec<LayoutVolume> = volumes
+        .iter()
+        .map(|v| LayoutVolume { info: v.tree.info, tiles: v.tree.nodes.tiles(), slots: v.tree.bricks.slots(), transfer: v.transfer.as_ref().map(|t| &t.1) })
+        .collect();
+    let layout = layout_volumes(&layout_in, limits)?;
+    let [width, height, depth] = layout.atlas_size;
+    let mut packed = PackedScene { atlas_size: layout.atlas_size, tf_table: layout.tf_table.clone(), ..Default::default() };
+    packed.atlas = vec![[0u16; 4]; width as usize * height as usize * depth as usize];
+    for (i, (v, gpu)) in volumes.iter().zip(&layout.volumes).enumerate() {
         let tree = &v.tree;
-        let node_offset = packed.nodes.len() as u32;
         packed.nodes.extend(tree.nodes.nodes().iter().map(|n| [n.child, n.data]));
-        let side = tree.bricks.side();
+        let side = tree.bricks.side() as usize;
         for slot in 0..tree.bricks.slots() {
-            let o = packing.slot_origin(slot);
+            let texels = brick_texels(tree.bricks.slot(slot), i)?;
+            let o = gpu.packing.slot_origin(slot).map(|c| c as usize);
             for z in 0..side {
                 for y in 0..side {
-                    for x in 0..side {
-                        let voxel = tree.bricks.voxel(slot, x, y, z);
-                        if let Some(bad) = voxel.iter().find(|c| !(c.abs() <= F16_MAX)) {
-                            return Err(PackError::F16Overflow { volume: i, value: *bad });
-                        }
-                        let idx = (o[0] + x) as usize + width as usize * ((o[1] + y) as usize + width as usize * (o[2] + z) as usize);
-                        packed.atlas[idx] = voxel.map(f32_to_f16_bits);
-                    }
+                    let row = (o[0]) + width as usize * ((o[1] + y) + height as usize * (o[2] + z));
+                    packed.atlas[row..row + side].copy_from_slice(&texels[side * (y + side * z)..side * (y + side * z) + side]);
                 }
             }
         }
-        let tf_offset = match (&v.transfer, tree.info.kind) {
-            (Some(t), VoxelKind::Scalar) => {
-                let offset = packed.tf_table.len() as u32;
-                packed.tf_table.extend_from_slice(t.1.texels());
-                offset
-            }
-            _ => 0,
-        };
-        let mut gpu = GpuVolume {
-            volume_from_world: [[0.0; 4]; 4],
-            normal_from_local: [[0.0; 4]; 3],
-            n: tree.info.n,
-            m: tree.info.m,
-            kind: match tree.info.kind {
-                VoxelKind::Material => 0,
-                VoxelKind::Scalar => 1,
-            },
-            node_offset,
-            packing: *packing,
-            sigma_scale: tree.info.sigma_scale,
-            tf_offset,
-            _pad: [0; 2],
-        };
-        set_transform(&mut gpu, v);
+        let mut gpu = *gpu;
+        set_transform(&mut gpu, v.world_from_volume);
         packed.volumes.push(gpu);
     }
     Ok(packed)
@@ -195,9 +241,9 @@ pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<Pack
 
 /// Writes a volume's current frame (`volume_from_world`, normal matrix) into its GPU entry;
 /// the only part of the volume table that changes while the trees stay.
-pub fn set_transform(gpu: &mut GpuVolume, v: &VolumeInstance) {
-    gpu.volume_from_world = Mat4::from(v.world_from_volume.inverse()).to_cols_array_2d();
-    gpu.normal_from_local = mat3_padded(v.normal_from_local());
+pub fn set_transform(gpu: &mut GpuVolume, world_from_volume: bevy::math::Affine3A) {
+    gpu.volume_from_world = Mat4::from(world_from_volume.inverse()).to_cols_array_2d();
+    gpu.normal_from_local = mat3_padded(Mat3::from(world_from_volume.matrix3).inverse().transpose());
 }
 
 fn mat3_padded(m: Mat3) -> [[f32; 4]; 3] {

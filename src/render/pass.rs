@@ -14,17 +14,23 @@ use bevy::core_pipeline::{Core3d, Core3dSystems};
 use bevy::math::{Affine3A, Mat4, Vec4Swizzles};
 use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
-use bevy::render::render_resource::binding_types::{sampler, storage_buffer_read_only_sized, texture_3d, texture_depth_2d, uniform_buffer_sized};
+use bevy::render::render_asset::RenderAssets;
+use bevy::render::render_resource::binding_types::{
+    sampler, storage_buffer_read_only_sized, storage_buffer_sized, texture_2d, texture_3d, texture_depth_2d, uniform_buffer_sized,
+};
 use bevy::render::render_resource::*;
 use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery};
+use bevy::render::storage::{GpuShaderBuffer, ShaderBuffer};
 use bevy::render::sync_world::RenderEntity;
 use bevy::render::view::{ExtractedView, Msaa, ViewDepthTexture, ViewTarget};
-use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, RenderSystems};
+use bevy::render::{Extract, ExtractSchedule, MainWorld, Render, RenderApp, RenderStartup, RenderSystems};
 use bevy::shader::{Shader, ShaderDefVal};
 
+use super::feedback::{GpuCompactParams, VolumeUpload};
 use super::gpu_types::{GpuRayParams, GpuViewParams, GpuVolume};
-use super::pack::{PackedScene, PoolLimits, pack_scene, set_transform};
+use super::pack::{PackedScene, PoolLayout, PoolLimits, pack_scene, set_transform};
 use super::shader_defs::shader_defs;
+use crate::cache::FeedbackMode;
 use crate::plugin::{VolumeWorkingSet, VoxelCamera};
 use crate::reference::instance::VolumeInstance;
 
@@ -38,8 +44,11 @@ const LIBRARIES: &[(&str, &str)] = &[
     ("gv/transfer.wgsl", include_str!("../../shaders/gv/transfer.wgsl")),
     ("gv/traverse.wgsl", include_str!("../../shaders/gv/traverse.wgsl")),
     ("gv/view.wgsl", include_str!("../../shaders/gv/view.wgsl")),
+    ("gv/scan.wgsl", include_str!("../../shaders/gv/scan.wgsl")),
 ];
 const RAYCAST: &str = include_str!("../../shaders/raycast.wgsl");
+const COMPACT: &str = include_str!("../../shaders/compact.wgsl");
+const COMPACT_LISTS: &str = include_str!("../../shaders/compact_lists.wgsl");
 
 /// The ray-cast pass and its pools.
 pub struct VoxelRaycastPlugin;
@@ -49,6 +58,8 @@ pub struct VoxelRaycastPlugin;
 struct ShaderHandles {
     _libraries: Vec<Handle<Shader>>,
     _raycast: Handle<Shader>,
+    _compact: Handle<Shader>,
+    _compact_lists: Handle<Shader>,
 }
 
 impl Plugin for VoxelRaycastPlugin {
@@ -56,22 +67,28 @@ impl Plugin for VoxelRaycastPlugin {
         let mut shaders = app.world_mut().resource_mut::<Assets<Shader>>();
         let libraries = LIBRARIES.iter().map(|(path, src)| shaders.add(Shader::from_wgsl(*src, *path))).collect();
         let raycast = shaders.add(Shader::from_wgsl(RAYCAST, "raycast.wgsl"));
-        let handles = ShaderHandles { _libraries: libraries, _raycast: raycast.clone() };
+        let compact = shaders.add(Shader::from_wgsl(COMPACT, "compact.wgsl"));
+        let compact_lists = shaders.add(Shader::from_wgsl(COMPACT_LISTS, "compact_lists.wgsl"));
+        let handles = ShaderHandles { _libraries: libraries, _raycast: raycast.clone(), _compact: compact.clone(), _compact_lists: compact_lists.clone() };
         app.insert_resource(handles);
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
         render_app
-            .insert_resource(RaycastShader(raycast))
+            .insert_resource(RaycastShader(raycast, compact, compact_lists))
             .init_resource::<ExtractedVolumes>()
+            .init_resource::<ExtractedStreams>()
             .init_resource::<SpecializedRenderPipelines<RaycastPipeline>>()
             .add_systems(RenderStartup, init_raycast_pipeline)
-            .add_systems(ExtractSchedule, (extract_volumes, extract_voxel_cameras))
-            .add_systems(Render, (prepare_pools.in_set(RenderSystems::PrepareResources), prepare_views.in_set(RenderSystems::PrepareBindGroups)))
+            .add_systems(ExtractSchedule, (extract_volumes, extract_voxel_cameras, extract_streams))
+            .add_systems(
+                Render,
+                ((prepare_pools, prepare_stream_pools).in_set(RenderSystems::PrepareResources), prepare_views.in_set(RenderSystems::PrepareBindGroups)),
+            )
             .add_systems(Core3d, voxel_raycast_pass.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass));
     }
 }
 
 #[derive(Resource, Clone)]
-struct RaycastShader(Handle<Shader>);
+struct RaycastShader(Handle<Shader>, Handle<Shader>, Handle<Shader>);
 
 /// This frame's volumes, in entity order.
 #[derive(Resource, Default)]
@@ -102,11 +119,59 @@ fn extract_voxel_cameras(mut commands: Commands, cameras: Extract<Query<(RenderE
     }
 }
 
-/// The GPU pools of the current working sets.
+/// What the streaming stages hand the render world each frame (taken from the main world).
+#[derive(Resource, Default)]
+struct ExtractedStreams {
+    generation: u64,
+    layout: Option<std::sync::Arc<PoolLayout>>,
+    /// `world_from_volume` of each laid-out volume.
+    transforms: Vec<Affine3A>,
+    uploads: Vec<VolumeUpload>,
+    frame: u32,
+    readback: Option<Handle<ShaderBuffer>>,
+    readback_words: u32,
+}
+
+fn extract_streams(mut main: ResMut<MainWorld>, mut out: ResMut<ExtractedStreams>) {
+    let Some(layout) = main.get_resource::<crate::streaming::StreamLayout>().cloned() else { return };
+    let streaming = matches!(main.get_resource::<crate::streaming::Residency>(), Some(crate::streaming::Residency::Streaming(_)));
+    if !streaming || layout.layout.is_none() {
+        out.layout = None;
+        return;
+    }
+    out.generation = layout.generation;
+    out.layout = layout.layout.clone();
+    out.transforms = layout
+        .key
+        .iter()
+        .map(|(e, _)| main.get::<GlobalTransform>(*e).map_or(Affine3A::IDENTITY, |xf| xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5))))
+        .collect();
+    out.uploads = std::mem::take(&mut main.resource_mut::<crate::streaming::StreamUploads>().0);
+    out.frame = main.resource::<crate::streaming::StreamClock>().0 as u32;
+    if let Some(rb) = main.get_resource::<crate::streaming::FeedbackReadback>() {
+        out.readback = Some(rb.buffer.clone());
+        out.readback_words = rb.capacity_words;
+    }
+}
+
+/// The usage-stamp feedback buffers of streaming pools.
+struct FeedbackPools {
+    tile_stamps: Buffer,
+    brick_stamps: Buffer,
+    request_stamps: Buffer,
+    compact_params: Buffer,
+    frame: u32,
+}
+
+/// The GPU pools of the current working sets (preload) or of the streaming layout.
 #[derive(Resource)]
 pub struct GpuPools {
-    /// Which trees are packed (entity, tree pointer).
+    /// Which trees are packed (entity, tree pointer); empty for streaming pools.
     key: Vec<(Entity, usize)>,
+    /// Layout generation of streaming pools (0 for preload).
+    generation: u64,
+    atlas: Texture,
+    feedback: Option<FeedbackPools>,
     nodes: Buffer,
     volumes: Buffer,
     volume_templates: Vec<GpuVolume>,
@@ -128,11 +193,14 @@ fn prepare_pools(
     let key: Vec<(Entity, usize)> = extracted.volumes.iter().map(|(e, v)| (*e, std::sync::Arc::as_ptr(&v.tree) as usize)).collect();
     let instances: Vec<VolumeInstance> = extracted.volumes.iter().map(|(_, v)| v.clone()).collect();
     if let Some(mut pools) = pools {
+        if pools.generation != 0 {
+            return; // streaming pools
+        }
         if pools.key == key {
             // Same trees: only transforms may have moved.
             let mut table = pools.volume_templates.clone();
             for (g, v) in table.iter_mut().zip(&instances) {
-                set_transform(g, v);
+                set_transform(g, v.world_from_volume);
             }
             queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
             pools.volume_templates = table;
@@ -170,7 +238,23 @@ fn prepare_pools(
         TextureDataOrder::LayerMajor,
         bytemuck::cast_slice(&packed.atlas),
     );
-    let sampler = device.create_sampler(&SamplerDescriptor {
+    let sampler = brick_sampler(&device);
+    commands.insert_resource(GpuPools {
+        key,
+        generation: 0,
+        atlas_view: atlas.create_view(&TextureViewDescriptor::default()),
+        atlas,
+        feedback: None,
+        nodes,
+        volumes,
+        volume_templates: packed.volumes.clone(),
+        sampler,
+        tf,
+    });
+}
+
+fn brick_sampler(device: &RenderDevice) -> Sampler {
+    device.create_sampler(&SamplerDescriptor {
         label: Some("gv_brick_sampler"),
         mag_filter: FilterMode::Linear,
         min_filter: FilterMode::Linear,
@@ -178,26 +262,131 @@ fn prepare_pools(
         address_mode_v: AddressMode::ClampToEdge,
         address_mode_w: AddressMode::ClampToEdge,
         ..Default::default()
-    });
-    commands.insert_resource(GpuPools {
-        key,
-        nodes,
-        volumes,
-        volume_templates: packed.volumes.clone(),
-        atlas_view: atlas.create_view(&TextureViewDescriptor::default()),
-        sampler,
-        tf,
-    });
+    })
+}
+
+/// Streaming pools: created empty at a layout's capacity when the layout changes, then
+/// written tile by tile and slot by slot from the frame's uploads; the volume table and
+/// the compaction's frame every frame.
+fn prepare_stream_pools(
+    mut commands: Commands,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+    mut streams: ResMut<ExtractedStreams>,
+    pools: Option<ResMut<GpuPools>>,
+) {
+    let Some(layout) = streams.layout.clone() else {
+        if pools.as_ref().is_some_and(|p| p.generation != 0) {
+            commands.remove_resource::<GpuPools>();
+        }
+        return;
+    };
+    match pools {
+        Some(mut p) if p.generation == streams.generation => write_stream_frame(&mut p, &queue, &mut streams, &layout),
+        _ => {
+            let zeroed = |label: &str, bytes: u64, usage: BufferUsages| {
+                device.create_buffer(&BufferDescriptor {
+                    label: Some(label),
+                    size: bytes.max(16),
+                    usage: usage | BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            };
+            let storage = BufferUsages::STORAGE;
+            let [w, h, d] = layout.atlas_size;
+            let atlas = device.create_texture(&TextureDescriptor {
+                label: Some("gv_brick_atlas"),
+                size: Extent3d { width: w, height: h, depth_or_array_layers: d },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: TextureDimension::D3,
+                format: TextureFormat::Rgba16Float,
+                usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
+                view_formats: &[],
+            });
+            let tf = device.create_buffer_with_data(&BufferInitDescriptor {
+                label: Some("gv_transfer"),
+                contents: bytemuck::cast_slice(&layout.tf_table),
+                usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
+            });
+            let feedback = FeedbackPools {
+                tile_stamps: zeroed("gv_tile_stamps", layout.tiles as u64 * 4, storage),
+                brick_stamps: zeroed("gv_brick_stamps", layout.slots as u64 * 4, storage),
+                request_stamps: zeroed("gv_request_stamps", layout.nodes as u64 * 4, storage),
+                compact_params: zeroed("gv_compact_params", std::mem::size_of::<GpuCompactParams>() as u64, BufferUsages::UNIFORM),
+                frame: 0,
+            };
+            let mut fresh = GpuPools {
+                key: Vec::new(),
+                generation: streams.generation,
+                atlas_view: atlas.create_view(&TextureViewDescriptor::default()),
+                atlas,
+                feedback: Some(feedback),
+                nodes: zeroed("gv_nodes", layout.nodes as u64 * 8, storage),
+                volumes: zeroed("gv_volumes", (layout.volumes.len().max(1) * std::mem::size_of::<GpuVolume>()) as u64, storage),
+                volume_templates: layout.volumes.clone(),
+                sampler: brick_sampler(&device),
+                tf,
+            };
+            // The main world re-sent every tile and brick with the new layout.
+            write_stream_frame(&mut fresh, &queue, &mut streams, &layout);
+            commands.insert_resource(fresh);
+        }
+    }
+}
+
+fn write_stream_frame(pools: &mut GpuPools, queue: &RenderQueue, streams: &mut ExtractedStreams, layout: &PoolLayout) {
+    let mut table = layout.volumes.clone();
+    for (g, xf) in table.iter_mut().zip(&streams.transforms) {
+        set_transform(g, *xf);
+    }
+    queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
+    for up in streams.uploads.drain(..) {
+        let Some(gpu) = layout.volumes.get(up.volume) else { continue };
+        let tl = gpu.n.pow(3);
+        for (tile, nodes) in &up.tiles {
+            queue.write_buffer(&pools.nodes, (gpu.node_offset as u64 + (*tile * tl) as u64) * 8, bytemuck::cast_slice(nodes));
+        }
+        let side = gpu.packing.side;
+        for (slot, texels) in &up.slots {
+            let o = gpu.packing.slot_origin(*slot);
+            queue.write_texture(
+                TexelCopyTextureInfo { texture: &pools.atlas, mip_level: 0, origin: Origin3d { x: o[0], y: o[1], z: o[2] }, aspect: TextureAspect::All },
+                bytemuck::cast_slice(texels),
+                TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(side * 8), rows_per_image: Some(side) },
+                Extent3d { width: side, height: side, depth_or_array_layers: side },
+            );
+        }
+    }
+    let capacity = streams.readback_words.saturating_sub(super::shader_defs::COMPACT_HEADER);
+    if let Some(fb) = pools.feedback.as_mut() {
+        fb.frame = streams.frame;
+        let cp = GpuCompactParams { frame: streams.frame, tiles: layout.tiles, bricks: layout.slots, nodes: layout.nodes, capacity, _pad: [0; 3] };
+        queue.write_buffer(&fb.compact_params, 0, bytemuck::bytes_of(&cp));
+    }
 }
 
 #[derive(Resource)]
 struct RaycastPipeline {
     pools_layout: BindGroupLayoutDescriptor,
     view_layout: BindGroupLayoutDescriptor,
+    feedback_layout: BindGroupLayoutDescriptor,
+    compact_layout: BindGroupLayoutDescriptor,
+    compact: CachedComputePipelineId,
+    lists_layout: BindGroupLayoutDescriptor,
+    compact_lists: CachedComputePipelineId,
     shader: Handle<Shader>,
 }
 
-fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>) {
+/// What a view's rays write besides colour.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PassFeedback {
+    None,
+    Stamps,
+    Lists,
+}
+
+fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>, cache: Res<PipelineCache>) {
     let pools_layout = BindGroupLayoutDescriptor::new(
         "gv_pools",
         &BindGroupLayoutEntries::sequential(
@@ -216,17 +405,86 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>) {
         "gv_view",
         &BindGroupLayoutEntries::sequential(ShaderStages::FRAGMENT, (uniform_buffer_sized(false, None), texture_depth_2d())),
     );
-    commands.insert_resource(RaycastPipeline { pools_layout, view_layout, shader: shader.0.clone() });
+    let feedback_layout = BindGroupLayoutDescriptor::new(
+        "gv_feedback",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::FRAGMENT,
+            (storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None)),
+        ),
+    );
+    let compact_layout = BindGroupLayoutDescriptor::new(
+        "gv_compact",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                uniform_buffer_sized(false, None),
+                storage_buffer_read_only_sized(false, None),
+                storage_buffer_read_only_sized(false, None),
+                storage_buffer_read_only_sized(false, None),
+                storage_buffer_sized(false, None),
+            ),
+        ),
+    );
+    let compact = cache.queue_compute_pipeline(ComputePipelineDescriptor {
+        label: Some("gv_compact".into()),
+        layout: vec![compact_layout.clone()],
+        shader: shader.1.clone(),
+        shader_defs: defs(PassFeedback::None),
+        entry_point: Some("compact".into()),
+        ..Default::default()
+    });
+    let uint_texture = || texture_2d(TextureSampleType::Uint);
+    let lists_layout = BindGroupLayoutDescriptor::new(
+        "gv_compact_lists",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (uniform_buffer_sized(false, None), uint_texture(), uint_texture(), uint_texture(), storage_buffer_sized(false, None)),
+        ),
+    );
+    let compact_lists = cache.queue_compute_pipeline(ComputePipelineDescriptor {
+        label: Some("gv_compact_lists".into()),
+        layout: vec![lists_layout.clone()],
+        shader: shader.2.clone(),
+        shader_defs: defs(PassFeedback::None),
+        entry_point: Some("compact_lists".into()),
+        ..Default::default()
+    });
+    commands.insert_resource(RaycastPipeline {
+        pools_layout,
+        view_layout,
+        feedback_layout,
+        compact_layout,
+        compact,
+        lists_layout,
+        compact_lists,
+        shader: shader.0.clone(),
+    });
+}
+
+fn defs(feedback: PassFeedback) -> Vec<ShaderDefVal> {
+    let mut d: Vec<ShaderDefVal> = shader_defs().into_iter().map(|(k, v)| ShaderDefVal::UInt(k.into(), v)).collect();
+    match feedback {
+        PassFeedback::None => {}
+        PassFeedback::Stamps => d.push(ShaderDefVal::Bool("GV_FEEDBACK".into(), true)),
+        PassFeedback::Lists => d.push(ShaderDefVal::Bool("GV_NODE_LISTS".into(), true)),
+    }
+    d
 }
 
 impl SpecializedRenderPipeline for RaycastPipeline {
-    type Key = TextureFormat;
+    /// Target format, and whether the rays write streaming feedback.
+    type Key = (TextureFormat, PassFeedback);
 
-    fn specialize(&self, format: TextureFormat) -> RenderPipelineDescriptor {
-        let shader_defs: Vec<ShaderDefVal> = shader_defs().into_iter().map(|(k, v)| ShaderDefVal::UInt(k.into(), v)).collect();
+    fn specialize(&self, (format, feedback): (TextureFormat, PassFeedback)) -> RenderPipelineDescriptor {
+        let shader_defs = defs(feedback);
+        let mut layout = vec![self.pools_layout.clone(), self.view_layout.clone()];
+        if feedback == PassFeedback::Stamps {
+            layout.push(self.feedback_layout.clone());
+        }
+        let list_target = Some(ColorTargetState { format: TextureFormat::Rgba32Uint, blend: None, write_mask: ColorWrites::ALL });
         RenderPipelineDescriptor {
             label: Some("gv_raycast".into()),
-            layout: vec![self.pools_layout.clone(), self.view_layout.clone()],
+            layout,
             vertex: VertexState { shader: self.shader.clone(), shader_defs: shader_defs.clone(), entry_point: Some("vertex".into()), buffers: vec![] },
             fragment: Some(FragmentState {
                 shader: self.shader.clone(),
@@ -240,7 +498,10 @@ impl SpecializedRenderPipeline for RaycastPipeline {
                         alpha: BlendComponent { src_factor: BlendFactor::One, dst_factor: BlendFactor::OneMinusSrcAlpha, operation: BlendOperation::Add },
                     }),
                     write_mask: ColorWrites::ALL,
-                })],
+                })]
+                .into_iter()
+                .chain(if feedback == PassFeedback::Lists { vec![list_target.clone(); 3] } else { vec![] })
+                .collect(),
             }),
             ..Default::default()
         }
@@ -260,6 +521,32 @@ pub struct ViewRaycast {
     pipeline: CachedRenderPipelineId,
     pools: BindGroup,
     view: BindGroup,
+    feedback: ViewFeedback,
+}
+
+/// Streaming work of a view after its ray-cast pass.
+enum ViewFeedback {
+    None,
+    /// The stamp buffers (group 2 of the pass) and the compaction's bind group.
+    Stamps {
+        stamps: BindGroup,
+        compact: BindGroup,
+        kernel: CachedComputePipelineId,
+    },
+    /// The 3 node-list targets of the pass and the list compaction's bind group.
+    Lists {
+        targets: [TextureView; 3],
+        compact: BindGroup,
+        kernel: CachedComputePipelineId,
+    },
+}
+
+/// A view's node-list targets (3 × Rgba32Uint) and the list compaction's uniform.
+#[derive(Component, Clone)]
+struct NodeListTargets {
+    size: UVec2,
+    views: [TextureView; 3],
+    params: Buffer,
 }
 
 fn prepare_views(
@@ -271,11 +558,22 @@ fn prepare_views(
     pools: Option<Res<GpuPools>>,
     extracted: Res<ExtractedVolumes>,
     queue: Res<RenderQueue>,
-    views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ViewDepthTexture, &Msaa, &ExtractedVoxelCamera, Option<&RaycastUniforms>)>,
+    views: Query<(
+        Entity,
+        &ExtractedView,
+        &ExtractedCamera,
+        &ViewDepthTexture,
+        &Msaa,
+        &ExtractedVoxelCamera,
+        Option<&RaycastUniforms>,
+        Option<&NodeListTargets>,
+    )>,
+    streams: Res<ExtractedStreams>,
+    shader_buffers: Res<RenderAssets<GpuShaderBuffer>>,
     mut warned: Local<bool>,
 ) {
     let (Some(pipeline), Some(pools)) = (pipeline, pools) else { return };
-    for (entity, view, camera, depth, msaa, settings, uniforms) in &views {
+    for (entity, view, camera, depth, msaa, settings, uniforms, lists) in &views {
         if *msaa != Msaa::Off {
             if !*warned {
                 error!("gigavoxels: voxel cameras need `Msaa::Off` (the pass samples the depth buffer); this camera draws no volumes");
@@ -285,7 +583,11 @@ fn prepare_views(
             continue;
         }
         let Some(size) = camera.physical_viewport_size else { continue };
-        let params = GpuRayParams::new(&settings.0, extracted.volumes.len() as u32);
+        let mut params = GpuRayParams::new(&settings.0, extracted.volumes.len() as u32);
+        if let Some(fb) = &pools.feedback {
+            params.volume_count = pools.volume_templates.len() as u32;
+            params.frame = fb.frame;
+        }
         let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
         // Uniform buffers live with the view and are rewritten in place each frame.
         let uniforms = match uniforms {
@@ -325,8 +627,81 @@ fn prepare_views(
             &cache.get_bind_group_layout(&pipeline.view_layout),
             &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())),
         );
-        let id = pipelines.specialize(&cache, &pipeline, view.target_format);
-        commands.entity(entity).insert(ViewRaycast { pipeline: id, pools: pools_group, view: view_group });
+        let readback = streams.readback.as_ref().and_then(|h| shader_buffers.get(h));
+        let capacity = streams.readback_words.saturating_sub(super::shader_defs::COMPACT_HEADER);
+        let (feedback, mode) = match (&pools.feedback, readback, settings.0.feedback) {
+            (Some(_), None, _) => continue, // the readback buffer is not on the GPU yet
+            (None, _, _) => (ViewFeedback::None, PassFeedback::None),
+            (Some(fb), Some(out), FeedbackMode::UsageStamps) => {
+                let stamps = device.create_bind_group(
+                    "gv_feedback",
+                    &cache.get_bind_group_layout(&pipeline.feedback_layout),
+                    &BindGroupEntries::sequential((
+                        fb.tile_stamps.as_entire_binding(),
+                        fb.brick_stamps.as_entire_binding(),
+                        fb.request_stamps.as_entire_binding(),
+                    )),
+                );
+                let compact = device.create_bind_group(
+                    "gv_compact",
+                    &cache.get_bind_group_layout(&pipeline.compact_layout),
+                    &BindGroupEntries::sequential((
+                        fb.compact_params.as_entire_binding(),
+                        fb.tile_stamps.as_entire_binding(),
+                        fb.brick_stamps.as_entire_binding(),
+                        fb.request_stamps.as_entire_binding(),
+                        out.buffer.as_entire_binding(),
+                    )),
+                );
+                (ViewFeedback::Stamps { stamps, compact, kernel: pipeline.compact }, PassFeedback::Stamps)
+            }
+            (Some(fb), Some(out), FeedbackMode::NodeLists) => {
+                let target_size = camera.physical_target_size.unwrap_or(size);
+                let targets = match lists {
+                    Some(t) if t.size == target_size => t.clone(),
+                    _ => {
+                        let make = |label: &str| {
+                            device
+                                .create_texture(&TextureDescriptor {
+                                    label: Some(label),
+                                    size: Extent3d { width: target_size.x, height: target_size.y, depth_or_array_layers: 1 },
+                                    mip_level_count: 1,
+                                    sample_count: 1,
+                                    dimension: TextureDimension::D2,
+                                    format: TextureFormat::Rgba32Uint,
+                                    usage: TextureUsages::RENDER_ATTACHMENT | TextureUsages::TEXTURE_BINDING,
+                                    view_formats: &[],
+                                })
+                                .create_view(&TextureViewDescriptor::default())
+                        };
+                        let params = device.create_buffer(&BufferDescriptor {
+                            label: Some("gv_list_params"),
+                            size: 16,
+                            usage: BufferUsages::UNIFORM | BufferUsages::COPY_DST,
+                            mapped_at_creation: false,
+                        });
+                        let t = NodeListTargets { size: target_size, views: [make("gv_node_list_a"), make("gv_node_list_b"), make("gv_node_list_c")], params };
+                        commands.entity(entity).insert(t.clone());
+                        t
+                    }
+                };
+                queue.write_buffer(&targets.params, 0, bytemuck::cast_slice(&[fb.frame, target_size.x, target_size.y, capacity]));
+                let compact = device.create_bind_group(
+                    "gv_compact_lists",
+                    &cache.get_bind_group_layout(&pipeline.lists_layout),
+                    &BindGroupEntries::sequential((
+                        targets.params.as_entire_binding(),
+                        &targets.views[0],
+                        &targets.views[1],
+                        &targets.views[2],
+                        out.buffer.as_entire_binding(),
+                    )),
+                );
+                (ViewFeedback::Lists { targets: targets.views.clone(), compact, kernel: pipeline.compact_lists }, PassFeedback::Lists)
+            }
+        };
+        let id = pipelines.specialize(&cache, &pipeline, (view.target_format, mode));
+        commands.entity(entity).insert(ViewRaycast { pipeline: id, pools: pools_group, view: view_group, feedback });
     }
 }
 
@@ -364,9 +739,16 @@ pub fn pixel_ray_from_view(view: &GpuViewParams, frag: Vec2) -> crate::reference
 pub fn voxel_raycast_pass(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ViewRaycast)>, cache: Res<PipelineCache>, mut ctx: RenderContext) {
     let (camera, target, raycast) = view.into_inner();
     let Some(pipeline) = cache.get_render_pipeline(raycast.pipeline) else { return };
+    let mut attachments = vec![Some(target.get_color_attachment())];
+    if let ViewFeedback::Lists { targets, .. } = &raycast.feedback {
+        for view in targets {
+            let ops = Operations { load: LoadOp::Clear(Default::default()), store: StoreOp::Store };
+            attachments.push(Some(RenderPassColorAttachment { view, depth_slice: None, resolve_target: None, ops }));
+        }
+    }
     let mut pass = ctx.begin_tracked_render_pass(RenderPassDescriptor {
         label: Some("gv_raycast"),
-        color_attachments: &[Some(target.get_color_attachment())],
+        color_attachments: &attachments,
         depth_stencil_attachment: None,
         timestamp_writes: None,
         occlusion_query_set: None,
@@ -378,5 +760,19 @@ pub fn voxel_raycast_pass(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ViewR
     pass.set_render_pipeline(pipeline);
     pass.set_bind_group(0, &raycast.pools, &[]);
     pass.set_bind_group(1, &raycast.view, &[]);
+    if let ViewFeedback::Stamps { stamps, .. } = &raycast.feedback {
+        pass.set_bind_group(2, stamps, &[]);
+    }
     pass.draw(0..3, 0..1);
+    drop(pass);
+    // Streaming: compact this frame's feedback into the list Bevy's Readback copies after the graph.
+    let (compact, kernel) = match &raycast.feedback {
+        ViewFeedback::None => return,
+        ViewFeedback::Stamps { compact, kernel, .. } | ViewFeedback::Lists { compact, kernel, .. } => (compact, *kernel),
+    };
+    let Some(kernel) = cache.get_compute_pipeline(kernel) else { return };
+    let mut cpass = ctx.command_encoder().begin_compute_pass(&ComputePassDescriptor { label: Some("gv_compact"), timestamp_writes: None });
+    cpass.set_pipeline(kernel);
+    cpass.set_bind_group(0, compact, &[]);
+    cpass.dispatch_workgroups(1, 1, 1);
 }

@@ -13,6 +13,14 @@ pub const CONTRACT_WORKGROUP: u32 = 64;
 /// Most volumes one view composites.
 pub const MAX_VIEW_VOLUMES: u32 = 8;
 
+/// Threads of the compaction workgroup (`shaders/compact.wgsl`).
+pub const COMPACT_WORKGROUP: u32 = 256;
+/// u32 words before the entries of the compact feedback list.
+pub const COMPACT_HEADER: u32 = 8;
+
+/// Entries of a ray's node list in node-list feedback (3 Rgba32Uint targets × 4).
+pub const LIST_LEN: u32 = 12;
+
 /// `(name, value)` of every unsigned shader def the WGSL libraries use.
 pub fn shader_defs() -> Vec<(&'static str, u32)> {
     vec![
@@ -28,5 +36,8 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("GV_MAX_VISITS", CONTRACT_MAX_VISITS),
         ("GV_CONTRACT_WORKGROUP", CONTRACT_WORKGROUP),
         ("GV_MAX_VIEW_VOLUMES", MAX_VIEW_VOLUMES),
+        ("GV_COMPACT_WORKGROUP", COMPACT_WORKGROUP),
+        ("GV_COMPACT_HEADER", COMPACT_HEADER),
+        ("GV_LIST_LEN", LIST_LEN),
     ]
 }

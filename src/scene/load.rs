@@ -122,6 +122,28 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
     Ok(Scene { desc, volumes })
 }
 
+/// Every volume of a scene as an empty streaming cache (root only) with the scene's
+/// streaming pools: what the rays then fill (`crate::cache::stream`).
+pub fn stream_scene(desc: &SceneDesc, scene_dir: &Path) -> Result<Vec<crate::cache::StreamedVolume>, SceneError> {
+    desc.settings.validate()?;
+    let mut volumes = Vec::new();
+    for (index, v) in desc.volumes.iter().enumerate() {
+        let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
+        let world_from_volume =
+            world_from_volume(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
+        let kind = producer.info().kind;
+        let mut sv =
+            crate::cache::StreamedVolume::new(producer, world_from_volume, desc.streaming.pool).map_err(|source| SceneError::Tree { index, source })?;
+        match (kind, tf) {
+            (VoxelKind::Scalar, Some(tf)) => sv.transfer = VolumeInstance::with_transfer_table(tf),
+            (VoxelKind::Scalar, None) => return Err(SceneError::NoTransfer { index }),
+            (VoxelKind::Material, _) => {}
+        }
+        volumes.push(sv);
+    }
+    Ok(volumes)
+}
+
 /// Reads and builds a scene in one step.
 pub fn load_scene(name_or_path: &str) -> Result<Scene, SceneError> {
     let (desc, dir) = read_scene(name_or_path)?;

@@ -40,11 +40,19 @@ pub struct SceneDesc {
     pub volumes: Vec<VolumeDesc>,
     /// Pool capacities for the preload build.
     pub limits: TreeLimits,
+    /// Fixed pools and per-frame caps of ray-guided streaming.
+    pub streaming: crate::cache::StreamingConfig,
 }
 
 impl Default for SceneDesc {
     fn default() -> Self {
-        SceneDesc { camera: Camera::default(), settings: RenderSettings::default(), volumes: Vec::new(), limits: TreeLimits::default() }
+        SceneDesc {
+            camera: Camera::default(),
+            settings: RenderSettings::default(),
+            volumes: Vec::new(),
+            limits: TreeLimits::default(),
+            streaming: Default::default(),
+        }
     }
 }
 

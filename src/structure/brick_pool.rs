@@ -61,6 +61,18 @@ impl BrickPool {
         Some(slot)
     }
 
+    /// Writes `brick` into a fixed slot (the streaming cache), growing the storage up to it.
+    pub fn write_slot(&mut self, slot: u32, brick: &[Voxel]) {
+        debug_assert!(slot < self.capacity_slots);
+        debug_assert_eq!(brick.len(), self.slot_len());
+        let len = self.slot_len();
+        let end = (slot as usize + 1) * len;
+        if self.voxels.len() < end {
+            self.voxels.resize(end, [0.0; 4]);
+        }
+        self.voxels[end - len..end].copy_from_slice(brick);
+    }
+
     /// Every stored voxel, slot after slot (for in-place conversions such as f16 rounding).
     pub fn voxels_mut(&mut self) -> &mut [Voxel] {
         &mut self.voxels

@@ -51,6 +51,15 @@ impl NodePool {
         self.nodes[index as usize] = node;
     }
 
+    /// A pool with every one of its `capacity_tiles` tiles present (empty nodes): the fixed
+    /// slots of the streaming cache, laid out exactly as on the GPU.
+    pub fn with_all_tiles(n: u32, capacity_tiles: u32) -> Self {
+        let mut pool = NodePool::new(n, capacity_tiles);
+        let len = pool.capacity_tiles as usize * pool.tile_len() as usize;
+        pool.nodes.resize(len, GpuNode::EMPTY);
+        pool
+    }
+
     /// Appends a tile of empty nodes; `None` when the pool is full.
     pub fn alloc_tile(&mut self) -> Option<u32> {
         let tile = self.tiles();

@@ -94,6 +94,21 @@ impl VolumeTree {
         Ok(())
     }
 
+    /// An empty tree with fixed pools of `limits` capacity (every tile slot present, no
+    /// bricks): the resident mirror the streaming cache fills (`crate::cache`).
+    pub fn with_fixed_pools(info: VolumeInfo, limits: TreeLimits) -> Result<Self, TreeError> {
+        Self::validate(&info)?;
+        let nodes = NodePool::with_all_tiles(info.n, limits.node_tiles.min(MAX_POINTER));
+        let len = nodes.nodes().len();
+        Ok(VolumeTree {
+            info,
+            nodes,
+            bricks: BrickPool::new(info.m, limits.brick_slots.min(MAX_POINTER - 1)),
+            keys: vec![NodeKey::ROOT; len],
+            instances: HashMap::new(),
+        })
+    }
+
     /// Builds the tree of `producer`, refining where `policy` asks.
     pub fn build(producer: &dyn BrickProducer, policy: &dyn RefinePolicy, limits: TreeLimits) -> Result<Self, TreeError> {
         let info = producer.info();
@@ -179,7 +194,7 @@ impl VolumeTree {
 }
 
 /// Produces `keys` on all cores; results in the order of `keys`.
-fn produce_all(producer: &dyn BrickProducer, keys: &[NodeKey]) -> Vec<(Produced, Vec<Voxel>)> {
+pub fn produce_all(producer: &dyn BrickProducer, keys: &[NodeKey]) -> Vec<(Produced, Vec<Voxel>)> {
     let len = producer.info().brick_len();
     let one = |key: &NodeKey| {
         let mut brick = vec![[0f32; 4]; len];

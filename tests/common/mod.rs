@@ -64,6 +64,18 @@ pub fn trace(tree: &VolumeTree, ray: &LocalRay, step: f32, threshold: f32) -> (A
     let mut acc = Accum::default();
     let mut stats = RayStats::default();
     let mut visits = Vec::new();
-    let t = raycast_volume(tree, &unlit(), ray, step, true, threshold, 1 << 20, &mut acc, &mut stats, |v| visits.push(v));
+    let t = raycast_volume(tree, &unlit(), ray, step, true, threshold, 1 << 20, &mut acc, &mut stats, |v| {
+        visits.push(v);
+        true
+    });
     (acc, stats, visits, t)
+}
+
+/// FLIP (nv-flip) of `test` against `reference`: (mean, 95th percentile).
+pub fn flip(reference: &gigavoxels::reference::image::Image, test: &gigavoxels::reference::image::Image) -> (f32, f32) {
+    let r = nv_flip::FlipImageRgb8::with_data(reference.width, reference.height, &reference.to_srgb8());
+    let t = nv_flip::FlipImageRgb8::with_data(test.width, test.height, &test.to_srgb8());
+    let map = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    let mut pool = nv_flip::FlipPool::from_image(&map);
+    (pool.mean(), pool.get_percentile(0.95, false))
 }

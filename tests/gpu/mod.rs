@@ -9,10 +9,19 @@ use gigavoxels::render::shader_defs::shader_defs;
 use naga_oil::compose::{ComposableModuleDescriptor, Composer, NagaModuleDescriptor, ShaderDefValue, ShaderLanguage, ShaderType};
 
 /// Import libraries in dependency order (each only imports earlier ones).
-pub const LIBRARIES: &[&str] =
-    &["gv/node.wgsl", "gv/addressing.wgsl", "gv/brick.wgsl", "gv/shading.wgsl", "gv/bindings.wgsl", "gv/transfer.wgsl", "gv/traverse.wgsl", "gv/view.wgsl"];
+pub const LIBRARIES: &[&str] = &[
+    "gv/node.wgsl",
+    "gv/addressing.wgsl",
+    "gv/brick.wgsl",
+    "gv/shading.wgsl",
+    "gv/bindings.wgsl",
+    "gv/transfer.wgsl",
+    "gv/traverse.wgsl",
+    "gv/view.wgsl",
+    "gv/scan.wgsl",
+];
 /// Entry shaders.
-pub const ENTRIES: &[&str] = &["raycast.wgsl", "raycast_contract.wgsl"];
+pub const ENTRIES: &[&str] = &["raycast.wgsl", "raycast_contract.wgsl", "compact.wgsl", "compact_lists.wgsl"];
 
 pub fn shader_dir() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders"))

@@ -1,0 +1,393 @@
+//! The streaming loop on the CPU: the twin of the GPU pipeline (feedback → LRU → request →
+//! produce → upload) that defines what the Bevy stages must converge to, and the paper's
+//! exact mode (§5.3).
+//!
+//! A frame: every ray reports, per volume, the tiles of the nodes it integrated, the brick
+//! slots of their mip queues and at most one subdivision request (the first node on its way
+//! that was too coarse and had no children) — exactly what the GPU's usage-stamp feedback
+//! writes. The caches then stamp the used slots, take the requests (coarser first, then
+//! nearer the screen centre, capped per frame), produce them and insert them within the
+//! frame's upload budget. Data is never missing: a ray without the children it wants uses
+//! the node's own coarser brick.
+
+use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use bevy::math::{Affine3A, Vec3};
+
+use super::volume_cache::{Insert, ProducedTile, VolumeCache, produce_children};
+use crate::production::BrickProducer;
+use crate::reference::camera::{Camera, CameraFrame};
+use crate::reference::image::Image;
+use crate::reference::instance::VolumeInstance;
+use crate::reference::raycast::{Accum, NO_SLOT, RayStats};
+use crate::reference::render::{for_each_pixel, trace_volume, volume_hits};
+use crate::reference::settings::RenderSettings;
+use crate::reference::transfer::{PreIntegratedTable, TransferFunction};
+use crate::render::shader_defs::LIST_LEN;
+use crate::structure::{NodeKey, TreeError, TreeLimits};
+
+/// How much a frame may change.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StreamingConfig {
+    /// Fixed pools of each volume (all allocated on the GPU up front).
+    pub pool: TreeLimits,
+    /// Subdivision requests taken per volume and frame. Default 64.
+    pub max_requests: usize,
+    /// Bytes uploaded per volume and frame (node tiles + bricks). Default 8 MiB.
+    pub max_upload_bytes: u64,
+    /// Production time per frame on the CPU path, milliseconds. Default 8.
+    pub produce_budget_ms: f64,
+}
+
+impl Default for StreamingConfig {
+    fn default() -> Self {
+        StreamingConfig { pool: TreeLimits { node_tiles: 8192, brick_slots: 2048 }, max_requests: 64, max_upload_bytes: 8 << 20, produce_budget_ms: 8.0 }
+    }
+}
+
+/// A volume drawn from a streaming cache.
+#[derive(Clone)]
+pub struct StreamedVolume {
+    pub cache: VolumeCache,
+    pub producer: Arc<dyn BrickProducer>,
+    pub world_from_volume: Affine3A,
+    pub transfer: Option<Arc<(TransferFunction, PreIntegratedTable)>>,
+}
+
+impl StreamedVolume {
+    /// An empty cache (root only) for `producer`.
+    pub fn new(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, limits: TreeLimits) -> Result<Self, TreeError> {
+        let cache = VolumeCache::new(producer.as_ref(), limits)?;
+        Ok(StreamedVolume { cache, producer, world_from_volume, transfer: None })
+    }
+    /// The same volume as the preload's instance type, drawing the resident tree.
+    pub fn instance(&self) -> VolumeInstance {
+        VolumeInstance {
+            tree: self.cache.tree.clone(),
+            producer: self.producer.clone(),
+            world_from_volume: self.world_from_volume,
+            transfer: self.transfer.clone(),
+        }
+    }
+}
+
+/// How rays report what they used and need (selectable per camera; both feed the same
+/// [`VolumeFeedback`] to the caches, so they can be compared).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum FeedbackMode {
+    /// The authors' later library: the frame number is stamped into per-tile and per-brick
+    /// usage arrays and per-node request flags.
+    #[default]
+    UsageStamps,
+    /// The paper (§6.1.1): every ray writes up to 12 nodes (3 Rgba32Uint targets × 4), the
+    /// rays of a 2×2 package recording different slices of what they traverse.
+    NodeLists,
+}
+
+/// Which slice of its visits the ray of pixel `(x, y)` records in node-list mode at `frame`
+/// (the 2×2 package position, rotated every frame: a temporal window of 4 frames).
+pub fn list_slice(x: u32, y: u32, frame: u64) -> u32 {
+    (((x & 1) + 2 * (y & 1)) as u64 + frame) as u32 % 4
+}
+
+/// What the rays of one frame said about one volume (sorted, deduplicated).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VolumeFeedback {
+    /// Nodes integrated (node-list mode; their tiles, ancestors and mip-queue bricks are used).
+    pub nodes: Vec<u32>,
+    /// Tiles of integrated nodes.
+    pub tiles: Vec<u32>,
+    /// Brick slots of the mip queues used.
+    pub bricks: Vec<u32>,
+    /// Nodes asked to be subdivided (at most one per ray).
+    pub requests: Vec<u32>,
+}
+
+#[derive(Default)]
+struct FeedbackSets {
+    nodes: BTreeSet<u32>,
+    tiles: BTreeSet<u32>,
+    bricks: BTreeSet<u32>,
+    requests: BTreeSet<u32>,
+}
+
+/// Renders frame `frame_no` with the f32 mirror and collects the rays' feedback per volume,
+/// as the GPU's `mode` records it: every use and one request per ray and volume (usage
+/// stamps), or each ray's slice of its visits and its request in a list of
+/// [`LIST_LEN`] entries shared by all volumes (node lists).
+pub fn render_with_feedback(
+    volumes: &[VolumeInstance],
+    frame: &CameraFrame,
+    settings: &RenderSettings,
+    mode: FeedbackMode,
+    frame_no: u64,
+) -> (Image, Vec<VolumeFeedback>) {
+    let sets: Vec<Mutex<FeedbackSets>> = volumes.iter().map(|_| Mutex::new(FeedbackSets::default())).collect();
+    let (image, _, _) = for_each_pixel(frame, settings, |pixel, ray| {
+        let mut acc = Accum::default();
+        let mut stats = RayStats::default();
+        let slice = list_slice(pixel % settings.width, pixel / settings.width, frame_no);
+        let (mut list_len, mut visits) = (0usize, 0u32);
+        for hit in volume_hits(volumes, ray, settings.lod_bias) {
+            let v = &volumes[hit.volume];
+            let tl = v.tree.info.n.pow(3);
+            let mut local = FeedbackSets::default();
+            let mut requested = false;
+            trace_volume(v, &hit.ray, -ray.dir, settings, &mut acc, &mut stats, |visit| {
+                match mode {
+                    FeedbackMode::UsageStamps => {
+                        local.tiles.insert(visit.index / tl);
+                        local.bricks.extend(visit.queue.iter().copied().filter(|s| *s != NO_SLOT));
+                        if visit.request && !requested {
+                            local.requests.insert(visit.index);
+                            requested = true;
+                        }
+                    }
+                    FeedbackMode::NodeLists => {
+                        // The twin of list_push: a request takes the last entry of a full list.
+                        if visit.request && !requested {
+                            local.requests.insert(visit.index);
+                            requested = true;
+                            list_len = (list_len + 1).min(LIST_LEN as usize);
+                        }
+                        if visits % 4 == slice && list_len < LIST_LEN as usize {
+                            local.nodes.insert(visit.index);
+                            list_len += 1;
+                        }
+                        visits += 1;
+                    }
+                }
+                true
+            });
+            let mut g = sets[hit.volume].lock().unwrap();
+            g.nodes.extend(local.nodes);
+            g.tiles.extend(local.tiles);
+            g.bricks.extend(local.bricks);
+            g.requests.extend(local.requests);
+            if 1.0 - acc.transmittance >= settings.opacity_threshold {
+                break;
+            }
+        }
+        (acc, stats)
+    });
+    let feedback = sets
+        .into_iter()
+        .map(|m| {
+            let s = m.into_inner().unwrap();
+            VolumeFeedback {
+                nodes: s.nodes.into_iter().collect(),
+                tiles: s.tiles.into_iter().collect(),
+                bricks: s.bricks.into_iter().collect(),
+                requests: s.requests.into_iter().collect(),
+            }
+        })
+        .collect();
+    (image, feedback)
+}
+
+/// Counters of one streaming frame (summed over volumes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StreamFrame {
+    pub frame: u64,
+    /// Valid subdivision requests the rays made.
+    pub requests: u64,
+    /// Bricks produced and inserted.
+    pub produced: u64,
+    /// Node tiles evicted (with their subtrees).
+    pub evicted: u64,
+    pub upload_bytes: u64,
+    pub resident_nodes: u64,
+    pub resident_bricks: u64,
+    /// Insertions refused because the pools held only current data.
+    pub pool_full: u64,
+}
+
+/// A request's distance to the screen centre (radians off the view axis), the second key
+/// of the production order.
+pub fn screen_score(frame: &CameraFrame, world_from_volume: &Affine3A, n: u32, key: NodeKey) -> f32 {
+    let size = key.size(n) as f32;
+    let lo = key.min_corner(n).map(|x| x as f32);
+    let centre = world_from_volume.transform_point3(Vec3::from(lo) + Vec3::splat(0.5 * size));
+    let to = (centre - frame.position).normalize_or_zero();
+    to.dot(frame.forward).clamp(-1.0, 1.0).acos()
+}
+
+/// Applies one frame's feedback to every cache: LRU update, requests, production (on the
+/// calling thread, within the time budget) and insertion within the upload cap; drains the
+/// changes as the upload would.
+/// `frame_no` is the frame the feedback was rendered in, `now` the frame being built, `window`
+/// how many recent frames of use protect data (1 for usage stamps,
+/// [`crate::streaming::NODE_LIST_WINDOW`] for node lists).
+pub fn apply_feedback(
+    volumes: &mut [StreamedVolume],
+    feedback: &[VolumeFeedback],
+    frame_no: u64,
+    now: u64,
+    window: u64,
+    camera: &CameraFrame,
+    config: &StreamingConfig,
+) -> StreamFrame {
+    let mut out = StreamFrame { frame: frame_no, ..Default::default() };
+    for (v, fb) in volumes.iter_mut().zip(feedback) {
+        let before = v.cache.counters;
+        v.cache.begin_frame(frame_no);
+        v.cache.set_now(now);
+        v.cache.set_window(window);
+        for &i in &fb.nodes {
+            v.cache.touch_node(i);
+        }
+        for &t in &fb.tiles {
+            v.cache.touch_tile(t);
+        }
+        for &b in &fb.bricks {
+            v.cache.touch_brick(b);
+        }
+        for &r in &fb.requests {
+            v.cache.request(r);
+        }
+        let (n, xf) = (v.cache.info().n, v.world_from_volume);
+        let taken = v.cache.take_requests(config.max_requests, |k| screen_score(camera, &xf, n, k));
+        out.requests += taken.len() as u64;
+        let start = Instant::now();
+        let mut budget = config.max_upload_bytes;
+        for (i, &(node, key)) in taken.iter().enumerate() {
+            let produced: ProducedTile = produce_children(v.producer.as_ref(), node, key);
+            let bytes = v.cache.upload_bytes(&produced);
+            // The caps bind from the second insertion on, so a cap below one tile still progresses.
+            let over_time = start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
+            if i > 0 && (bytes > budget || over_time) {
+                for &(rest, _) in &taken[i..] {
+                    v.cache.cancel(rest);
+                }
+                break;
+            }
+            if let Insert::Inserted { .. } = v.cache.insert(&produced, v.producer.as_ref()) {
+                budget = budget.saturating_sub(bytes);
+            }
+        }
+        let (tiles, slots) = v.cache.take_dirty();
+        out.upload_bytes += tiles.len() as u64 * n.pow(3) as u64 * 8 + slots.len() as u64 * v.cache.brick_bytes();
+        let after = v.cache.counters;
+        out.produced += after.bricks_produced - before.bricks_produced;
+        out.evicted += after.tiles_evicted - before.tiles_evicted;
+        out.pool_full += after.pool_full - before.pool_full;
+        out.resident_nodes += v.cache.resident_tiles() as u64 * n.pow(3) as u64;
+        out.resident_bricks += v.cache.resident_bricks() as u64;
+    }
+    out
+}
+
+/// Runs `frames` streaming frames of a still camera from the caches' current state; returns
+/// the last image and every frame's counters. Feedback is applied `latency` frames late
+/// (0 = the next frame sees this frame's requests), as the GPU readback delivers it.
+pub fn stream_cpu(
+    volumes: &mut [StreamedVolume],
+    camera: &Camera,
+    settings: &RenderSettings,
+    config: &StreamingConfig,
+    mode: FeedbackMode,
+    frames: u32,
+    latency: usize,
+) -> (Image, Vec<StreamFrame>) {
+    let frame = camera.frame().expect("valid camera");
+    let mut queue: std::collections::VecDeque<(u64, Vec<VolumeFeedback>)> = std::collections::VecDeque::new();
+    let mut reports = Vec::new();
+    let mut image = Image::new(settings.width, settings.height);
+    for f in 1..=frames as u64 {
+        let instances: Vec<VolumeInstance> = volumes.iter().map(|v| v.instance()).collect();
+        let (img, fb) = render_with_feedback(&instances, &frame, settings, mode, f);
+        drop(instances);
+        image = img;
+        queue.push_back((f, fb));
+        if queue.len() > latency {
+            let (ff, fb) = queue.pop_front().unwrap();
+            let window = if mode == FeedbackMode::NodeLists { crate::streaming::NODE_LIST_WINDOW } else { 1 };
+            reports.push(apply_feedback(volumes, &fb, ff, f, window, &frame, config));
+        }
+    }
+    (image, reports)
+}
+
+/// The paper's exact mode (§5.3): rays stop where data is missing, the requests of the pass
+/// are produced (no per-frame caps), and the stopped rays resume where they stopped, pass
+/// after pass, until every ray has finished. If a pass cannot insert anything (pools full of
+/// current data), the remaining rays finish with the coarser data. Returns the image and
+/// the number of passes.
+pub fn render_exact(volumes: &mut [StreamedVolume], camera: &Camera, settings: &RenderSettings, max_passes: u32) -> (Image, u32) {
+    let frame = camera.frame().expect("valid camera");
+    let (w, h) = (settings.width, settings.height);
+    struct Px {
+        acc: Accum,
+        hit: usize,
+        t: Option<f32>,
+        done: bool,
+    }
+    let mut px: Vec<Px> = (0..w * h).map(|_| Px { acc: Accum::default(), hit: 0, t: None, done: false }).collect();
+    let mut passes = 0;
+    let mut allow_stop = true;
+    let mut frame_no = volumes.iter().map(|v| v.cache.frame()).max().unwrap_or(0);
+    while passes < max_passes && px.iter().any(|p| !p.done) {
+        passes += 1;
+        frame_no += 1;
+        let instances: Vec<VolumeInstance> = volumes.iter().map(|v| v.instance()).collect();
+        let mut requests: Vec<BTreeSet<u32>> = volumes.iter().map(|_| BTreeSet::new()).collect();
+        for (i, p) in px.iter_mut().enumerate().filter(|(_, p)| !p.done) {
+            let ray = frame.ray(i as u32 % w, i as u32 / w, w, h);
+            let hits = volume_hits(&instances, &ray, settings.lod_bias);
+            let mut stats = RayStats::default();
+            p.done = true;
+            while p.hit < hits.len() && 1.0 - p.acc.transmittance < settings.opacity_threshold {
+                let hit = &hits[p.hit];
+                let v = &instances[hit.volume];
+                let mut local = hit.ray;
+                if let Some(t) = p.t {
+                    local.t_start = t;
+                }
+                let mut stopped = None;
+                let t = trace_volume(v, &local, -ray.dir, settings, &mut p.acc, &mut stats, |visit| {
+                    if visit.request && allow_stop {
+                        stopped = Some(visit.index);
+                        return false;
+                    }
+                    true
+                });
+                if let Some(node) = stopped {
+                    requests[hit.volume].insert(node);
+                    p.t = Some(t);
+                    p.done = false;
+                    break;
+                }
+                p.hit += 1;
+                p.t = None;
+            }
+        }
+        drop(instances);
+        let mut inserted = 0;
+        for (v, req) in volumes.iter_mut().zip(&requests) {
+            v.cache.begin_frame(frame_no);
+            for &r in req {
+                v.cache.request(r);
+            }
+            for (node, key) in v.cache.take_requests(usize::MAX, |_| 0.0) {
+                let produced = produce_children(v.producer.as_ref(), node, key);
+                if let Insert::Inserted { .. } = v.cache.insert(&produced, v.producer.as_ref()) {
+                    inserted += 1;
+                }
+            }
+            v.cache.take_dirty();
+        }
+        if inserted == 0 {
+            allow_stop = false; // nothing more fits or exists: finish with what is resident
+        }
+    }
+    let bg = Vec3::from(settings.background);
+    let mut image = Image::new(w, h);
+    for (out, p) in image.pixels.iter_mut().zip(&px) {
+        let c = p.acc.colour + p.acc.transmittance * bg;
+        *out = [c.x, c.y, c.z, 1.0 - p.acc.transmittance];
+    }
+    (image, passes)
+}

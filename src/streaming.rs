@@ -1,0 +1,430 @@
+//! Ray-guided streaming in Bevy (paper §5.3, §6): the main-world stages, chained in
+//! [`GigaVoxelsSystems`], that turn last frames' GPU feedback into this frame's uploads.
+//!
+//! ```text
+//!  frame F (main world, PostUpdate, after transform propagation)
+//!   ReadFeedback  compact lists that arrived (Bevy Readback of frame F−2…F−3) → decoded per volume
+//!   UpdateLru     stamp used tiles and bricks with their frame; collect subdivision requests
+//!   Request       dedupe, order (coarser, then screen centre), cap → producer tasks
+//!                 on AsyncComputeTaskPool
+//!   Produce       collect finished tasks without blocking; insert within the upload cap
+//!                 (LRU eviction, subtree freed)
+//!   Upload        changed tiles and bricks (f16) → extracted to the render world
+//!  render world F: write uploads (PrepareResources) → ray-cast pass with GV_FEEDBACK stamps →
+//!   `compact` kernel → Readback copies the list → map_async → ReadbackComplete at F+2…
+//! ```
+//! Nothing waits for the GPU: feedback is tagged with its frame, so latency only delays
+//! refinement; the picture is never missing data (coarser nodes stand in).
+
+use std::sync::Arc;
+
+use bevy::asset::RenderAssetUsages;
+use bevy::diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic};
+use bevy::prelude::*;
+use bevy::render::gpu_readback::{Readback, ReadbackComplete};
+use bevy::render::renderer::RenderDevice;
+use bevy::render::storage::ShaderBuffer;
+use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+
+use crate::cache::stream::screen_score;
+use crate::cache::{Insert, ProducedTile, StreamedVolume, StreamingConfig, produce_children};
+use crate::plugin::{GigaVoxelsSystems, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
+use crate::reference::instance::VolumeInstance;
+use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
+use crate::render::pack::{LayoutVolume, PoolLayout, PoolLimits, brick_texels, layout_volumes};
+use crate::render::shader_defs::COMPACT_HEADER;
+use crate::scene::load::make_producer;
+use crate::structure::VoxelKind;
+
+/// How volumes get their data on the GPU.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub enum Residency {
+    /// Each volume's tree is built once down to the camera's LOD and uploaded whole.
+    Preload,
+    /// Ray-guided streaming into fixed pools (the default).
+    Streaming(StreamingConfig),
+}
+
+impl Default for Residency {
+    fn default() -> Self {
+        Residency::Streaming(StreamingConfig::default())
+    }
+}
+
+/// A volume's streaming state (main world).
+#[derive(Component)]
+pub struct VolumeStream {
+    pub volume: StreamedVolume,
+    tasks: Vec<Task<ProducedTile>>,
+    ready: Vec<ProducedTile>,
+    id: u64,
+}
+
+/// The streaming frame counter; the GPU stamps feedback with it.
+#[derive(Resource, Default, Clone, Copy, Debug)]
+pub struct StreamClock(pub u64);
+
+/// Compact lists read back and not yet decoded.
+#[derive(Resource, Default)]
+struct FeedbackInbox(Vec<Vec<u32>>);
+
+/// The buffer the compaction kernel writes and Bevy reads back.
+#[derive(Resource, Clone)]
+pub struct FeedbackReadback {
+    pub buffer: Handle<ShaderBuffer>,
+    entity: Entity,
+    /// Words read back per frame (header + entries), adapted to the last frames' needs.
+    pub range_words: u32,
+    /// Words the buffer holds.
+    pub capacity_words: u32,
+}
+
+/// Words of the compact-list buffer: up to 2^20 entries (4 MiB), far above what is read.
+pub const FEEDBACK_CAPACITY_WORDS: u32 = (1 << 20) + COMPACT_HEADER;
+const MIN_RANGE_WORDS: u32 = 256;
+
+/// The pool layout of the streaming volumes, shared with the render world.
+#[derive(Resource, Default, Clone)]
+pub struct StreamLayout {
+    /// (entity, stream id) of each laid-out volume, in layout order.
+    pub key: Vec<(Entity, u64)>,
+    pub layout: Option<Arc<PoolLayout>>,
+    /// Changes whenever the layout does (the render world re-creates the pools).
+    pub generation: u64,
+    /// Feedback older than this frame refers to an earlier layout and is dropped.
+    since_frame: u64,
+}
+
+/// Uploads of this frame, taken by the render world's extraction.
+#[derive(Resource, Default)]
+pub struct StreamUploads(pub Vec<VolumeUpload>);
+
+/// Decoded feedback waiting for the LRU stage.
+#[derive(Resource, Default)]
+struct PendingFeedback(Vec<DecodedFeedback>);
+
+/// Counters of one streaming frame (all volumes), as `gigavoxels render` reports them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StreamFrameStats {
+    pub frame: u64,
+    /// Frame of the newest feedback applied (0 = none yet).
+    pub feedback_frame: u64,
+    /// Valid subdivision requests the feedback carried.
+    pub requests: u64,
+    /// Bricks produced and inserted.
+    pub produced: u64,
+    /// Node tiles evicted (with their subtrees).
+    pub evicted: u64,
+    pub upload_bytes: u64,
+    pub readback_bytes: u64,
+    pub resident_nodes: u64,
+    pub resident_bricks: u64,
+    /// Production tasks still running.
+    pub in_flight: u64,
+    /// A feedback list was longer than what was read back (the range grows next frame).
+    pub truncated: bool,
+}
+
+/// This frame's counters.
+#[derive(Resource, Default, Clone, Copy, Debug)]
+pub struct StreamStats(pub StreamFrameStats);
+
+pub const REQUESTS: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/requests");
+pub const PRODUCED: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/bricks_produced");
+pub const EVICTED: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/tiles_evicted");
+pub const UPLOAD_BYTES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/upload_bytes");
+pub const READBACK_BYTES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/readback_bytes");
+pub const RESIDENT_NODES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/resident_nodes");
+pub const RESIDENT_BRICKS: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/resident_bricks");
+
+/// The streaming stages; part of [`crate::plugin::GigaVoxelsCorePlugin`].
+pub struct StreamingPlugin;
+
+impl Plugin for StreamingPlugin {
+    fn build(&self, app: &mut App) {
+        use GigaVoxelsSystems::*;
+        let streaming = |r: Res<Residency>| matches!(*r, Residency::Streaming(_));
+        for path in [REQUESTS, PRODUCED, EVICTED, UPLOAD_BYTES, READBACK_BYTES, RESIDENT_NODES, RESIDENT_BRICKS] {
+            app.register_diagnostic(Diagnostic::new(path));
+        }
+        app.init_resource::<Residency>()
+            .init_resource::<StreamClock>()
+            .init_resource::<FeedbackInbox>()
+            .init_resource::<PendingFeedback>()
+            .init_resource::<StreamLayout>()
+            .init_resource::<StreamUploads>()
+            .init_resource::<StreamStats>()
+            .add_systems(Startup, setup_readback)
+            .add_systems(
+                PostUpdate,
+                (
+                    (init_streams, read_feedback).chain().in_set(ReadFeedback),
+                    update_lru.in_set(UpdateLru),
+                    request_production.in_set(Request),
+                    collect_production.in_set(Produce),
+                    upload.in_set(Upload),
+                )
+                    .run_if(streaming),
+            );
+    }
+}
+
+fn setup_readback(mut commands: Commands, mut buffers: ResMut<Assets<ShaderBuffer>>) {
+    let buffer = buffers.add(ShaderBuffer::with_size(FEEDBACK_CAPACITY_WORDS as usize * 4, RenderAssetUsages::RENDER_WORLD));
+    let range_words = MIN_RANGE_WORDS;
+    let entity = commands
+        .spawn(Readback::buffer_range(buffer.clone(), 0, range_words as u64 * 4))
+        .observe(|ev: On<ReadbackComplete>, mut inbox: ResMut<FeedbackInbox>| {
+            inbox.0.push(bytemuck::pod_collect_to_vec::<u8, u32>(&ev.data));
+        })
+        .id();
+    commands.insert_resource(FeedbackReadback { buffer, entity, range_words, capacity_words: FEEDBACK_CAPACITY_WORDS });
+}
+
+fn init_streams(
+    mut commands: Commands,
+    residency: Res<Residency>,
+    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeStream>, Without<VolumeError>)>,
+    mut next_id: Local<u64>,
+) {
+    let Residency::Streaming(config) = &*residency else { return };
+    for (entity, volume, xf) in &volumes {
+        let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
+            let world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
+            let kind = producer.info().kind;
+            let mut v = StreamedVolume::new(producer, world_from_volume, config.pool).map_err(|e| e.to_string())?;
+            if kind == VoxelKind::Scalar {
+                v.transfer = VolumeInstance::with_transfer_table(tf.unwrap_or_else(crate::reference::transfer::TransferFunction::default_scan));
+            }
+            Ok(v)
+        });
+        match made {
+            Ok(volume) => {
+                *next_id += 1;
+                commands.entity(entity).insert(VolumeStream { volume, tasks: Vec::new(), ready: Vec::new(), id: *next_id });
+            }
+            Err(e) => {
+                error!("gigavoxels: volume {entity}: {e}");
+                commands.entity(entity).insert(VolumeError(e));
+            }
+        }
+    }
+}
+
+fn read_feedback(
+    mut commands: Commands,
+    mut clock: ResMut<StreamClock>,
+    mut inbox: ResMut<FeedbackInbox>,
+    mut pending: ResMut<PendingFeedback>,
+    layout: Res<StreamLayout>,
+    readback: Option<ResMut<FeedbackReadback>>,
+    mut stats: ResMut<StreamStats>,
+) {
+    clock.0 += 1;
+    stats.0 = StreamFrameStats { frame: clock.0, ..default() };
+    let Some(mut readback) = readback else { return };
+    let Some(pl) = layout.layout.as_ref() else {
+        inbox.0.clear();
+        return;
+    };
+    let mut needed = 0u32;
+    for words in inbox.0.drain(..) {
+        stats.0.readback_bytes += words.len() as u64 * 4;
+        let Some(d) = decode(&words, &pl.volumes, pl.tiles, pl.slots, pl.nodes) else { continue };
+        needed = needed.max(COMPACT_HEADER + d.total);
+        if (d.frame as u64) < layout.since_frame || d.frame == 0 {
+            continue; // an earlier layout's feedback
+        }
+        stats.0.truncated |= d.truncated;
+        pending.0.push(d);
+    }
+    pending.0.sort_by_key(|d| d.frame);
+    // Read back what the last list needed, with headroom; shrink slowly.
+    if needed > 0 {
+        let want = (needed + needed / 4 + 64).next_multiple_of(64).clamp(MIN_RANGE_WORDS, readback.capacity_words);
+        if want > readback.range_words || want * 4 < readback.range_words {
+            readback.range_words = want;
+            commands.entity(readback.entity).insert(Readback::buffer_range(readback.buffer.clone(), 0, want as u64 * 4));
+        }
+    }
+}
+
+/// Frames of use that protect data in node-list mode (its slices rotate over 4 frames).
+pub const NODE_LIST_WINDOW: u64 = 4;
+
+fn update_lru(
+    clock: Res<StreamClock>,
+    layout: Res<StreamLayout>,
+    cameras: Query<(&Camera, &VoxelCamera)>,
+    mut pending: ResMut<PendingFeedback>,
+    mut streams: Query<&mut VolumeStream>,
+    mut stats: ResMut<StreamStats>,
+) {
+    let lists = cameras.iter().any(|(c, v)| c.is_active && v.feedback == crate::cache::FeedbackMode::NodeLists);
+    let window = if lists { NODE_LIST_WINDOW } else { 1 };
+    for d in pending.0.drain(..) {
+        stats.0.feedback_frame = stats.0.feedback_frame.max(d.frame as u64);
+        for ((entity, id), fb) in layout.key.iter().zip(&d.volumes) {
+            let Ok(mut s) = streams.get_mut(*entity) else { continue };
+            if s.id != *id {
+                continue;
+            }
+            let cache = &mut s.volume.cache;
+            cache.begin_frame(d.frame as u64);
+            cache.set_now(clock.0);
+            cache.set_window(window);
+            for &i in &fb.nodes {
+                cache.touch_node(i);
+            }
+            for &t in &fb.tiles {
+                cache.touch_tile(t);
+            }
+            for &b in &fb.bricks {
+                cache.touch_brick(b);
+            }
+            for &r in &fb.requests {
+                cache.request(r);
+            }
+        }
+    }
+}
+
+fn request_production(
+    residency: Res<Residency>,
+    cameras: Query<(&Camera, &GlobalTransform, &Projection), With<VoxelCamera>>,
+    mut streams: Query<(&mut VolumeStream, &GlobalTransform)>,
+    mut stats: ResMut<StreamStats>,
+) {
+    let Residency::Streaming(config) = &*residency else { return };
+    let frame = cameras.iter().find(|(c, ..)| c.is_active).and_then(|(_, xf, p)| camera_frame(xf, p));
+    let pool = AsyncComputeTaskPool::get();
+    for (mut s, xf) in &mut streams {
+        s.volume.world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
+        let (n, wfv) = (s.volume.cache.info().n, s.volume.world_from_volume);
+        let room = config.max_requests.saturating_sub(s.tasks.len() + s.ready.len());
+        let taken = s.volume.cache.take_requests(room, |k| frame.as_ref().map_or(0.0, |f| screen_score(f, &wfv, n, k)));
+        stats.0.requests += taken.len() as u64;
+        for (node, key) in taken {
+            let producer = s.volume.producer.clone();
+            s.tasks.push(pool.spawn(async move { produce_children(producer.as_ref(), node, key) }));
+        }
+    }
+}
+
+fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeStream>, mut stats: ResMut<StreamStats>) {
+    let Residency::Streaming(config) = &*residency else { return };
+    for mut s in &mut streams {
+        let s = &mut *s;
+        let mut i = 0;
+        while i < s.tasks.len() {
+            if let Some(done) = check_ready(&mut s.tasks[i]) {
+                s.ready.push(done);
+                drop(s.tasks.swap_remove(i));
+            } else {
+                i += 1;
+            }
+        }
+        // Coarser first, as requested.
+        s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key.level));
+        // The byte cap binds from the second insertion on (a cap below one tile still progresses).
+        let mut budget = config.max_upload_bytes;
+        let before = s.volume.cache.counters;
+        let mut first = true;
+        while let Some(p) = s.ready.last() {
+            let bytes = s.volume.cache.upload_bytes(p);
+            if bytes > budget && !first {
+                break;
+            }
+            first = false;
+            let p = s.ready.pop().unwrap();
+            if let Insert::Inserted { .. } = s.volume.cache.insert(&p, s.volume.producer.as_ref()) {
+                budget = budget.saturating_sub(bytes);
+            }
+        }
+        let after = s.volume.cache.counters;
+        stats.0.produced += after.bricks_produced - before.bricks_produced;
+        stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
+        stats.0.in_flight += (s.tasks.len() + s.ready.len()) as u64;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn upload(
+    mut commands: Commands,
+    clock: Res<StreamClock>,
+    device: Option<Res<RenderDevice>>,
+    mut layout: ResMut<StreamLayout>,
+    mut uploads: ResMut<StreamUploads>,
+    mut streams: Query<(Entity, &mut VolumeStream, &InheritedVisibility)>,
+    mut stats: ResMut<StreamStats>,
+    mut diagnostics: Diagnostics,
+) {
+    let mut visible: Vec<(Entity, u64)> = streams.iter().filter(|(_, _, v)| v.get()).map(|(e, s, _)| (e, s.id)).collect();
+    visible.sort();
+    if visible != layout.key {
+        let limits = device.map_or(PoolLimits { max_3d: 2048, max_storage_binding: 128 << 20 }, |d| PoolLimits {
+            max_3d: d.limits().max_texture_dimension_3d,
+            max_storage_binding: d.limits().max_storage_buffer_binding_size as u64,
+        });
+        let mut inputs = Vec::new();
+        for (e, _) in &visible {
+            let (_, s, _) = streams.get(*e).unwrap();
+            let (tiles, slots) = s.volume.cache.capacity();
+            inputs.push((s.volume.cache.info(), tiles, slots, s.volume.transfer.clone()));
+        }
+        let layout_in: Vec<LayoutVolume> = inputs
+            .iter()
+            .map(|(info, tiles, slots, tf)| LayoutVolume { info: *info, tiles: *tiles, slots: *slots, transfer: tf.as_ref().map(|t| &t.1) })
+            .collect();
+        match layout_volumes(&layout_in, limits) {
+            Ok(l) => {
+                layout.layout = Some(Arc::new(l));
+                layout.key = visible.clone();
+                layout.generation += 1;
+                layout.since_frame = clock.0;
+                for (e, _) in &visible {
+                    streams.get_mut(*e).unwrap().1.volume.cache.mark_all_dirty();
+                }
+            }
+            Err(e) => {
+                error!("gigavoxels: streaming pools: {e}");
+                for (e, _) in &visible {
+                    commands.entity(*e).insert(VolumeError(e.to_string()));
+                }
+                layout.layout = None;
+                layout.key.clear();
+                return;
+            }
+        }
+    }
+    uploads.0.clear();
+    for (i, (e, _)) in layout.key.iter().enumerate() {
+        let Ok((_, mut s, _)) = streams.get_mut(*e) else { continue };
+        let cache = &mut s.volume.cache;
+        let (tiles, slots) = cache.take_dirty();
+        let tl = cache.info().n.pow(3);
+        let tree = &cache.tree;
+        let mut up = VolumeUpload { volume: i, ..default() };
+        for t in tiles {
+            up.tiles.push((t, tree.nodes.nodes()[(t * tl) as usize..((t + 1) * tl) as usize].iter().map(|n| [n.child, n.data]).collect()));
+        }
+        for slot in slots {
+            match brick_texels(tree.bricks.slot(slot), i) {
+                Ok(texels) => up.slots.push((slot, texels)),
+                Err(err) => error!("gigavoxels: volume {e}: {err}"),
+            }
+        }
+        stats.0.upload_bytes += up.bytes();
+        stats.0.resident_nodes += cache.resident_tiles() as u64 * tl as u64;
+        stats.0.resident_bricks += cache.resident_bricks() as u64;
+        uploads.0.push(up);
+    }
+    let st = stats.0;
+    diagnostics.add_measurement(&REQUESTS, || st.requests as f64);
+    diagnostics.add_measurement(&PRODUCED, || st.produced as f64);
+    diagnostics.add_measurement(&EVICTED, || st.evicted as f64);
+    diagnostics.add_measurement(&UPLOAD_BYTES, || st.upload_bytes as f64);
+    diagnostics.add_measurement(&READBACK_BYTES, || st.readback_bytes as f64);
+    diagnostics.add_measurement(&RESIDENT_NODES, || st.resident_nodes as f64);
+    diagnostics.add_measurement(&RESIDENT_BRICKS, || st.resident_bricks as f64);
+}

@@ -1,0 +1,168 @@
+//! Streaming on the GPU (issue 4), on the system adapter (lavapipe in CI): from empty pools
+//! the Bevy stages and the WGSL feedback converge to the preloaded picture for every
+//! built-in scene; the compact list read back is a small fraction of raw node lists; an
+//! opaque mesh wall keeps what is behind it from being produced (H15); pools smaller than
+//! the working set stay within their caps without panicking.
+
+mod common;
+
+use bevy::prelude::*;
+use common::flip;
+use gigavoxels::cache::{FeedbackMode, StreamingConfig};
+use gigavoxels::plugin::Residency;
+use gigavoxels::reference::render::render_cpu;
+use gigavoxels::render::headless::{GpuFrame, GpuOptions, render_gpu_opts};
+use gigavoxels::scene::load::build_scene;
+use gigavoxels::scene::{SceneDesc, builtin};
+use gigavoxels::structure::TreeLimits;
+
+const SIZE: u32 = 64;
+/// Frames a still camera may take to converge on lavapipe (feedback arrives 2–3 frames late).
+const MAX_FRAMES: u32 = 150;
+
+fn small(name: &str, size: u32) -> SceneDesc {
+    let mut d = builtin::scene(name).unwrap();
+    d.settings.width = size;
+    d.settings.height = size;
+    d.streaming = StreamingConfig { pool: TreeLimits { node_tiles: 2048, brick_slots: 1024 }, ..StreamingConfig::default() };
+    d
+}
+
+fn stream(desc: &SceneDesc, setup: impl FnOnce(&mut World)) -> GpuFrame {
+    stream_with(desc, FeedbackMode::UsageStamps, setup)
+}
+
+fn stream_with(desc: &SceneDesc, feedback: FeedbackMode, setup: impl FnOnce(&mut World)) -> GpuFrame {
+    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: MAX_FRAMES, feedback, ..GpuOptions::default() };
+    render_gpu_opts(desc, &opts, setup).expect("a GPU adapter (lavapipe in CI) and a streamed frame")
+}
+
+/// The preload's picture from the CPU twin, bricks rounded to the atlas's f16.
+fn preload_cpu(desc: &SceneDesc) -> gigavoxels::reference::image::Image {
+    let scene = build_scene(desc.clone(), std::path::Path::new(".")).unwrap();
+    let volumes: Vec<_> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
+    render_cpu(&volumes, &scene.desc.camera, &scene.desc.settings).unwrap().0
+}
+
+#[test]
+fn converges_to_preload_for_every_builtin() {
+    for (name, mode) in builtin::NAMES.iter().flat_map(|n| [(n, FeedbackMode::UsageStamps), (n, FeedbackMode::NodeLists)]) {
+        let desc = small(name, SIZE);
+        let frame = stream_with(&desc, mode, |_| {});
+        let (mean, p95) = flip(&preload_cpu(&desc), &frame.image);
+        let produced: u64 = frame.stream.iter().map(|f| f.produced).sum();
+        let last = frame.stream.last().unwrap();
+        let max_up = frame.stream.iter().map(|f| f.upload_bytes).max().unwrap_or(0);
+        let rb: Vec<u64> = frame.stream.iter().map(|f| f.readback_bytes).filter(|b| *b > 0).collect();
+        println!(
+            "{name} {mode:?} ({}): converged at feedback frame {:?} ({} frames run); FLIP vs preload {mean:.4}/{p95:.4}; produced {produced} bricks, resident {} bricks / {} nodes; max upload {max_up} B/frame; readback {}..{} B/frame",
+            frame.adapter,
+            frame.converged_at,
+            frame.stream.len(),
+            last.resident_bricks,
+            last.resident_nodes,
+            rb.iter().min().unwrap_or(&0),
+            rb.iter().max().unwrap_or(&0)
+        );
+        assert!(frame.converged_at.is_some(), "{name}: still requesting after {MAX_FRAMES} frames");
+        assert!(mean <= 0.01, "{name}: streamed picture differs from the preload: FLIP mean {mean}");
+        // The twin of the same resident tree agrees too (what was uploaded is what was drawn).
+        let resident: Vec<_> = frame.working_sets.iter().map(|v| v.clone().with_gpu_bricks()).collect();
+        let (twin, _) = render_cpu(&resident, &desc.camera, &desc.settings).unwrap();
+        let (tm, _) = flip(&twin, &frame.image);
+        assert!(tm <= 0.01, "{name}: GPU and CPU twin of the resident tree differ: FLIP {tm}");
+    }
+}
+
+/// Compaction: what is read back per frame is ≤ 1 % of the paper's raw node lists
+/// (3 Rgba32Uint targets × 4 entries per pixel, 48 B/pixel) on the default scene at 128²
+/// with usage stamps. Node lists carry every ray's slice (deduplicated only against the
+/// left and upper neighbours), so their list is longer; its fraction is reported at 64².
+#[test]
+fn readback_is_a_small_fraction_of_raw_node_lists() {
+    let size = 128;
+    let desc = small("default", size);
+    let frame = stream(&desc, |_| {});
+    let raw = size as u64 * size as u64 * 48;
+    let rb: Vec<u64> = frame.stream.iter().map(|f| f.readback_bytes).filter(|b| *b > 0).collect();
+    let worst = *rb.iter().max().expect("feedback was read back");
+    println!(
+        "default {size}² usage stamps: readback {}..{worst} B/frame over {} readbacks; raw node lists {raw} B ({:.2} %)",
+        rb.iter().min().unwrap(),
+        rb.len(),
+        100.0 * worst as f64 / raw as f64
+    );
+    assert!(frame.converged_at.is_some());
+    assert!(worst * 100 <= raw, "readback {worst} B/frame is over 1 % of {raw} B");
+    let desc = small("default", SIZE);
+    let frame = stream_with(&desc, FeedbackMode::NodeLists, |_| {});
+    let raw = SIZE as u64 * SIZE as u64 * 48;
+    let worst = frame.stream.iter().map(|f| f.readback_bytes).max().unwrap();
+    println!("default {SIZE}² node lists: readback ≤ {worst} B/frame; raw node lists {raw} B ({:.2} %)", 100.0 * worst as f64 / raw as f64);
+    assert!(frame.converged_at.is_some());
+    assert!(worst < raw, "the compacted node lists must be shorter than the raw lists");
+}
+
+/// H15: an opaque wall mesh in front of the cloud. After convergence nothing but the
+/// cloud's root is resident, and the still camera requests nothing.
+#[test]
+fn mesh_wall_hides_what_is_behind_it() {
+    let desc = small("cloud", SIZE);
+    let frame = stream(&desc, |world| {
+        let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
+        let grey = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color: Color::srgb(0.5, 0.5, 0.5), unlit: true, ..default() });
+        // Between the camera (z = 2.2) and the cloud, covering the whole view.
+        world.spawn((Mesh3d(mesh), MeshMaterial3d(grey), Transform::from_xyz(0.0, 0.3, 1.6).with_scale(Vec3::new(6.0, 6.0, 0.05))));
+    });
+    let last = frame.stream.last().unwrap();
+    let producing: Vec<u64> = frame.stream.iter().filter(|f| f.produced > 0).map(|f| f.frame).collect();
+    println!(
+        "behind the wall: {} bricks, {} nodes resident; converged at {:?}; frames that produced: {producing:?}",
+        last.resident_bricks, last.resident_nodes, frame.converged_at
+    );
+    assert!(frame.converged_at.is_some());
+    // The mesh reaches the depth buffer a frame or two after the volume's root: those first
+    // frames may ask for the root's children, nothing after them may be produced.
+    assert!(last.resident_bricks <= 1 + 8, "only the root and its children may be resident behind the wall: {}", last.resident_bricks);
+    assert!(producing.iter().all(|f| *f <= 6), "production continued behind the wall: frames {producing:?}");
+    assert!(frame.stream.iter().rev().take(3).all(|f| f.requests == 0));
+}
+
+/// Pools far smaller than the working set: no panic, uploads within the cap (beyond the
+/// first insertion of a frame), residency within the pools, and a picture.
+#[test]
+fn small_pools_stay_within_caps() {
+    let mut desc = small("cloud", SIZE);
+    // The view needs 10 tiles and 73 bricks (see the convergence test): give it 6 and 41.
+    desc.streaming =
+        StreamingConfig { pool: TreeLimits { node_tiles: 6, brick_slots: 41 }, max_requests: 4, max_upload_bytes: 512 << 10, ..StreamingConfig::default() };
+    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 40, ..GpuOptions::default() };
+    let frame = render_gpu_opts(&desc, &opts, |_| {}).expect("a GPU adapter");
+    let one_tile = 8 * 18u64.pow(3) * 8 + 2 * 8 * 8;
+    for f in &frame.stream {
+        assert!(
+            f.upload_bytes <= (desc.streaming.max_upload_bytes.max(one_tile)).max(if f.frame <= 2 { u64::MAX } else { 0 }),
+            "frame {}: {} B",
+            f.frame,
+            f.upload_bytes
+        );
+        assert!(f.resident_bricks <= 41 && f.resident_nodes <= 6 * 8);
+    }
+    let evicted: u64 = frame.stream.iter().map(|f| f.evicted).sum();
+    let opaque = frame.image.pixels.iter().filter(|p| p[3] > 0.0).count();
+    let last = frame.stream.last().unwrap();
+    println!(
+        "small pools: {evicted} tiles evicted over {} frames; resident {} bricks, {} nodes; converged {:?}",
+        frame.stream.len(),
+        last.resident_bricks,
+        last.resident_nodes,
+        frame.converged_at
+    );
+    assert!(opaque > 0);
+    assert!(last.resident_nodes > 8, "the small pools must refine beyond the root");
+    // No holes: the resident tree drawn by the CPU twin gives the same picture.
+    let resident: Vec<_> = frame.working_sets.iter().map(|v| v.clone().with_gpu_bricks()).collect();
+    let (twin, _) = render_cpu(&resident, &desc.camera, &desc.settings).unwrap();
+    let (tm, _) = flip(&twin, &frame.image);
+    assert!(tm <= 0.01, "GPU and the CPU twin of the resident tree differ: FLIP {tm}");
+}

@@ -1,0 +1,154 @@
+//! The streaming loop's CPU twin (issue 4): from empty pools (root only) the rays' feedback
+//! converges to the preloaded picture, a still camera stops requesting, pools smaller than
+//! the working set give a coarser picture without holes and recover, an opaque wall hides
+//! what is behind it from production (H15), and the exact mode gives the preloaded image.
+
+mod common;
+
+use std::path::Path;
+
+use common::flip;
+use gigavoxels::cache::stream::{render_exact, stream_cpu};
+use gigavoxels::cache::{FeedbackMode, StreamingConfig};
+use gigavoxels::production::shapes::{Geometry, Shape};
+use gigavoxels::reference::render::render_cpu;
+use gigavoxels::scene::load::{build_scene, stream_scene};
+use gigavoxels::scene::{ProducerDesc, SceneDesc, VolumeDesc, builtin};
+use gigavoxels::structure::TreeLimits;
+
+const SIZE: u32 = 48;
+/// Frames a still camera may take to converge at SIZE² with 2 frames of feedback latency.
+const MAX_FRAMES: u32 = 40;
+
+fn small(name: &str) -> SceneDesc {
+    let mut d = builtin::scene(name).unwrap();
+    d.settings.width = SIZE;
+    d.settings.height = SIZE;
+    d.streaming = StreamingConfig { pool: TreeLimits { node_tiles: 4096, brick_slots: 4096 }, ..StreamingConfig::default() };
+    d
+}
+
+fn preload_image(desc: &SceneDesc) -> gigavoxels::reference::image::Image {
+    let scene = build_scene(desc.clone(), Path::new(".")).unwrap();
+    render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).unwrap().0
+}
+
+/// Every built-in scene converges from empty pools to the preloaded picture within
+/// MAX_FRAMES in both feedback modes, then requests nothing more.
+#[test]
+fn converges_to_preload_for_every_builtin() {
+    for (name, mode) in builtin::NAMES.iter().flat_map(|n| [(n, FeedbackMode::UsageStamps), (n, FeedbackMode::NodeLists)]) {
+        let desc = small(name);
+        let reference = preload_image(&desc);
+        let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
+        let (image, frames) = stream_cpu(&mut volumes, &desc.camera, &desc.settings, &desc.streaming, mode, MAX_FRAMES, 2);
+        // Converged: the first feedback frame after which no frame requests anything.
+        let converged = frames.iter().rposition(|f| f.requests > 0).map_or(Some(frames[0].frame), |i| frames.get(i + 1).map(|f| f.frame));
+        let (mean, p95) = flip(&reference, &image);
+        let produced: u64 = frames.iter().map(|f| f.produced).sum();
+        let last = frames.last().unwrap();
+        println!(
+            "{name} {mode:?}: requests reached 0 at frame {converged:?}; FLIP {mean:.4}/{p95:.4}; produced {produced} bricks, resident {} bricks / {} nodes; max upload {} B/frame",
+            last.resident_bricks,
+            last.resident_nodes,
+            frames.iter().map(|f| f.upload_bytes).max().unwrap()
+        );
+        assert!(converged.is_some(), "{name}: still requesting after {MAX_FRAMES} frames");
+        assert!(mean <= 0.01, "{name}: converged picture differs from the preload: FLIP mean {mean}");
+        assert!(frames.iter().rev().take(3).all(|f| f.requests == 0), "{name}: a still camera must reach 0 requests per frame");
+        for v in &volumes {
+            v.cache.check().unwrap();
+        }
+    }
+}
+
+/// Pools far smaller than the working set (4 of the 6 tiles the view needs at 48²): no panic,
+/// invariants hold, every frame's upload within its cap, the picture coarser but never with
+/// holes; backing the camera away recovers the full picture.
+#[test]
+fn small_pools_degrade_and_recover() {
+    let mut desc = small("cloud");
+    desc.streaming =
+        StreamingConfig { pool: TreeLimits { node_tiles: 4, brick_slots: 25 }, max_requests: 4, max_upload_bytes: 512 << 10, ..StreamingConfig::default() };
+    // One tile of the cloud (8 bricks of 18^3 f16 texels plus two node tiles): the most a
+    // frame may upload beyond the cap, since the first insertion of a frame always goes.
+    let one_tile = 8 * 18u64.pow(3) * 8 + 2 * 8 * 8;
+    let reference = preload_image(&desc);
+    let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
+    let root_only = {
+        let v = volumes.clone();
+        let inst: Vec<_> = v.iter().map(|v| v.instance()).collect();
+        render_cpu(&inst, &desc.camera, &desc.settings).unwrap().0
+    };
+    let (image, frames) = stream_cpu(&mut volumes, &desc.camera, &desc.settings, &desc.streaming, FeedbackMode::UsageStamps, 30, 1);
+    for f in &frames {
+        assert!(f.upload_bytes <= desc.streaming.max_upload_bytes.max(one_tile), "frame {}: {} B uploaded over the cap", f.frame, f.upload_bytes);
+        assert!(f.resident_bricks <= 25);
+    }
+    volumes[0].cache.check().unwrap();
+    let (mean_small, _) = flip(&reference, &image);
+    let (mean_root, _) = flip(&reference, &root_only);
+    println!("small pools: FLIP {mean_small:.4} vs preload (root only: {mean_root:.4}), evicted {} tiles", frames.iter().map(|f| f.evicted).sum::<u64>());
+    assert!(mean_small < mean_root, "the small pools must refine beyond the root");
+    // No holes: every brick pointer of the resident tree names a resident slot, every
+    // resident tile hangs under a resident parent (rays only ever meet resident data).
+    volumes[0].cache.check().unwrap();
+    // Back away: the view needs fewer bricks and the small pools converge to its preload.
+    let mut far = desc.clone();
+    far.camera.position = [0.0, 1.2, 8.8];
+    let far_reference = preload_image(&far);
+    let (image, frames) = stream_cpu(&mut volumes, &far.camera, &far.settings, &far.streaming, FeedbackMode::UsageStamps, 40, 1);
+    let (mean, _) = flip(&far_reference, &image);
+    println!("backed away: FLIP {mean:.4}, requests in the last frame {}", frames.last().unwrap().requests);
+    assert!(mean <= 0.01, "did not recover after backing away: FLIP {mean}");
+    volumes[0].cache.check().unwrap();
+    // Close up on another side: the full pools must evict what this view does not use.
+    let mut side = desc.clone();
+    side.camera.position = [0.45, 0.0, 0.75];
+    side.camera.look_at = [0.45, 0.0, 0.0];
+    let (_, frames) = stream_cpu(&mut volumes, &side.camera, &side.settings, &side.streaming, FeedbackMode::UsageStamps, 20, 1);
+    let evicted: u64 = frames.iter().map(|f| f.evicted).sum();
+    println!("close up on the side: {evicted} tiles evicted, {} refused (pools full of current data)", frames.iter().map(|f| f.pool_full).sum::<u64>());
+    assert!(evicted > 0, "a new view with full pools must evict");
+    volumes[0].cache.check().unwrap();
+}
+
+/// H15: an opaque slab in front of a cloud. After convergence nothing behind the slab is
+/// resident beyond the root's tile, and a still camera makes no requests.
+#[test]
+fn wall_hides_what_is_behind_it() {
+    let mut desc = small("cloud");
+    desc.camera.position = [0.0, 0.0, 3.0];
+    desc.camera.look_at = [0.0, 0.0, 0.0];
+    let wall = Shape { geometry: Geometry::Slab { axis: 2, lo: 0.4, hi: 0.6 }, sigma: 400.0, colour: [0.8, 0.8, 0.8], ..Shape::default() };
+    // The wall covers the whole view of the cloud.
+    desc.volumes.push(VolumeDesc { producer: ProducerDesc::Shape(wall), translation: [0.0, 0.0, 1.5], scale: [4.0, 4.0, 0.5], ..VolumeDesc::default() });
+    let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
+    let (_, frames) = stream_cpu(&mut volumes, &desc.camera, &desc.settings, &desc.streaming, FeedbackMode::UsageStamps, MAX_FRAMES, 2);
+    assert!(frames.iter().rev().take(3).all(|f| f.requests == 0), "a still camera must reach 0 requests: {:?}", frames.last());
+    let cloud = &volumes[0].cache;
+    println!(
+        "behind the wall: {} tiles, {} bricks resident; the wall: {} bricks",
+        cloud.resident_tiles(),
+        cloud.resident_bricks(),
+        volumes[1].cache.resident_bricks()
+    );
+    assert_eq!(cloud.resident_tiles(), 1, "nothing behind the wall may be refined");
+    assert_eq!(cloud.resident_bricks(), 1, "only the cloud's root brick (pinned) may be resident");
+}
+
+/// The exact mode (§5.3): rays stop on missing data and resume after it is produced; the
+/// frame equals the preloaded render.
+#[test]
+fn exact_mode_gives_the_preloaded_image() {
+    for name in ["cloud", "default", "brain"] {
+        let desc = small(name);
+        let reference = preload_image(&desc);
+        let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
+        let (image, passes) = render_exact(&mut volumes, &desc.camera, &desc.settings, 64);
+        let (mean, p95) = flip(&reference, &image);
+        let worst = image.pixels.iter().zip(&reference.pixels).map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max)).fold(0.0f32, f32::max);
+        println!("{name}: exact mode in {passes} passes, FLIP {mean:.5}/{p95:.5}, worst |Δ| {worst:.2e}");
+        assert!(mean <= 0.002, "{name}: exact-mode image differs from the preload: FLIP {mean}");
+    }
+}
