@@ -5,7 +5,7 @@
 // One workgroup walks each array in chunks of WORKGROUP entries: a selection mask (stamp ==
 // frame), an inclusive prefix scan of the mask in workgroup memory (gv::scan), and a
 // scatter to `base + rank`. The list keeps array order (deterministic), kinds one after the
-// other. CPU twin: src/render/feedback.rs::compact (same header, encoding and order).
+// other: requests, tiles, bricks. CPU twin: src/render/feedback.rs::compact (same header, encoding and order).
 //
 //  out[0] frame   out[1] entries written   out[2..5] count per kind (tiles, bricks, requests)
 //  out[5] capacity   out[6] 1 if the list overflowed   out[HEADER + i] = kind << 30 | index
@@ -51,7 +51,9 @@ fn compact(@builtin(local_invocation_index) li: u32) {
         base = 0u;
     }
     workgroupBarrier();
-    for (var kind = 0u; kind < 3u; kind++) {
+    // Requests first: a short readback range then cuts uses (LRU hints), never requests.
+    for (var k = 0u; k < 3u; k++) {
+        let kind = (k + 2u) % 3u;
         let start = workgroupUniformLoad(&base);
         let chunks = (stream_len(kind) + WORKGROUP - 1u) / WORKGROUP;
         for (var c = 0u; c < chunks; c++) {

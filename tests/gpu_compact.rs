@@ -15,16 +15,6 @@ use gigavoxels::render::shader_defs::COMPACT_HEADER;
 use wgpu::util::DeviceExt;
 
 fn run_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, stamps: [&[u32]; 3], capacity: u32) -> Vec<u32> {
-    let module = gpu::compose("compact.wgsl", &[]).unwrap();
-    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("compact"), source: wgpu::ShaderSource::Naga(Cow::Owned(module)) });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("compact"),
-        layout: None,
-        module: &shader,
-        entry_point: Some("compact"),
-        compilation_options: Default::default(),
-        cache: None,
-    });
     let storage = |bytes: &[u8], usage: wgpu::BufferUsages| {
         let padded: Vec<u8> = if bytes.is_empty() { vec![0; 4] } else { bytes.to_vec() };
         device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: &padded, usage })
@@ -33,19 +23,27 @@ fn run_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, stamps: [&[u3
         GpuCompactParams { frame, tiles: stamps[0].len() as u32, bricks: stamps[1].len() as u32, nodes: stamps[2].len() as u32, capacity, _pad: [0; 3] };
     let p = storage(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
     let s: Vec<wgpu::Buffer> = stamps.iter().map(|a| storage(bytemuck::cast_slice(a), wgpu::BufferUsages::STORAGE)).collect();
-    let out_words = (COMPACT_HEADER + capacity) as usize;
-    let out = storage(&vec![0u8; out_words * 4], wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
-    let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: p.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: s[0].as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: s[1].as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: s[2].as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 4, resource: out.as_entire_binding() },
-        ],
+    let out = output_buffer(device, capacity);
+    let resources = [p.as_entire_binding(), s[0].as_entire_binding(), s[1].as_entire_binding(), s[2].as_entire_binding(), out.as_entire_binding()];
+    dispatch(device, queue, "compact.wgsl", "compact", &resources, &out)
+}
+
+/// Builds the kernel `entry` of `file`, binds `resources` to group 0 in order, runs one
+/// workgroup and reads `out` back.
+fn dispatch(device: &wgpu::Device, queue: &wgpu::Queue, file: &str, entry: &str, resources: &[wgpu::BindingResource], out: &wgpu::Buffer) -> Vec<u32> {
+    let module = gpu::compose(file, &[]).unwrap();
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(entry), source: wgpu::ShaderSource::Naga(Cow::Owned(module)) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: None,
+        module: &shader,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
     });
+    let entries: Vec<wgpu::BindGroupEntry> =
+        resources.iter().enumerate().map(|(i, r)| wgpu::BindGroupEntry { binding: i as u32, resource: r.clone() }).collect();
+    let group = device.create_bind_group(&wgpu::BindGroupDescriptor { label: None, layout: &pipeline.get_bind_group_layout(0), entries: &entries });
     let staging = device.create_buffer(&wgpu::BufferDescriptor {
         label: None,
         size: out.size(),
@@ -59,12 +57,21 @@ fn run_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, stamps: [&[u3
         pass.set_bind_group(0, &group, &[]);
         pass.dispatch_workgroups(1, 1, 1);
     }
-    encoder.copy_buffer_to_buffer(&out, 0, &staging, 0, out.size());
+    encoder.copy_buffer_to_buffer(out, 0, &staging, 0, out.size());
     queue.submit([encoder.finish()]);
     staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
     device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
     let words: Vec<u32> = bytemuck::cast_slice(&staging.slice(..).get_mapped_range()).to_vec();
     words
+}
+
+fn output_buffer(device: &wgpu::Device, capacity: u32) -> wgpu::Buffer {
+    let words = (COMPACT_HEADER + capacity) as usize;
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: None,
+        contents: &vec![0u8; words * 4],
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+    })
 }
 
 fn stamps(rng: &mut common::Rng, len: usize, frame: u32, p_current: f64) -> Vec<u32> {
@@ -160,17 +167,6 @@ fn list_compaction_kernel_equals_cpu_twin() {
 }
 
 fn run_lists_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, lists: &[[u32; 12]], w: u32, h: u32, capacity: u32) -> Vec<u32> {
-    let module = gpu::compose("compact_lists.wgsl", &[]).unwrap();
-    let shader =
-        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("compact_lists"), source: wgpu::ShaderSource::Naga(Cow::Owned(module)) });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("compact_lists"),
-        layout: None,
-        module: &shader,
-        entry_point: Some("compact_lists"),
-        compilation_options: Default::default(),
-        cache: None,
-    });
     let textures: Vec<wgpu::TextureView> = (0..3)
         .map(|t| {
             let texels: Vec<u32> = lists.iter().flat_map(|l| l[t * 4..t * 4 + 4].to_vec()).collect();
@@ -198,40 +194,13 @@ fn run_lists_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, lists: 
         contents: bytemuck::cast_slice(&[frame, w, h, capacity]),
         usage: wgpu::BufferUsages::UNIFORM,
     });
-    let out_words = (COMPACT_HEADER + capacity) as usize;
-    let out = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: None,
-        contents: &vec![0u8; out_words * 4],
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-    });
-    let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&textures[0]) },
-            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&textures[1]) },
-            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&textures[2]) },
-            wgpu::BindGroupEntry { binding: 4, resource: out.as_entire_binding() },
-        ],
-    });
-    let staging = device.create_buffer(&wgpu::BufferDescriptor {
-        label: None,
-        size: out.size(),
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    {
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(&pipeline);
-        pass.set_bind_group(0, &group, &[]);
-        pass.dispatch_workgroups(1, 1, 1);
-    }
-    encoder.copy_buffer_to_buffer(&out, 0, &staging, 0, out.size());
-    queue.submit([encoder.finish()]);
-    staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
-    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
-    let words: Vec<u32> = bytemuck::cast_slice(&staging.slice(..).get_mapped_range()).to_vec();
-    words
+    let out = output_buffer(device, capacity);
+    let resources = [
+        params.as_entire_binding(),
+        wgpu::BindingResource::TextureView(&textures[0]),
+        wgpu::BindingResource::TextureView(&textures[1]),
+        wgpu::BindingResource::TextureView(&textures[2]),
+        out.as_entire_binding(),
+    ];
+    dispatch(device, queue, "compact_lists.wgsl", "compact_lists", &resources, &out)
 }

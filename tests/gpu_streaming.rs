@@ -76,12 +76,14 @@ fn converges_to_preload_for_every_builtin() {
 
 /// Compaction: what is read back per frame is ≤ 1 % of the paper's raw node lists
 /// (3 Rgba32Uint targets × 4 entries per pixel, 48 B/pixel) on the default scene at 128²
-/// with usage stamps. Node lists carry every ray's slice (deduplicated only against the
-/// left and upper neighbours), so their list is longer; its fraction is reported at 64².
+/// with usage stamps, whose picture matches the preload; node lists converge to it too, but
+/// carry every ray's slice (deduplicated only against the left and upper neighbours), so
+/// their list is longer: its fraction is reported.
 #[test]
 fn readback_is_a_small_fraction_of_raw_node_lists() {
     let size = 128;
-    let desc = small("default", size);
+    let mut desc = small("default", size);
+    desc.streaming.pool.brick_slots = 2048; // the view needs 1346 bricks at 128²
     let frame = stream(&desc, |_| {});
     let raw = size as u64 * size as u64 * 48;
     let rb: Vec<u64> = frame.stream.iter().map(|f| f.readback_bytes).filter(|b| *b > 0).collect();
@@ -94,12 +96,19 @@ fn readback_is_a_small_fraction_of_raw_node_lists() {
     );
     assert!(frame.converged_at.is_some());
     assert!(worst * 100 <= raw, "readback {worst} B/frame is over 1 % of {raw} B");
-    let desc = small("default", SIZE);
+    let reference = preload_cpu(&desc);
+    let (mean, _) = flip(&reference, &frame.image);
+    assert!(mean <= 0.01, "the 128² streamed picture differs from the preload: FLIP {mean}");
     let frame = stream_with(&desc, FeedbackMode::NodeLists, |_| {});
-    let raw = SIZE as u64 * SIZE as u64 * 48;
     let worst = frame.stream.iter().map(|f| f.readback_bytes).max().unwrap();
-    println!("default {SIZE}² node lists: readback ≤ {worst} B/frame; raw node lists {raw} B ({:.2} %)", 100.0 * worst as f64 / raw as f64);
+    let (lists_mean, _) = flip(&reference, &frame.image);
+    println!(
+        "default {size}² node lists: converged at {:?}, readback ≤ {worst} B/frame ({:.2} % of raw), FLIP vs preload {lists_mean:.4} (stamps {mean:.4})",
+        frame.converged_at,
+        100.0 * worst as f64 / raw as f64
+    );
     assert!(frame.converged_at.is_some());
+    assert!(lists_mean <= 0.01, "node lists at 128²: FLIP {lists_mean}");
     assert!(worst < raw, "the compacted node lists must be shorter than the raw lists");
 }
 

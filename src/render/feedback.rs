@@ -39,7 +39,8 @@ pub struct GpuCompactParams {
 pub fn compact(frame: u32, tile_stamps: &[u32], brick_stamps: &[u32], request_stamps: &[u32], capacity: u32) -> Vec<u32> {
     let mut out = vec![0u32; COMPACT_HEADER as usize];
     let mut total = 0u32;
-    for (kind, stamps) in [tile_stamps, brick_stamps, request_stamps].into_iter().enumerate() {
+    // Requests first, as the kernel: a short readback range cuts uses, never requests.
+    for (kind, stamps) in [(2, request_stamps), (0, tile_stamps), (1, brick_stamps)] {
         let start = total;
         for (i, &s) in stamps.iter().enumerate() {
             if s == frame {

@@ -156,7 +156,9 @@ pub fn render_gpu_opts(desc: &SceneDesc, opts: &GpuOptions, setup: impl FnOnce(&
         let ready = if streaming {
             let st = app.world().resource::<StreamStats>().0;
             stream.push(st);
-            if st.requests > 0 || st.produced > 0 || st.in_flight > 0 {
+            // A truncated list may have lost uses (never requests, which come first), but
+            // do not call it converged on incomplete feedback.
+            if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {
                 last_change = st.frame;
             } else if converged_at.is_none() && st.feedback_frame > last_change && st.feedback_frame > 0 {
                 converged_at = Some(st.feedback_frame);

@@ -222,22 +222,8 @@ fn prepare_pools(
     let nodes = storage("gv_nodes", bytemuck::cast_slice(&packed.nodes));
     let volumes = storage("gv_volumes", bytemuck::cast_slice(&packed.volumes));
     let tf = storage("gv_transfer", bytemuck::cast_slice(&packed.tf_table));
-    let [w, h, d] = packed.atlas_size;
-    let atlas = device.create_texture_with_data(
-        &queue,
-        &TextureDescriptor {
-            label: Some("gv_brick_atlas"),
-            size: Extent3d { width: w, height: h, depth_or_array_layers: d },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: TextureDimension::D3,
-            format: TextureFormat::Rgba16Float,
-            usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
-            view_formats: &[],
-        },
-        TextureDataOrder::LayerMajor,
-        bytemuck::cast_slice(&packed.atlas),
-    );
+    let atlas =
+        device.create_texture_with_data(&queue, &atlas_descriptor(packed.atlas_size), TextureDataOrder::LayerMajor, bytemuck::cast_slice(&packed.atlas));
     let sampler = brick_sampler(&device);
     commands.insert_resource(GpuPools {
         key,
@@ -251,6 +237,20 @@ fn prepare_pools(
         sampler,
         tf,
     });
+}
+
+/// The brick atlas: an `Rgba16Float` 3D texture written by uploads.
+fn atlas_descriptor([w, h, d]: [u32; 3]) -> TextureDescriptor<'static> {
+    TextureDescriptor {
+        label: Some("gv_brick_atlas"),
+        size: Extent3d { width: w, height: h, depth_or_array_layers: d },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: TextureDimension::D3,
+        format: TextureFormat::Rgba16Float,
+        usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
+        view_formats: &[],
+    }
 }
 
 fn brick_sampler(device: &RenderDevice) -> Sampler {
@@ -293,17 +293,7 @@ fn prepare_stream_pools(
                 })
             };
             let storage = BufferUsages::STORAGE;
-            let [w, h, d] = layout.atlas_size;
-            let atlas = device.create_texture(&TextureDescriptor {
-                label: Some("gv_brick_atlas"),
-                size: Extent3d { width: w, height: h, depth_or_array_layers: d },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: TextureDimension::D3,
-                format: TextureFormat::Rgba16Float,
-                usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
-                view_formats: &[],
-            });
+            let atlas = device.create_texture(&atlas_descriptor(layout.atlas_size));
             let tf = device.create_buffer_with_data(&BufferInitDescriptor {
                 label: Some("gv_transfer"),
                 contents: bytemuck::cast_slice(&layout.tf_table),
