@@ -71,7 +71,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         discard;
     }
     var acc = Accum(vec3(0.0), 1.0);
-    var stats = RayStats(0u, 0u, 0u, 0u);
+    var stats = RayStats(0u, 0u, 0u, 0u, 0u, 0u);
     let sh = Shade(normalize(params.light_dir), -pr.dir);
     for (var h = 0u; h < count; h++) {
         raycast_volume(order[h], rays[h], sh, 0u, &acc, &stats);
@@ -79,10 +79,29 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             break;
         }
     }
+    var colour = vec4<f32>(acc.colour, 1.0 - acc.transmittance);
+    if params.debug != 0u {
+        colour = vec4<f32>(debug_colour(params.debug, stats.deepest, stats.requests), 1.0);
+    }
 #ifdef GV_NODE_LISTS
     let l = node_list;
-    return FragOut(vec4<f32>(acc.colour, 1.0 - acc.transmittance), vec4(l[0], l[1], l[2], l[3]), vec4(l[4], l[5], l[6], l[7]), vec4(l[8], l[9], l[10], l[11]));
+    return FragOut(colour, vec4(l[0], l[1], l[2], l[3]), vec4(l[4], l[5], l[6], l[7]), vec4(l[8], l[9], l[10], l[11]));
 #else
-    return vec4<f32>(acc.colour, 1.0 - acc.transmittance);
+    return colour;
 #endif
+}
+
+// Twin of src/reference/debug_view.rs::debug_colour (same palette).
+fn debug_colour(view_mode: u32, deepest: u32, requests: u32) -> vec3<f32> {
+    if view_mode == 2u {
+        if requests > 0u {
+            return vec3(0.9, 0.1, 0.1);
+        }
+        return vec3(0.1, 0.8, 0.2);
+    }
+    var palette = array<vec3<f32>, 8>(
+        vec3(0.1, 0.1, 0.8), vec3(0.1, 0.6, 0.9), vec3(0.1, 0.8, 0.3), vec3(0.7, 0.9, 0.1),
+        vec3(0.95, 0.75, 0.1), vec3(0.95, 0.4, 0.1), vec3(0.85, 0.1, 0.2), vec3(0.8, 0.2, 0.8),
+    );
+    return palette[deepest % 8u];
 }

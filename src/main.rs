@@ -73,12 +73,35 @@ struct RenderArgs {
     /// (rendered until the rays stop asking) or the preload of the camera's LOD.
     #[arg(long, value_enum, default_value = "streaming")]
     residency: ResidencyArg,
+    /// The paper's exact mode (CPU renderer): rays stop on missing data and resume after it
+    /// is produced, pass after pass, until the frame is complete.
+    #[arg(long)]
+    exact: bool,
     /// Most frames a streaming render runs before it captures.
     #[arg(long, default_value_t = 200)]
     max_frames: u32,
     /// Streaming feedback: frame stamps in usage arrays, or the paper's per-ray node lists.
     #[arg(long, value_enum, default_value = "usage-stamps")]
     feedback: FeedbackArg,
+    /// Colour pixels by the deepest tree level their ray used, or by residency (green: all
+    /// resident, red: asked for finer data). GPU renderer, and CPU with `--residency preload`.
+    #[arg(long, value_enum)]
+    debug_view: Option<DebugArg>,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum DebugArg {
+    Level,
+    Residency,
+}
+
+fn debug_view(args: &RenderArgs) -> gigavoxels::reference::debug_view::DebugView {
+    use gigavoxels::reference::debug_view::DebugView;
+    match args.debug_view {
+        None => DebugView::Off,
+        Some(DebugArg::Level) => DebugView::Level,
+        Some(DebugArg::Residency) => DebugView::Residency,
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -143,6 +166,18 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             }
             Err(e) => return Err(e.to_string()),
         },
+        Renderer::Cpu if args.exact => {
+            let start = std::time::Instant::now();
+            let mut volumes = gigavoxels::scene::load::stream_scene(&scene.desc, &dir).map_err(|e| e.to_string())?;
+            let d = &scene.desc;
+            let (image, passes) = gigavoxels::cache::stream::render_exact(&mut volumes, &d.camera, &d.settings, 256);
+            let produced: u64 = volumes.iter().map(|v| v.cache.counters.bricks_produced).sum();
+            streaming = Some(serde_json::json!({ "exact": true, "passes": passes, "bricks_produced": produced }));
+            let mut st = gigavoxels::reference::render::FrameStats { renderer: "cpu".into(), width: image.width, height: image.height, ..Default::default() };
+            st.rays = image.width as u64 * image.height as u64;
+            st.time_ms = start.elapsed().as_secs_f64() * 1e3;
+            (image, st)
+        }
         Renderer::Cpu if args.residency == ResidencyArg::Streaming => {
             let start = std::time::Instant::now();
             let mut volumes = gigavoxels::scene::load::stream_scene(&scene.desc, &dir).map_err(|e| e.to_string())?;
@@ -154,6 +189,12 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             let mut st = gigavoxels::reference::render::FrameStats { renderer: "cpu".into(), width: image.width, height: image.height, ..Default::default() };
             st.rays = image.width as u64 * image.height as u64;
             st.time_ms = start.elapsed().as_secs_f64() * 1e3 / frames.len().max(1) as f64;
+            (image, st)
+        }
+        Renderer::Cpu if args.debug_view.is_some() => {
+            let d = &scene.desc;
+            let image = gigavoxels::reference::debug_view::render_debug_cpu(&scene.volumes, &d.camera, &d.settings, debug_view(args));
+            let st = gigavoxels::reference::render::FrameStats { renderer: "cpu".into(), width: image.width, height: image.height, ..Default::default() };
             (image, st)
         }
         Renderer::Cpu => render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?,
@@ -211,7 +252,7 @@ fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavo
         FeedbackArg::UsageStamps => gigavoxels::cache::FeedbackMode::UsageStamps,
         FeedbackArg::NodeLists => gigavoxels::cache::FeedbackMode::NodeLists,
     };
-    gigavoxels::render::headless::GpuOptions { measure: 10, with_log: true, residency, max_frames: args.max_frames, feedback }
+    gigavoxels::render::headless::GpuOptions { measure: 10, with_log: true, residency, max_frames: args.max_frames, feedback, debug: debug_view(args) }
 }
 
 fn main() -> ExitCode {

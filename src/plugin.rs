@@ -64,6 +64,8 @@ pub struct VoxelCamera {
     pub max_iterations: u32,
     /// How this camera's rays report what they use and need when streaming. Default usage stamps.
     pub feedback: crate::cache::FeedbackMode,
+    /// Colour pixels by tree level or residency instead of the volumes. Default off.
+    pub debug: crate::reference::debug_view::DebugView,
 }
 
 impl Default for VoxelCamera {
@@ -84,6 +86,7 @@ impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
             light_dir: Vec3::from(s.light_dir),
             max_iterations: s.max_iterations,
             feedback: crate::cache::FeedbackMode::default(),
+            debug: Default::default(),
         }
     }
 }

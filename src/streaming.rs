@@ -326,13 +326,16 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
         }
         // Coarser first, as requested.
         s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key.level));
-        // The byte cap binds from the second insertion on (a cap below one tile still progresses).
+        // The byte cap and the time budget bind from the second insertion on (a cap below
+        // one tile still progresses).
         let mut budget = config.max_upload_bytes;
         let before = s.volume.cache.counters;
         let mut first = true;
+        let start = std::time::Instant::now();
         while let Some(p) = s.ready.last() {
             let bytes = s.volume.cache.upload_bytes(p);
-            if bytes > budget && !first {
+            let over_time = start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
+            if (bytes > budget || over_time) && !first {
                 break;
             }
             first = false;

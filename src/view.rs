@@ -1,4 +1,7 @@
-//! `gigavoxels view`: a window on a scene with a fly camera.
+//! `gigavoxels view`: a window on a scene with a fly camera. The window title shows the
+//! streaming counters of the last frame (requests, bricks produced, evictions, upload and
+//! readback bytes, resident nodes and bricks); F1 shows the volumes, F2 the tree level per
+//! pixel, F3 residency (red: the ray asked for finer data), F4 switches the feedback mode.
 
 use bevy::input::mouse::AccumulatedMouseMotion;
 use bevy::prelude::*;
@@ -39,9 +42,52 @@ pub fn run(scene: &str) -> Result<(), String> {
     for v in &desc.volumes {
         app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
     }
-    app.add_systems(Update, fly_camera);
+    app.add_systems(Update, (fly_camera, debug_keys, stream_overlay));
     app.run();
     Ok(())
+}
+
+fn debug_keys(keys: Res<ButtonInput<KeyCode>>, mut cams: Query<&mut VoxelCamera>) {
+    use crate::cache::FeedbackMode;
+    use crate::reference::debug_view::DebugView;
+    for mut cam in &mut cams {
+        for (key, view) in [(KeyCode::F1, DebugView::Off), (KeyCode::F2, DebugView::Level), (KeyCode::F3, DebugView::Residency)] {
+            if keys.just_pressed(key) {
+                cam.debug = view;
+            }
+        }
+        if keys.just_pressed(KeyCode::F4) {
+            cam.feedback = if cam.feedback == FeedbackMode::UsageStamps { FeedbackMode::NodeLists } else { FeedbackMode::UsageStamps };
+        }
+    }
+}
+
+/// The streaming counters in the window title, refreshed twice a second.
+fn stream_overlay(
+    time: Res<Time>,
+    stats: Res<crate::streaming::StreamStats>,
+    cams: Query<&VoxelCamera>,
+    mut windows: Query<&mut Window>,
+    mut last: Local<f32>,
+) {
+    if time.elapsed_secs() - *last < 0.5 {
+        return;
+    }
+    *last = time.elapsed_secs();
+    let s = stats.0;
+    let mode = cams.iter().next().map_or("", |c| if c.feedback == crate::cache::FeedbackMode::NodeLists { "node lists" } else { "usage stamps" });
+    for mut w in &mut windows {
+        w.title = format!(
+            "gigavoxels — {mode}: {} req, {} produced, {} evicted, {} KiB up, {} KiB back, {} nodes / {} bricks resident",
+            s.requests,
+            s.produced,
+            s.evicted,
+            s.upload_bytes / 1024,
+            s.readback_bytes / 1024,
+            s.resident_nodes,
+            s.resident_bricks
+        );
+    }
 }
 
 fn fly_camera(

@@ -175,3 +175,38 @@ fn small_pools_stay_within_caps() {
     let (tm, _) = flip(&twin, &frame.image);
     assert!(tm <= 0.01, "GPU and the CPU twin of the resident tree differ: FLIP {tm}");
 }
+
+/// `gigavoxels render` streams by default and reports the per-frame counters and the frame
+/// at which requests reached zero; `--exact` on the CPU reports its passes.
+#[test]
+fn cli_reports_streaming_counters() {
+    let dir = std::env::temp_dir().join(format!("gv_cli_stream_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |args: &[&str], name: &str| -> serde_json::Value {
+        let json = dir.join(format!("{name}.json"));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_gigavoxels"))
+            .args(["render", "--scene", "cloud", "--width", "32", "--height", "32", "--out"])
+            .arg(dir.join(format!("{name}.png")))
+            .args(args)
+            .arg("--stats")
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    for feedback in ["usage-stamps", "node-lists"] {
+        let stats = run(&["--feedback", feedback], feedback);
+        let s = &stats["streaming"];
+        assert!(s["frames_to_converge"].as_u64().is_some(), "{feedback}: no convergence frame: {s}");
+        let frames = s["per_frame"].as_array().unwrap();
+        for key in ["requests", "produced", "evicted", "upload_bytes", "readback_bytes", "resident_nodes", "resident_bricks"] {
+            assert!(frames.iter().all(|f| f[key].is_u64()), "{feedback}: per-frame {key} missing");
+        }
+        assert!(frames.iter().map(|f| f["produced"].as_u64().unwrap()).sum::<u64>() > 0);
+        assert!(frames.iter().any(|f| f["readback_bytes"].as_u64().unwrap() > 0));
+    }
+    let exact = run(&["--renderer", "cpu", "--exact"], "exact");
+    assert!(exact["streaming"]["passes"].as_u64().unwrap() >= 2, "{exact}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -94,6 +94,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("mip_filtering", offset_of!(GpuRayParams, mip_filtering)),
             ("volume_count", offset_of!(GpuRayParams, volume_count)),
             ("frame", offset_of!(GpuRayParams, frame)),
+            ("debug", offset_of!(GpuRayParams, debug)),
         ],
         size_of::<GpuRayParams>(),
     );

@@ -28,7 +28,7 @@ struct GpuRayParams {
     mip_filtering: u32,
     volume_count: u32,
     frame: u32,
-    pad_a: u32,
+    debug: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: GpuRayParams;

@@ -45,6 +45,9 @@ struct RayStats {
     fetches: u32,
     samples: u32,
     cap_hits: u32,
+    // Debug views: deepest level integrated and subdivision requests made.
+    deepest: u32,
+    requests: u32,
 }
 
 struct QueueEntry {
@@ -294,6 +297,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
     var target_coord = vec3<u32>(0u);
     var iterations = 0u;
     var requested = false; // at most one subdivision request per ray
+    var requested_stat = false;
     while t < ray.t_end && 1.0 - (*acc).transmittance < params.opacity_threshold {
         if iterations == params.max_iterations {
             (*stats).cap_hits += 1u;
@@ -381,6 +385,11 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
         }
         let t1 = max(min(t_exit, ray.t_end), t);
         (*stats).visited += 1u;
+        (*stats).deepest = max((*stats).deepest, level);
+        if request && !requested_stat {
+            (*stats).requests += 1u;
+            requested_stat = true;
+        }
 #ifdef GV_RECORD_VISITS
         let k = visit_counts[ray_id];
         if k < MAX_VISITS {

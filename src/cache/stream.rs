@@ -38,7 +38,9 @@ pub struct StreamingConfig {
     pub max_requests: usize,
     /// Bytes uploaded per volume and frame (node tiles + bricks). Default 8 MiB.
     pub max_upload_bytes: u64,
-    /// Production time per frame on the CPU path, milliseconds. Default 8.
+    /// Main-thread time per frame for production and insertion, milliseconds: producing
+    /// on the CPU twin's synchronous path, inserting finished tasks in the Bevy stages.
+    /// Default 8.
     pub produce_budget_ms: f64,
 }
 

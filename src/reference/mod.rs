@@ -7,6 +7,7 @@
 //! * [`camera`], [`settings`], [`shading`], [`instance`], [`image`]: the pieces they share.
 
 pub mod camera;
+pub mod debug_view;
 pub mod image;
 pub mod instance;
 pub mod oracle;

@@ -7,7 +7,7 @@
 //!   64  normal_from_local   mat3x3<f32> (3×vec4)     16 lod_bias 20 opacity_threshold
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
-//!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame _pad
+//!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -68,7 +68,8 @@ pub struct GpuRayParams {
     pub volume_count: u32,
     /// Streaming frame number stamped by the feedback (0 without streaming).
     pub frame: u32,
-    pub _pad: u32,
+    /// Debug view ([`crate::reference::debug_view::DebugView::code`]; 0 = colour).
+    pub debug: u32,
 }
 
 impl GpuRayParams {
@@ -84,7 +85,7 @@ impl GpuRayParams {
             mip_filtering: camera.mip_filtering as u32,
             volume_count,
             frame: 0,
-            _pad: 0,
+            debug: camera.debug.code(),
         }
     }
 }

@@ -52,11 +52,13 @@ pub struct GpuOptions {
     pub max_frames: u32,
     /// The camera's streaming feedback mode.
     pub feedback: crate::cache::FeedbackMode,
+    /// The camera's debug view.
+    pub debug: crate::reference::debug_view::DebugView,
 }
 
 impl Default for GpuOptions {
     fn default() -> Self {
-        GpuOptions { measure: 0, with_log: false, residency: Residency::Preload, max_frames: 2000, feedback: Default::default() }
+        GpuOptions { measure: 0, with_log: false, residency: Residency::Preload, max_frames: 2000, feedback: Default::default(), debug: Default::default() }
     }
 }
 
@@ -134,7 +136,7 @@ pub fn render_gpu_opts(desc: &SceneDesc, opts: &GpuOptions, setup: impl FnOnce(&
         Msaa::Off,
         Tonemapping::None,
         DebandDither::Disabled,
-        VoxelCamera { feedback: opts.feedback, ..VoxelCamera::from(s) },
+        VoxelCamera { feedback: opts.feedback, debug: opts.debug, ..VoxelCamera::from(s) },
     ));
     for v in &desc.volumes {
         app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
