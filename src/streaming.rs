@@ -185,9 +185,14 @@ fn init_streams(
     mut commands: Commands,
     residency: Res<Residency>,
     volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeStream>, Without<VolumeError>)>,
+    changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeStream>)>,
     mut next_id: Local<u64>,
 ) {
     let Residency::Streaming(config) = &*residency else { return };
+    // A volume whose producer changed starts again from an empty cache (next frame).
+    for entity in &changed {
+        commands.entity(entity).remove::<VolumeStream>();
+    }
     for (entity, volume, xf) in &volumes {
         let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
             let world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
