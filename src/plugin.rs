@@ -11,8 +11,10 @@
 //!  VoxelCamera (+ Camera3d, Msaa::Off)         Core3d: voxel_raycast_pass after main_opaque_pass_3d
 //! ```
 //! With [`Residency::Streaming`] (the default) the preload is replaced by the streaming
-//! stages of [`crate::streaming`] (feedback → LRU → request → produce → upload); the pass
-//! draws from fixed pools that the uploads fill.
+//! stages of [`crate::streaming`] (`ReadFeedback → UpdateLru → Request → Produce → Upload`,
+//! the same chained [`GigaVoxelsSystems`] set, frame timeline there); the render world
+//! then extracts the uploads (`extract_streams`), writes them (`prepare_stream_pools`), and
+//! the pass writes and compacts the rays' feedback.
 
 use std::sync::Arc;
 

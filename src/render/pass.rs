@@ -5,8 +5,16 @@
 //!
 //! Pools: the node pool is one storage buffer of `vec2<u32>` nodes, the brick pool one
 //! `Rgba16Float` 3D texture sampled with hardware trilinear filtering
-//! ([`super::pack`]). They are packed and uploaded when the set of working sets changes;
-//! per frame only the volume table (transforms) and per-view uniforms are written.
+//! ([`super::pack`]).
+//!
+//! * Preload: the pools are packed and uploaded when the set of working sets changes; per
+//!   frame only the volume table (transforms) and per-view uniforms are written.
+//! * Streaming ([`crate::streaming`]): the pools are created empty at the layout's fixed
+//!   capacity, with the feedback buffers; each frame's uploads are written tile by tile
+//!   (`write_buffer`) and slot by slot (`write_texture`). The pass is specialised on the
+//!   camera's feedback mode: usage stamps (group 2, storage atomics) or node lists (3 extra
+//!   `Rgba32Uint` colour targets); after it a one-workgroup compute pass compacts the
+//!   feedback into the buffer Bevy's `Readback` copies (`shaders/compact*.wgsl`).
 
 use bevy::core_pipeline::core_3d::main_opaque_pass_3d;
 use bevy::core_pipeline::core_3d::main_transparent_pass_3d;
