@@ -16,6 +16,21 @@
 
 const MAX_VOLUMES: u32 = #{GV_MAX_VIEW_VOLUMES}u;
 
+#ifdef GV_EXACT
+// A stopped ray of the exact mode: what it accumulated, where to resume (volume hit and
+// parameter), and its state (0 = not started, 1 = stopped on missing data, 2 = done).
+// CPU twin: the per-pixel state of src/cache/stream.rs::render_exact.
+struct ExactRay {
+    colour: vec3<f32>,
+    transmittance: f32,
+    t: f32,
+    hit: u32,
+    state: u32,
+    pad_a: u32,
+}
+@group(2) @binding(3) var<storage, read_write> exact_rays: array<ExactRay>;
+#endif
+
 @vertex
 fn vertex(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     let uv = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u));
@@ -73,12 +88,41 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     var acc = Accum(vec3(0.0), 1.0);
     var stats = RayStats(0u, 0u, 0u, 0u, 0u, 0u);
     let sh = Shade(normalize(params.light_dir), -pr.dir);
+#ifdef GV_EXACT
+    let pix = u32(frag.y - view.viewport.y) * u32(view.viewport.z) + u32(frag.x - view.viewport.x);
+    let er = exact_rays[pix];
+    if er.state == 2u {
+        return vec4<f32>(er.colour, 1.0 - er.transmittance);
+    }
+    var first = 0u;
+    if er.state == 1u {
+        acc = Accum(er.colour, er.transmittance);
+        first = er.hit;
+    }
+    for (var h = first; h < count; h++) {
+        var r = rays[h];
+        if er.state == 1u && h == first {
+            r.t_start = er.t;
+        }
+        let before = stats.requests;
+        let t = raycast_volume(order[h], r, sh, 0u, &acc, &stats);
+        if stats.requests > before {
+            exact_rays[pix] = ExactRay(acc.colour, acc.transmittance, t, h, 1u, 0u);
+            return vec4<f32>(acc.colour, 1.0 - acc.transmittance);
+        }
+        if 1.0 - acc.transmittance >= params.opacity_threshold {
+            break;
+        }
+    }
+    exact_rays[pix] = ExactRay(acc.colour, acc.transmittance, 0.0, 0u, 2u, 0u);
+#else
     for (var h = 0u; h < count; h++) {
         raycast_volume(order[h], rays[h], sh, 0u, &acc, &stats);
         if 1.0 - acc.transmittance >= params.opacity_threshold {
             break;
         }
     }
+#endif
     var colour = vec4<f32>(acc.colour, 1.0 - acc.transmittance);
     if params.debug != 0u {
         colour = vec4<f32>(debug_colour(params.debug, stats.deepest, stats.requests), 1.0);

@@ -73,8 +73,9 @@ struct RenderArgs {
     /// (rendered until the rays stop asking) or the preload of the camera's LOD.
     #[arg(long, value_enum, default_value = "streaming")]
     residency: ResidencyArg,
-    /// The paper's exact mode (CPU renderer): rays stop on missing data and resume after it
-    /// is produced, pass after pass, until the frame is complete.
+    /// The paper's exact mode: rays stop on missing data and resume after it is produced,
+    /// pass after pass, until the frame is complete (GPU: usage-stamp feedback, one pass per
+    /// frame; CPU: the twin, uncapped production between passes).
     #[arg(long)]
     exact: bool,
     /// Most frames a streaming render runs before it captures.
@@ -245,7 +246,9 @@ fn render(args: &RenderArgs) -> Result<(), String> {
 
 fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavoxels::render::headless::GpuOptions {
     let residency = match args.residency {
-        ResidencyArg::Streaming => gigavoxels::plugin::Residency::Streaming(desc.streaming),
+        ResidencyArg::Streaming => {
+            gigavoxels::plugin::Residency::Streaming(gigavoxels::cache::StreamingConfig { exact: args.exact || desc.streaming.exact, ..desc.streaming })
+        }
         ResidencyArg::Preload => gigavoxels::plugin::Residency::Preload,
     };
     let feedback = match args.feedback {

@@ -123,7 +123,14 @@ pub struct StreamFrameStats {
     pub in_flight: u64,
     /// A feedback list was longer than what was read back (the range grows next frame).
     pub truncated: bool,
+    /// Insertions refused because the pools held only current data.
+    pub pool_full: u64,
+    /// The exact mode is stopping rays on missing data this frame.
+    pub exact: bool,
 }
+
+#[derive(Default)]
+struct ExactOff(bool);
 
 /// This frame's counters.
 #[derive(Resource, Default, Clone, Copy, Debug)]
@@ -350,6 +357,7 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
             }
         }
         let after = s.volume.cache.counters;
+        stats.0.pool_full += after.pool_full - before.pool_full;
         stats.0.produced += after.bricks_produced - before.bricks_produced;
         stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
         stats.0.in_flight += (s.tasks.len() + s.ready.len()) as u64;
@@ -366,6 +374,8 @@ fn upload(
     mut streams: Query<(Entity, &mut VolumeStream, &InheritedVisibility)>,
     mut stats: ResMut<StreamStats>,
     mut diagnostics: Diagnostics,
+    residency: Res<Residency>,
+    mut exact_off: Local<ExactOff>,
 ) {
     let mut visible: Vec<(Entity, u64)> = streams.iter().filter(|(_, _, v)| v.get()).map(|(e, s, _)| (e, s.id)).collect();
     visible.sort();
@@ -426,6 +436,15 @@ fn upload(
         stats.0.resident_nodes += cache.resident_tiles() as u64 * tl as u64;
         stats.0.resident_bricks += cache.resident_bricks() as u64;
         uploads.0.push(up);
+    }
+    // The exact mode stops rays on missing data; once the pools cannot take what they ask
+    // for, it gives way for good and the rays finish with coarser data.
+    if let Residency::Streaming(config) = &*residency {
+        if config.exact && stats.0.pool_full > 0 && !exact_off.0 {
+            warn!("gigavoxels: the exact mode needs more than the streaming pools hold; rays now finish with coarser data");
+            exact_off.0 = true;
+        }
+        stats.0.exact = config.exact && !exact_off.0;
     }
     let st = stats.0;
     diagnostics.add_measurement(&REQUESTS, || st.requests as f64);

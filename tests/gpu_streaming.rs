@@ -210,3 +210,31 @@ fn cli_reports_streaming_counters() {
     assert!(exact["streaming"]["passes"].as_u64().unwrap() >= 2, "{exact}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The exact mode on the GPU (paper §5.3): rays stop where data is missing and resume there
+/// in later passes; the finished picture equals the preload's, and the first passes show
+/// rays stopped (not coarser data).
+#[test]
+fn exact_mode_gives_the_preloaded_image() {
+    for name in ["cloud", "default"] {
+        let mut desc = small(name, SIZE);
+        desc.streaming.exact = true;
+        let frame = stream(&desc, |_| {});
+        let (mean, p95) = flip(&preload_cpu(&desc), &frame.image);
+        println!("{name}: exact mode converged at {:?} ({} passes), FLIP vs preload {mean:.4}/{p95:.4}", frame.converged_at, frame.stream.len());
+        assert!(frame.converged_at.is_some());
+        assert!(frame.stream.iter().all(|f| f.exact), "{name}: the exact mode gave way");
+        assert!(mean <= 0.01, "{name}: exact-mode picture differs from the preload: FLIP {mean}");
+    }
+    // After 3 frames most rays are still stopped on missing data: the picture is not yet
+    // the finished one.
+    let mut desc = small("cloud", SIZE);
+    desc.streaming.exact = true;
+    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 3, ..GpuOptions::default() };
+    let early = render_gpu_opts(&desc, &opts, |_| {}).unwrap();
+    let finished = preload_cpu(&desc);
+    let lum = |p: &[f32; 4]| p[0] + p[1] + p[2];
+    let changed = early.image.pixels.iter().zip(&finished.pixels).filter(|(e, f)| (lum(e) - lum(f)).abs() > 0.05).count();
+    println!("exact mode after 3 frames: {changed} pixels differ from the finished picture");
+    assert!(changed > 100, "after 3 frames most rays must still be stopped");
+}

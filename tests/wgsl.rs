@@ -14,6 +14,7 @@ fn every_entry_shader_composes_and_validates() {
     for (entry, extra) in [
         ("raycast.wgsl", &[][..]),
         ("raycast.wgsl", &["GV_FEEDBACK"][..]),
+        ("raycast.wgsl", &["GV_FEEDBACK", "GV_EXACT"][..]),
         ("raycast.wgsl", &["GV_NODE_LISTS"][..]),
         ("raycast_contract.wgsl", &["GV_RECORD_VISITS"][..]),
         ("compact.wgsl", &[][..]),

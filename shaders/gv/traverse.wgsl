@@ -406,6 +406,13 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
             atomicStore(&request_stamps[vol.node_offset + index], params.frame);
             requested = true;
         }
+#ifdef GV_EXACT
+        // Exact mode (paper §5.3): stop before a node whose finer data is missing; the
+        // fragment stores the ray and resumes it here once the data is resident.
+        if request {
+            return t;
+        }
+#endif
 #endif
 #ifdef GV_NODE_LISTS
         if request && !requested {

@@ -42,11 +42,21 @@ pub struct StreamingConfig {
     /// on the CPU twin's synchronous path, inserting finished tasks in the Bevy stages.
     /// Default 8.
     pub produce_budget_ms: f64,
+    /// The paper's exact mode for offline renders (usage-stamp feedback): rays stop where
+    /// data is missing and resume there once it is resident, so no frame shows coarser
+    /// data; the picture is complete when the rays stop asking. Default false.
+    pub exact: bool,
 }
 
 impl Default for StreamingConfig {
     fn default() -> Self {
-        StreamingConfig { pool: TreeLimits { node_tiles: 8192, brick_slots: 2048 }, max_requests: 64, max_upload_bytes: 8 << 20, produce_budget_ms: 8.0 }
+        StreamingConfig {
+            pool: TreeLimits { node_tiles: 8192, brick_slots: 2048 },
+            max_requests: 64,
+            max_upload_bytes: 8 << 20,
+            produce_budget_ms: 8.0,
+            exact: false,
+        }
     }
 }
 

@@ -138,6 +138,8 @@ struct ExtractedStreams {
     frame: u32,
     readback: Option<Handle<ShaderBuffer>>,
     readback_words: u32,
+    /// The exact mode stops rays this frame.
+    exact: bool,
 }
 
 fn extract_streams(mut main: ResMut<MainWorld>, mut out: ResMut<ExtractedStreams>) {
@@ -156,6 +158,7 @@ fn extract_streams(mut main: ResMut<MainWorld>, mut out: ResMut<ExtractedStreams
         .collect();
     out.uploads = std::mem::take(&mut main.resource_mut::<crate::streaming::StreamUploads>().0);
     out.frame = main.resource::<crate::streaming::StreamClock>().0 as u32;
+    out.exact = main.resource::<crate::streaming::StreamStats>().0.exact;
     if let Some(rb) = main.get_resource::<crate::streaming::FeedbackReadback>() {
         out.readback = Some(rb.buffer.clone());
         out.readback_words = rb.capacity_words;
@@ -369,6 +372,7 @@ struct RaycastPipeline {
     pools_layout: BindGroupLayoutDescriptor,
     view_layout: BindGroupLayoutDescriptor,
     feedback_layout: BindGroupLayoutDescriptor,
+    exact_layout: BindGroupLayoutDescriptor,
     compact_layout: BindGroupLayoutDescriptor,
     compact: CachedComputePipelineId,
     lists_layout: BindGroupLayoutDescriptor,
@@ -381,6 +385,8 @@ struct RaycastPipeline {
 pub enum PassFeedback {
     None,
     Stamps,
+    /// Usage stamps, rays stopped on missing data and resumed (the exact mode).
+    StampsExact,
     Lists,
 }
 
@@ -408,6 +414,13 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>, cac
         &BindGroupLayoutEntries::sequential(
             ShaderStages::FRAGMENT,
             (storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None)),
+        ),
+    );
+    let exact_layout = BindGroupLayoutDescriptor::new(
+        "gv_feedback_exact",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::FRAGMENT,
+            (storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None)),
         ),
     );
     let compact_layout = BindGroupLayoutDescriptor::new(
@@ -451,6 +464,7 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>, cac
         pools_layout,
         view_layout,
         feedback_layout,
+        exact_layout,
         compact_layout,
         compact,
         lists_layout,
@@ -464,6 +478,10 @@ fn defs(feedback: PassFeedback) -> Vec<ShaderDefVal> {
     match feedback {
         PassFeedback::None => {}
         PassFeedback::Stamps => d.push(ShaderDefVal::Bool("GV_FEEDBACK".into(), true)),
+        PassFeedback::StampsExact => {
+            d.push(ShaderDefVal::Bool("GV_FEEDBACK".into(), true));
+            d.push(ShaderDefVal::Bool("GV_EXACT".into(), true));
+        }
         PassFeedback::Lists => d.push(ShaderDefVal::Bool("GV_NODE_LISTS".into(), true)),
     }
     d
@@ -476,8 +494,10 @@ impl SpecializedRenderPipeline for RaycastPipeline {
     fn specialize(&self, (format, feedback): (TextureFormat, PassFeedback)) -> RenderPipelineDescriptor {
         let shader_defs = defs(feedback);
         let mut layout = vec![self.pools_layout.clone(), self.view_layout.clone()];
-        if feedback == PassFeedback::Stamps {
-            layout.push(self.feedback_layout.clone());
+        match feedback {
+            PassFeedback::Stamps => layout.push(self.feedback_layout.clone()),
+            PassFeedback::StampsExact => layout.push(self.exact_layout.clone()),
+            _ => {}
         }
         let list_target = Some(ColorTargetState { format: TextureFormat::Rgba32Uint, blend: None, write_mask: ColorWrites::ALL });
         RenderPipelineDescriptor {
@@ -539,6 +559,13 @@ enum ViewFeedback {
     },
 }
 
+/// A view's stopped rays in the exact mode (one `ExactRay` of 32 B per viewport pixel).
+#[derive(Component, Clone)]
+struct ExactRays {
+    size: UVec2,
+    buffer: Buffer,
+}
+
 /// A view's node-list targets (3 × Rgba32Uint) and the list compaction's uniform.
 #[derive(Component, Clone)]
 struct NodeListTargets {
@@ -565,13 +592,14 @@ fn prepare_views(
         &ExtractedVoxelCamera,
         Option<&RaycastUniforms>,
         Option<&NodeListTargets>,
+        Option<&ExactRays>,
     )>,
     streams: Res<ExtractedStreams>,
     shader_buffers: Res<RenderAssets<GpuShaderBuffer>>,
     mut warned: Local<bool>,
 ) {
     let (Some(pipeline), Some(pools)) = (pipeline, pools) else { return };
-    for (entity, view, camera, depth, msaa, settings, uniforms, lists) in &views {
+    for (entity, view, camera, depth, msaa, settings, uniforms, lists, exact) in &views {
         if *msaa != Msaa::Off {
             if !*warned {
                 error!("gigavoxels: voxel cameras need `Msaa::Off` (the pass samples the depth buffer); this camera draws no volumes");
@@ -631,15 +659,43 @@ fn prepare_views(
             (Some(_), None, _) => continue, // the readback buffer is not on the GPU yet
             (None, _, _) => (ViewFeedback::None, PassFeedback::None),
             (Some(fb), Some(out), FeedbackMode::UsageStamps) => {
-                let stamps = device.create_bind_group(
-                    "gv_feedback",
-                    &cache.get_bind_group_layout(&pipeline.feedback_layout),
-                    &BindGroupEntries::sequential((
-                        fb.tile_stamps.as_entire_binding(),
-                        fb.brick_stamps.as_entire_binding(),
-                        fb.request_stamps.as_entire_binding(),
-                    )),
-                );
+                let stamps = if streams.exact {
+                    // Stopped rays per pixel of the viewport (32 B each), zero = not started.
+                    let rays = match exact {
+                        Some(e) if e.size == size => e.clone(),
+                        _ => {
+                            let buffer = device.create_buffer(&BufferDescriptor {
+                                label: Some("gv_exact_rays"),
+                                size: size.x as u64 * size.y as u64 * 32,
+                                usage: BufferUsages::STORAGE,
+                                mapped_at_creation: false,
+                            });
+                            let e = ExactRays { size, buffer };
+                            commands.entity(entity).insert(e.clone());
+                            e
+                        }
+                    };
+                    device.create_bind_group(
+                        "gv_feedback_exact",
+                        &cache.get_bind_group_layout(&pipeline.exact_layout),
+                        &BindGroupEntries::sequential((
+                            fb.tile_stamps.as_entire_binding(),
+                            fb.brick_stamps.as_entire_binding(),
+                            fb.request_stamps.as_entire_binding(),
+                            rays.buffer.as_entire_binding(),
+                        )),
+                    )
+                } else {
+                    device.create_bind_group(
+                        "gv_feedback",
+                        &cache.get_bind_group_layout(&pipeline.feedback_layout),
+                        &BindGroupEntries::sequential((
+                            fb.tile_stamps.as_entire_binding(),
+                            fb.brick_stamps.as_entire_binding(),
+                            fb.request_stamps.as_entire_binding(),
+                        )),
+                    )
+                };
                 let compact = device.create_bind_group(
                     "gv_compact",
                     &cache.get_bind_group_layout(&pipeline.compact_layout),
@@ -651,7 +707,8 @@ fn prepare_views(
                         out.buffer.as_entire_binding(),
                     )),
                 );
-                (ViewFeedback::Stamps { stamps, compact, kernel: pipeline.compact }, PassFeedback::Stamps)
+                let mode = if streams.exact { PassFeedback::StampsExact } else { PassFeedback::Stamps };
+                (ViewFeedback::Stamps { stamps, compact, kernel: pipeline.compact }, mode)
             }
             (Some(fb), Some(out), FeedbackMode::NodeLists) => {
                 let target_size = camera.physical_target_size.unwrap_or(size);
