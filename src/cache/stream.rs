@@ -42,9 +42,10 @@ pub struct StreamingConfig {
     /// on the CPU twin's synchronous path, inserting finished tasks in the Bevy stages.
     /// Default 8.
     pub produce_budget_ms: f64,
-    /// The paper's exact mode for offline renders (usage-stamp feedback): rays stop where
-    /// data is missing and resume there once it is resident, so no frame shows coarser
-    /// data; the picture is complete when the rays stop asking. Default false.
+    /// The paper's exact mode for offline renders of a still camera (usage-stamp feedback):
+    /// rays stop where data is missing and resume there once it is resident, so no frame
+    /// shows coarser data; the picture is complete when the rays stop asking. The stopped
+    /// rays are kept per pixel, so the camera must not move meanwhile. Default false.
     pub exact: bool,
 }
 
