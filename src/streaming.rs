@@ -204,6 +204,7 @@ fn init_streams(
         let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
             let world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
             let kind = producer.info().kind;
+            config.validate()?;
             let mut v = StreamedVolume::new(producer, world_from_volume, config.pool).map_err(|e| e.to_string())?;
             if kind == VoxelKind::Scalar {
                 v.transfer = VolumeInstance::with_transfer_table(tf.unwrap_or_else(crate::reference::transfer::TransferFunction::default_scan));

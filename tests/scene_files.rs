@@ -68,4 +68,15 @@ fn bad_scenes_are_clear_errors() {
         assert!(msg.contains(needle), "{path}: `{msg}` does not mention `{needle}`");
         assert!(!matches!(err, SceneError::Io { .. }), "{path}: {msg}");
     }
+    // Streaming settings that cannot work are errors of the streaming build, naming the field.
+    let cases = [
+        ("(streaming: (max_requests: 0), volumes: [()])", "max_requests"),
+        ("(streaming: (produce_budget_ms: -1.0), volumes: [()])", "produce_budget_ms"),
+        ("(streaming: (pool: (node_tiles: 1, brick_slots: 4)), volumes: [()])", "cannot hold the root"),
+    ];
+    for (text, needle) in cases {
+        let desc = parse_scene(text, Path::new("s.ron")).unwrap();
+        let err = gigavoxels::scene::load::stream_scene(&desc, Path::new(".")).err().unwrap_or_else(|| panic!("{text} streamed"));
+        assert!(err.to_string().contains(needle), "{text}: `{err}` does not mention `{needle}`");
+    }
 }

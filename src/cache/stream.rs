@@ -49,6 +49,19 @@ pub struct StreamingConfig {
     pub exact: bool,
 }
 
+impl StreamingConfig {
+    /// Checks the caps (the pools are checked against each volume by [`VolumeCache::new`]).
+    pub fn validate(&self) -> Result<(), String> {
+        if self.max_requests == 0 {
+            return Err("streaming max_requests is 0: nothing would ever be refined".into());
+        }
+        if !(self.produce_budget_ms.is_finite() && self.produce_budget_ms >= 0.0) {
+            return Err(format!("streaming produce_budget_ms {} is not a finite time ≥ 0", self.produce_budget_ms));
+        }
+        Ok(())
+    }
+}
+
 impl Default for StreamingConfig {
     fn default() -> Self {
         StreamingConfig {

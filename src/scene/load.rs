@@ -33,6 +33,8 @@ pub enum SceneError {
     Tree { index: usize, source: TreeError },
     #[error("volume {index}: {source}")]
     Transform { index: usize, source: TransformError },
+    #[error("{0}")]
+    Streaming(String),
     #[error("volume {index}: scalar volumes need a transfer function")]
     NoTransfer { index: usize },
     #[error("camera: {0}")]
@@ -126,6 +128,7 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
 /// streaming pools: what the rays then fill (`crate::cache::stream`).
 pub fn stream_scene(desc: &SceneDesc, scene_dir: &Path) -> Result<Vec<crate::cache::StreamedVolume>, SceneError> {
     desc.settings.validate()?;
+    desc.streaming.validate().map_err(SceneError::Streaming)?;
     let mut volumes = Vec::new();
     for (index, v) in desc.volumes.iter().enumerate() {
         let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
