@@ -122,26 +122,18 @@ pub fn decode(words: &[u32], layout: &[GpuVolume], total_tiles: u32, total_slots
     };
     for &e in &words[h..h + available] {
         let (kind, index) = (e >> 30, e & INDEX_MASK);
-        match kind {
-            KIND_TILE => {
-                if let Some((v, t)) = find(index, |g| g.tile_offset, total_tiles) {
-                    volumes[v].tiles.push(t);
-                }
-            }
-            KIND_BRICK => {
-                if let Some((v, s)) = find(index, |g| g.brick_offset, total_slots) {
-                    volumes[v].bricks.push(s);
-                }
-            }
-            KIND_REQUEST => {
-                if let Some((v, n)) = find(index, |g| g.node_offset, total_nodes) {
-                    volumes[v].requests.push(n);
-                }
-            }
-            _ => {
-                if let Some((v, n)) = find(index, |g| g.node_offset, total_nodes) {
-                    volumes[v].nodes.push(n);
-                }
+        let (offset, end): (fn(&GpuVolume) -> u32, u32) = match kind {
+            KIND_TILE => (|g| g.tile_offset, total_tiles),
+            KIND_BRICK => (|g| g.brick_offset, total_slots),
+            _ => (|g| g.node_offset, total_nodes),
+        };
+        if let Some((v, local)) = find(index, offset, end) {
+            let fb = &mut volumes[v];
+            match kind {
+                KIND_TILE => fb.tiles.push(local),
+                KIND_BRICK => fb.bricks.push(local),
+                KIND_REQUEST => fb.requests.push(local),
+                _ => fb.nodes.push(local),
             }
         }
     }

@@ -436,14 +436,18 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>, cac
             ),
         ),
     );
-    let compact = cache.queue_compute_pipeline(ComputePipelineDescriptor {
-        label: Some("gv_compact".into()),
-        layout: vec![compact_layout.clone()],
-        shader: shader.1.clone(),
-        shader_defs: defs(PassFeedback::None),
-        entry_point: Some("compact".into()),
-        ..Default::default()
-    });
+    // A one-workgroup compaction kernel, labelled `gv_<entry point>`.
+    let kernel = |entry: &'static str, layout: &BindGroupLayoutDescriptor, shader: &Handle<Shader>| {
+        cache.queue_compute_pipeline(ComputePipelineDescriptor {
+            label: Some(format!("gv_{entry}").into()),
+            layout: vec![layout.clone()],
+            shader: shader.clone(),
+            shader_defs: defs(PassFeedback::None),
+            entry_point: Some(entry.into()),
+            ..Default::default()
+        })
+    };
+    let compact = kernel("compact", &compact_layout, &shader.1);
     let uint_texture = || texture_2d(TextureSampleType::Uint);
     let lists_layout = BindGroupLayoutDescriptor::new(
         "gv_compact_lists",
@@ -452,14 +456,7 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>, cac
             (uniform_buffer_sized(false, None), uint_texture(), uint_texture(), uint_texture(), storage_buffer_sized(false, None)),
         ),
     );
-    let compact_lists = cache.queue_compute_pipeline(ComputePipelineDescriptor {
-        label: Some("gv_compact_lists".into()),
-        layout: vec![lists_layout.clone()],
-        shader: shader.2.clone(),
-        shader_defs: defs(PassFeedback::None),
-        entry_point: Some("compact_lists".into()),
-        ..Default::default()
-    });
+    let compact_lists = kernel("compact_lists", &lists_layout, &shader.2);
     commands.insert_resource(RaycastPipeline {
         pools_layout,
         view_layout,
