@@ -60,6 +60,8 @@ pub struct VoxelCamera {
     pub shading: bool,
     /// Quadrilinear mip filtering. Default true.
     pub mip_filtering: bool,
+    /// Pre-integrated transfer functions (off: one classified point sample per step). Default true.
+    pub preintegration: bool,
     /// Direction towards the light (world). Default (0.4, 0.8, 0.5).
     pub light_dir: Vec3,
     /// kd-restart iteration cap per ray and volume. Default 4096.
@@ -85,6 +87,7 @@ impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
             opacity_threshold: s.opacity_threshold,
             shading: s.shading,
             mip_filtering: s.mip_filtering,
+            preintegration: s.preintegration,
             light_dir: Vec3::from(s.light_dir),
             max_iterations: s.max_iterations,
             feedback: crate::cache::FeedbackMode::default(),

@@ -193,3 +193,22 @@ fn hdr_cameras_render_the_same_picture() {
     println!("hdr: FLIP mean {mean:.4}, p95 {p95:.4}");
     assert!(mean <= MEAN && p95 <= P95, "hdr: FLIP mean {mean}, p95 {p95}");
 }
+
+/// Pre-integration off (one classified sample per step) on the scalar brain: the GPU
+/// matches its CPU twin, and the switch changes the picture (it is not ignored).
+#[test]
+fn post_classification_matches_the_cpu_mirror() {
+    let mut desc = small("brain");
+    desc.settings.preintegration = false;
+    desc.settings.step = 1.0;
+    let (mean, p95) = compare("brain, post-classified", desc.clone());
+    assert!(mean <= MEAN && p95 <= P95, "post-classified brain: FLIP mean {mean}, p95 {p95}");
+    let scene = build_scene(desc.clone(), std::path::Path::new(".")).unwrap();
+    let (off, _) = render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).unwrap();
+    desc.settings.preintegration = true;
+    let scene = build_scene(desc, std::path::Path::new(".")).unwrap();
+    let (on, _) = render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).unwrap();
+    let differ = on.pixels.iter().zip(&off.pixels).filter(|(a, b)| (0..3).any(|c| (a[c] - b[c]).abs() > 1e-3)).count();
+    println!("pre-integration on vs off: {differ} pixels differ by > 1e-3");
+    assert!(differ > 50, "pre-integration on and off gave nearly the same picture ({differ} pixels differ)");
+}

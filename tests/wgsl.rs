@@ -96,6 +96,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("volume_count", offset_of!(GpuRayParams, volume_count)),
             ("frame", offset_of!(GpuRayParams, frame)),
             ("debug", offset_of!(GpuRayParams, debug)),
+            ("preintegration", offset_of!(GpuRayParams, preintegration)),
         ],
         size_of::<GpuRayParams>(),
     );

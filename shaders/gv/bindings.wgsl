@@ -29,6 +29,10 @@ struct GpuRayParams {
     volume_count: u32,
     frame: u32,
     debug: u32,
+    preintegration: u32,
+    pad_a: u32,
+    pad_b: u32,
+    pad_c: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: GpuRayParams;

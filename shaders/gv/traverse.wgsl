@@ -252,6 +252,18 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
                 g = gradient(vol, ms.entry, p, 3u);
             }
             c = shade(shading, albedo, g, vol.normal_from_local, sh.light, sh.view) * alpha;
+        } else if params.preintegration == 0u {
+            // Post-classification: the midpoint's value over the whole step.
+            let p = ray.origin + ray.dir * tm;
+            let mm = sample_mip(vol, q0, q1, q2, p, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
+            (*stats).samples += 1u;
+            let seg = segment(vol.tf_offset, mm.v.x, mm.v.x, dt);
+            var g = vec3(0.0);
+            if shading {
+                g = gradient(vol, mm.entry, p, 0u);
+            }
+            c = seg.xyz * shade(shading, vec3(1.0), g, vol.normal_from_local, sh.light, sh.view);
+            alpha = seg.w;
         } else {
             if !have_front {
                 let pf = ray.origin + ray.dir * t;

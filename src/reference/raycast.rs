@@ -112,6 +112,8 @@ pub struct VolumeMaterial<'a> {
     pub kind: VoxelKind,
     pub transfer: Option<&'a PreIntegratedTable>,
     pub shade: ShadeParams,
+    /// Scalar kind: pre-integrated segments (true) or one classified point sample per step.
+    pub preintegrated: bool,
 }
 
 #[derive(Clone, Copy)]
@@ -370,6 +372,18 @@ fn march_brick(
                     let p = ray.origin + ray.dir * tt;
                     sample_mip(tree, queue, p, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip)
                 };
+                let p = ray.origin + ray.dir * tm;
+                if !mat.preintegrated {
+                    // Post-classification: the midpoint's value over the whole step.
+                    let (vm, e) = scalar(tm);
+                    stats.samples += 1;
+                    let (c, alpha) = tf.segment(vm[0], vm[0], dt);
+                    let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, p, 0));
+                    acc.colour += acc.transmittance * Vec3::from(c) * lit;
+                    acc.transmittance *= 1.0 - alpha;
+                    t += dt;
+                    continue;
+                }
                 let sf = match s_front {
                     Some(s) => s,
                     None => {
@@ -381,7 +395,6 @@ fn march_brick(
                 stats.samples += 1;
                 s_front = Some(vb[0]);
                 let (c, alpha) = tf.segment(sf, vb[0], dt);
-                let p = ray.origin + ray.dir * tm;
                 let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, p, 0));
                 (Vec3::from(c) * lit, alpha)
             }

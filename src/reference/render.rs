@@ -97,6 +97,7 @@ pub fn trace_volume(
             view: view_dir,
             normal_from_local: v.normal_from_local(),
         },
+        preintegrated: settings.preintegration,
     };
     raycast_volume(&v.tree, &mat, ray, settings.step, settings.mip_filtering, settings.opacity_threshold, settings.max_iterations, acc, stats, visit)
 }

@@ -22,6 +22,10 @@ pub struct RenderSettings {
     /// Quadrilinear mip filtering (blend of two levels from the 3-entry queue); off samples
     /// only the node's own brick. Default on.
     pub mip_filtering: bool,
+    /// Scalar volumes: integrate the transfer function over each step's linear segment
+    /// (pre-integration, paper §5.2); off classifies one point sample per step
+    /// (post-classification, `α = 1 − e^{−σ(s_mid)·dt}`). Default on.
+    pub preintegration: bool,
     /// Linear background colour behind the volumes. Default (0.1, 0.12, 0.16).
     pub background: [f32; 3],
     /// Direction towards the light (world). Default (0.4, 0.8, 0.5).
@@ -40,6 +44,7 @@ impl Default for RenderSettings {
             opacity_threshold: 0.99,
             shading: true,
             mip_filtering: true,
+            preintegration: true,
             background: [0.1, 0.12, 0.16],
             light_dir: [0.4, 0.8, 0.5],
             max_iterations: 4096,

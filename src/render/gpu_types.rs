@@ -2,12 +2,12 @@
 //! shaders. `tests/wgsl.rs` checks every field offset against naga's layout of the WGSL.
 //!
 //! ```text
-//!  GpuVolume (160 B, storage)                       GpuRayParams (48 B, uniform)
+//!  GpuVolume (160 B, storage)                       GpuRayParams (64 B, uniform)
 //!    0  volume_from_world   mat4x4<f32>               0 light_dir vec3  12 step
 //!   64  normal_from_local   mat3x3<f32> (3×vec4)     16 lod_bias 20 opacity_threshold
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
-//!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug
+//!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug 48 preintegration
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -70,6 +70,11 @@ pub struct GpuRayParams {
     pub frame: u32,
     /// Debug view ([`crate::reference::debug_view::DebugView::code`]; 0 = colour).
     pub debug: u32,
+    /// Scalar volumes: 1 = pre-integrated segments, 0 = one classified point sample per step.
+    pub preintegration: u32,
+    pub pad_a: u32,
+    pub pad_b: u32,
+    pub pad_c: u32,
 }
 
 impl GpuRayParams {
@@ -86,6 +91,10 @@ impl GpuRayParams {
             volume_count,
             frame: 0,
             debug: camera.debug.code(),
+            preintegration: camera.preintegration as u32,
+            pad_a: 0,
+            pad_b: 0,
+            pad_c: 0,
         }
     }
 }

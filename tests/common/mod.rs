@@ -49,6 +49,7 @@ pub fn unlit() -> VolumeMaterial<'static> {
         kind: VoxelKind::Material,
         transfer: None,
         shade: ShadeParams { enabled: false, light: Vec3::Y, view: Vec3::Z, normal_from_local: bevy::math::Mat3::IDENTITY },
+        preintegrated: true,
     }
 }
 
