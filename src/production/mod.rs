@@ -10,6 +10,7 @@
 //! `Send + Sync`, so bricks can be produced on any thread in any order and a brick's apron
 //! equals its neighbours' interior voxels bitwise.
 
+pub mod dense;
 pub mod explicit;
 pub mod menger;
 pub mod noise;

@@ -79,6 +79,8 @@ pub struct RawSpec {
 /// Why a volume could not be loaded or set up. File errors always name the file.
 #[derive(Debug, thiserror::Error)]
 pub enum VolumeError {
+    #[error("dense baseline: {0}")]
+    Dense(#[from] super::dense::DenseError),
     #[error("{}: file not found", .path.display())]
     Missing { path: PathBuf },
     #[error("{}: unsupported extension (expected .nii, .nii.gz, .raw or .bin)", .path.display())]

@@ -96,6 +96,10 @@ pub fn make_producer(desc: &ProducerDesc, scene_dir: &Path) -> Result<(Arc<dyn B
             let volume = ExplicitVolume::new(&grid, *n, *m, *tiling)?;
             (Arc::new(volume), Some(transfer.clone().unwrap_or_else(TransferFunction::default_scan)))
         }
+        ProducerDesc::Dense(d) => {
+            let (inner, tf) = make_producer(&d.of, scene_dir)?;
+            (Arc::new(crate::production::dense::Dense::new(inner, d.level)?), tf)
+        }
     })
 }
 

@@ -96,6 +96,19 @@ pub enum ProducerDesc {
     Menger(Menger),
     Noise(NoiseCloud),
     File(FileVolumeDesc),
+    /// The bench's dense baseline: another producer's level-`level` lattice as one 3D
+    /// texture, marched without a tree ([`crate::production::dense`]).
+    Dense(DenseDesc),
+}
+
+/// A dense resampling of another producer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DenseDesc {
+    /// The producer resampled.
+    pub of: Box<ProducerDesc>,
+    /// Its level whose lattice (`M·N^level` voxels per axis) is stored.
+    pub level: u32,
 }
 
 /// A scanned volume from a file.

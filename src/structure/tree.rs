@@ -81,8 +81,9 @@ impl VolumeTree {
         if !(2..=8).contains(&info.n) {
             return Err(TreeError::InvalidVolume(format!("N = {} (supported: 2..=8)", info.n)));
         }
-        if !(1..=128).contains(&info.m) {
-            return Err(TreeError::InvalidVolume(format!("M = {} (supported: 1..=128)", info.m)));
+        // One brick of (M+2)^3 must fit a 3D texture (512 also holds the dense baseline).
+        if !(1..=512).contains(&info.m) {
+            return Err(TreeError::InvalidVolume(format!("M = {} (supported: 1..=512)", info.m)));
         }
         let deepest = super::addressing::max_level_for(info.n, info.m);
         if info.max_level > deepest {
