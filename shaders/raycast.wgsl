@@ -9,7 +9,7 @@
 #import gv::traverse::{begin_node_list, node_list}
 #endif
 #import gv::bindings::params
-#import gv::view::{GpuViewParams, pixel_ray, volume_ray, unproject}
+#import gv::view::{GpuViewParams, pixel_ray, volume_ray, unproject_relative}
 
 @group(1) @binding(0) var<uniform> view: GpuViewParams;
 @group(1) @binding(1) var depth_texture: texture_depth_2d;
@@ -58,7 +58,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let depth = textureLoad(depth_texture, vec2<i32>(frag.xy), 0);
     var t_mesh = 3.0e38;
     if depth > 0.0 {
-        t_mesh = dot(unproject(view, pr.ndc, depth) - pr.origin, pr.dir);
+        t_mesh = dot(unproject_relative(view, pr.ndc, depth), pr.dir);
     }
 
     // Volume hits sorted by world entry (insertion sort).

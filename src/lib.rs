@@ -7,6 +7,7 @@
 //! Reading order: [`structure`] is the data, [`production`] fills it, [`reference`] draws
 //! it on the CPU (the twin that defines "correct"), [`scene`] describes what to draw.
 
+pub mod bench;
 pub mod cache;
 pub mod plugin;
 pub mod production;

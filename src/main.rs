@@ -20,12 +20,79 @@ struct Cli {
 enum Command {
     /// Render a scene to a PNG and print its stats.
     Render(RenderArgs),
+    /// Speed against error: every built-in scene over six views and one-knob sweeps, against
+    /// a dense baseline in the same run; writes bench.csv, bench.md and plots/ to --out.
+    Bench(BenchArgs),
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
         #[arg(long, default_value = "default")]
         scene: String,
     },
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// CI mode: small pictures, few frames, the views and one dense point; error budgets are
+    /// asserted (exit status 1 if one fails), times only reported.
+    #[arg(long)]
+    quick: bool,
+    /// Results folder.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+    /// Only these scenes (comma-separated built-in names).
+    #[arg(long, value_delimiter = ',')]
+    scenes: Option<Vec<String>>,
+    /// Image side in pixels (default: 96, quick 40).
+    #[arg(long)]
+    size: Option<u32>,
+    /// Frames timed per measurement (default: 30, quick 3).
+    #[arg(long)]
+    frames: Option<u32>,
+    /// Oracle steps per finest voxel (default: 4, quick 2).
+    #[arg(long)]
+    oversample: Option<f64>,
+    /// GPU memory the dense baseline may use, MiB (default: 512, quick 64).
+    #[arg(long)]
+    dense_budget_mib: Option<u64>,
+}
+
+fn bench(args: &BenchArgs) -> Result<(), String> {
+    use gigavoxels::bench::{BenchConfig, bench_scene, check_budgets, report};
+    let mut cfg = if args.quick { BenchConfig::quick(args.out.clone()) } else { BenchConfig::full(args.out.clone()) };
+    if let Some(s) = &args.scenes {
+        for name in s {
+            if gigavoxels::scene::builtin::scene(name).is_none() {
+                return Err(format!("unknown scene `{name}` (built-in: {})", gigavoxels::scene::builtin::NAMES.join(", ")));
+            }
+        }
+        cfg.scenes = s.clone();
+    }
+    cfg.size = args.size.unwrap_or(cfg.size);
+    cfg.frames = args.frames.unwrap_or(cfg.frames);
+    cfg.oversample = args.oversample.unwrap_or(cfg.oversample);
+    cfg.dense_budget = args.dense_budget_mib.map_or(cfg.dense_budget, |m| m << 20);
+    if !(1..=1024).contains(&cfg.size) || cfg.frames == 0 || !(cfg.oversample.is_finite() && cfg.oversample >= 1.0) {
+        return Err("bench: --size must be 1..=1024, --frames ≥ 1 and --oversample ≥ 1".into());
+    }
+    let adapter = gigavoxels::render::headless::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
+    eprintln!("gigavoxels bench on {adapter}: {} scenes at {}², results in {}", cfg.scenes.len(), cfg.size, cfg.out.display());
+    let mut results = Vec::new();
+    for name in &cfg.scenes {
+        results.push(bench_scene(name, &cfg, &mut |line| eprintln!("{line}"))?);
+    }
+    report::write_all(&results, &cfg, &adapter)?;
+    println!("{}", report::summary_table(&results));
+    eprintln!("wrote {}", cfg.out.join("bench.md").display());
+    if cfg.quick {
+        let failures = check_budgets(&results);
+        if !failures.is_empty() {
+            let lines: Vec<String> = failures.into_iter().map(|f| f.0).collect();
+            return Err(format!("{} error budget(s) failed:\n  {}", lines.len(), lines.join("\n  ")));
+        }
+        eprintln!("all error budgets hold");
+    }
+    Ok(())
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -262,6 +329,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Some(Command::Render(args)) => render(args),
+        Some(Command::Bench(args)) => bench(args),
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
         None => render(&RenderArgs::default()),
     };

@@ -263,12 +263,27 @@ fn camera_rays_over_preloaded_trees_match_the_mirror() {
 
 #[test]
 fn pass_ray_setup_matches_the_cpu_camera() {
+    pass_ray_setup_matches_at([0.0; 3]);
+}
+
+/// The bench's `far` view: camera and volumes 4096 units from the origin. The eye-relative
+/// unprojection keeps directions as exact as at the origin.
+#[test]
+fn pass_ray_setup_is_as_exact_far_from_the_origin() {
+    pass_ray_setup_matches_at(gigavoxels::bench::views::FAR_OFFSET);
+}
+
+fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     // The fragment pass builds rays by unprojecting Bevy's matrices; the CPU builds them from
     // the camera basis. Both must give the same local rays (origin, direction, interval,
     // near floor and cone slope) for every pixel and volume.
     use bevy::camera::CameraProjection;
     let (adapter, device, queue) = gpu::device();
-    let mut desc = gigavoxels::scene::builtin::scene("default").unwrap();
+    let base = gigavoxels::scene::builtin::scene("default").unwrap();
+    let mut camera = base.camera.clone();
+    camera.position = std::array::from_fn(|a| camera.position[a] + offset[a]);
+    camera.look_at = std::array::from_fn(|a| camera.look_at[a] + offset[a]);
+    let mut desc = gigavoxels::bench::views::View { name: "offset", camera, offset }.apply(&base);
     let (w, h) = (64u32, 64u32);
     desc.settings.width = w;
     desc.settings.height = h;
@@ -361,9 +376,9 @@ fn pass_ray_setup_matches_the_cpu_camera() {
         }
     }
     println!("{hits} volume rays: worst |Δdir| {worst_dir:.2e}, slope rel {worst_slope:.2e}, t_near rel {worst_near:.2e}");
-    // f32 unprojection through world_from_clip versus the camera basis: a few ulps.
-    // f32 unprojection through world_from_clip vs the camera basis. Calibrated on llvmpipe: 1.2e-5
-    // (≈100 ulps, the inverse matrix); over 4 units of depth that moves a sample by 5e-5, 1%
-    // of a 1/256 voxel. Slope is exact, t_near within 6e-6.
-    assert!(worst_dir <= 5e-5 && worst_slope <= 1e-6 && worst_near <= 1e-4);
+    // f32 unprojection through relative_from_clip vs the camera basis. Calibrated on
+    // llvmpipe: 2.1e-7 at the origin, 1.5e-7 at 4096 (unprojecting world points and
+    // subtracting the eye gave 1.2e-5 at the origin and, analytically, ulp(4096)/near ≈ 2e-2
+    // there). Slope is exact, t_near within 4e-7.
+    assert!(worst_dir <= 1e-6 && worst_slope <= 1e-6 && worst_near <= 1e-6, "|Δdir| {worst_dir}, slope {worst_slope}, t_near {worst_near}");
 }

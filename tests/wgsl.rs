@@ -145,7 +145,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
         &pass,
         "GpuViewParams",
         &[
-            ("world_from_clip", offset_of!(GpuViewParams, world_from_clip)),
+            ("relative_from_clip", offset_of!(GpuViewParams, relative_from_clip)),
             ("clip_from_world", offset_of!(GpuViewParams, clip_from_world)),
             ("camera_position", offset_of!(GpuViewParams, camera_position)),
             ("slope", offset_of!(GpuViewParams, slope)),

@@ -6,7 +6,8 @@
 #import gv::bindings::{params, volumes}
 
 struct GpuViewParams {
-    world_from_clip: mat4x4<f32>,
+    // world_from_clip without the camera translation: eye-relative positions.
+    relative_from_clip: mat4x4<f32>,
     clip_from_world: mat4x4<f32>,
     camera_position: vec3<f32>,
     slope: f32,
@@ -22,8 +23,10 @@ struct PixelRay {
     ndc: vec2<f32>,
 }
 
-fn unproject(view: GpuViewParams, ndc: vec2<f32>, z: f32) -> vec3<f32> {
-    let h = view.world_from_clip * vec4<f32>(ndc, z, 1.0);
+// The point at clip depth `z` under `ndc`, relative to the eye (no cancellation against the
+// camera's coordinates far from the origin).
+fn unproject_relative(view: GpuViewParams, ndc: vec2<f32>, z: f32) -> vec3<f32> {
+    let h = view.relative_from_clip * vec4<f32>(ndc, z, 1.0);
     return h.xyz / h.w;
 }
 
@@ -31,8 +34,7 @@ fn unproject(view: GpuViewParams, ndc: vec2<f32>, z: f32) -> vec3<f32> {
 fn pixel_ray(view: GpuViewParams, frag: vec2<f32>) -> PixelRay {
     let px = (frag - view.viewport.xy) / view.viewport.zw;
     let ndc = vec2<f32>(px.x * 2.0 - 1.0, 1.0 - px.y * 2.0);
-    let p_near = unproject(view, ndc, 1.0); // reverse-Z: the near plane is z = 1
-    let dir = normalize(p_near - view.camera_position);
+    let dir = normalize(unproject_relative(view, ndc, 1.0)); // reverse-Z: the near plane is z = 1
     return PixelRay(view.camera_position, dir, view.near / dot(dir, view.forward), ndc);
 }
 

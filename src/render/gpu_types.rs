@@ -130,8 +130,10 @@ pub struct GpuVisit {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuViewParams {
-    /// Column-major `world_from_clip`.
-    pub world_from_clip: [[f32; 4]; 4],
+    /// Column-major `relative_from_clip`: `world_from_clip` without the camera's translation
+    /// (positions relative to the eye), so unprojected directions do not cancel the
+    /// camera's coordinates far from the origin.
+    pub relative_from_clip: [[f32; 4]; 4],
     /// Column-major `clip_from_world`, to write depth.
     pub clip_from_world: [[f32; 4]; 4],
     pub camera_position: [f32; 3],

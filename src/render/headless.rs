@@ -98,113 +98,296 @@ pub fn render_gpu_with(desc: &SceneDesc, measure: u32, with_log: bool, setup: im
 /// Renders `desc` on the GPU as `opts` says. Streaming starts from empty pools and captures
 /// once the rays stopped asking (or after `max_frames`).
 pub fn render_gpu_opts(desc: &SceneDesc, opts: &GpuOptions, setup: impl FnOnce(&mut World)) -> Result<GpuFrame, GpuError> {
-    let (measure, with_log) = (opts.measure, opts.with_log);
-    find_adapter()?;
-    let (w, h) = (desc.settings.width, desc.settings.height);
-    let mut app = App::new();
-    let mut plugins = DefaultPlugins
-        .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
-        .set(RenderPlugin {
-            render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
-                backends: Some(Backends::from_env().unwrap_or(Backends::VULKAN)),
-                ..default()
-            })),
-            synchronous_pipeline_compilation: true,
-            ..default()
-        })
-        .disable::<bevy::winit::WinitPlugin>()
-        .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();
-    if !with_log {
-        plugins = plugins.disable::<bevy::log::LogPlugin>();
+    let mut session = HeadlessSession::new(desc, opts, setup)?;
+    let converged = session.converge(opts.max_frames)?;
+    let image = session.capture()?;
+    let mut times: Vec<f64> = Vec::new();
+    for _ in 0..opts.measure {
+        times.push(session.step()?.wall_ms);
     }
-    app.insert_resource(opts.residency.clone());
-    app.add_plugins((plugins, ScheduleRunnerPlugin::default(), GigaVoxelsPlugin)).init_resource::<Captured>();
-    app.finish();
-    app.cleanup();
+    times.sort_by(f64::total_cmp);
+    let frame_ms = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+    Ok(GpuFrame {
+        image,
+        adapter: session.adapter.clone(),
+        frame_ms,
+        frames: times.len() as u32,
+        working_sets: session.working_sets(),
+        stream: session.stream.clone(),
+        converged_at: converged.converged_at,
+    })
+}
 
-    let mut target = bevy::image::Image::new_target_texture(w, h, TextureFormat::Rgba8UnormSrgb, None);
-    target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
-    let target = app.world_mut().resource_mut::<Assets<bevy::image::Image>>().add(target);
-    let (projection, transform) = crate::plugin::bevy_camera(&desc.camera, w, h);
-    let bg = desc.settings.background;
-    let s = &desc.settings;
-    app.world_mut().spawn((
-        Camera { clear_color: ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
-        RenderTarget::Image(target.clone().into()),
-        Projection::Perspective(projection),
-        transform,
-        Msaa::Off,
-        Tonemapping::None,
-        DebandDither::Disabled,
-        VoxelCamera { feedback: opts.feedback, debug: opts.debug, ..VoxelCamera::from(s) },
-    ));
-    for v in &desc.volumes {
-        app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
-    }
-    setup(app.world_mut());
-    let adapter = app.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone()).unwrap_or_default();
-    let streaming = matches!(opts.residency, Residency::Streaming(_));
-    let mut requested = None;
-    let mut times = Vec::new();
-    let mut stream = Vec::new();
-    let (mut last_change, mut converged_at) = (0u64, None);
-    // A few frames beyond the limit deliver a capture requested at it.
-    let updates = opts.max_frames + 32;
-    for frame in 0..updates {
-        let start = Instant::now();
-        app.update();
-        app.world().resource::<RenderDevice>().poll(PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("device poll: {e}")))?;
-        let elapsed = start.elapsed().as_secs_f64() * 1e3;
-        let ready = if streaming {
-            let st = app.world().resource::<StreamStats>().0;
-            stream.push(st);
-            // A truncated list may have lost uses (never requests, which come first), but
-            // do not call it converged on incomplete feedback.
-            if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {
-                last_change = st.frame;
-            } else if converged_at.is_none() && st.feedback_frame > last_change && st.feedback_frame > 0 {
-                converged_at = Some(st.feedback_frame);
-            }
-            converged_at.is_some() || frame >= opts.max_frames
-        } else {
-            let world = app.world_mut();
-            let mut q = world.query::<&VolumeWorkingSet>();
-            q.iter(world).count() == desc.volumes.len()
+/// One `update` of a [`HeadlessSession`].
+#[derive(Clone, Copy, Debug)]
+pub struct FrameSample {
+    /// Wall time of `update` with the device polled to completion, milliseconds.
+    pub wall_ms: f64,
+    /// The newest GPU time of the engine's passes (ray cast + compaction) that arrived
+    /// during this update (timestamp queries, a few frames late), when the adapter has them.
+    pub gpu_ms: Option<f64>,
+    /// Streaming counters of this update (zero when preloading).
+    pub stream: crate::streaming::StreamFrameStats,
+}
+
+/// One streamed volume's pools at a moment.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PoolUse {
+    pub tiles: u32,
+    pub bricks: u32,
+    /// Resident bricks stamped by the newest feedback (what the last picture used).
+    pub bricks_used: u32,
+    /// Bricks produced since the volume was spawned.
+    pub bricks_produced: u64,
+    /// GPU bytes of the resident tiles and bricks.
+    pub bytes_in_use: u64,
+    /// GPU bytes of the fixed pools.
+    pub bytes_allocated: u64,
+}
+
+/// How [`HeadlessSession::converge`] ended.
+#[derive(Clone, Debug, Default)]
+pub struct Convergence {
+    /// Updates it ran.
+    pub frames: u32,
+    /// Each update's wall time, milliseconds (the cold frames, while data streams in).
+    pub wall_ms: Vec<f64>,
+    /// Streaming: the frame whose feedback first requested nothing after the last change;
+    /// `None` if it stopped at the frame limit first.
+    pub converged_at: Option<u64>,
+}
+
+/// A headless Bevy app kept alive across renders: the bench moves its camera and changes
+/// its settings and volumes between measurements instead of starting a new app each time.
+pub struct HeadlessSession {
+    app: App,
+    target: Handle<bevy::image::Image>,
+    camera: Entity,
+    volumes: Vec<Entity>,
+    size: (u32, u32),
+    streaming: bool,
+    /// The adapter's name.
+    pub adapter: String,
+    /// Updates run so far.
+    pub updates: u64,
+    /// Every update's streaming counters, from the first.
+    pub stream: Vec<crate::streaming::StreamFrameStats>,
+    /// Time of the last GPU measurement seen (to report each once).
+    last_gpu: Option<std::time::Instant>,
+}
+
+/// Where Bevy's render diagnostics put the engine's GPU time.
+pub const GPU_TIME_PATH: bevy::diagnostic::DiagnosticPath = bevy::diagnostic::DiagnosticPath::const_new("render/gigavoxels/elapsed_gpu");
+
+impl HeadlessSession {
+    /// Starts the app with `desc`'s camera, settings and volumes; `setup` adds more (meshes,
+    /// lights) before the first frame.
+    pub fn new(desc: &SceneDesc, opts: &GpuOptions, setup: impl FnOnce(&mut World)) -> Result<Self, GpuError> {
+        find_adapter()?;
+        let (w, h) = (desc.settings.width, desc.settings.height);
+        let mut app = App::new();
+        let mut plugins = DefaultPlugins
+            .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+            .set(RenderPlugin {
+                render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
+                    backends: Some(Backends::from_env().unwrap_or(Backends::VULKAN)),
+                    ..default()
+                })),
+                synchronous_pipeline_compilation: true,
+                ..default()
+            })
+            .disable::<bevy::winit::WinitPlugin>()
+            .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();
+        if !opts.with_log {
+            plugins = plugins.disable::<bevy::log::LogPlugin>();
+        }
+        app.insert_resource(opts.residency.clone());
+        app.add_plugins((plugins, ScheduleRunnerPlugin::default(), GigaVoxelsPlugin, bevy::render::diagnostic::RenderDiagnosticsPlugin))
+            .init_resource::<Captured>();
+        app.finish();
+        app.cleanup();
+
+        let mut target = bevy::image::Image::new_target_texture(w, h, TextureFormat::Rgba8UnormSrgb, None);
+        target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+        let target = app.world_mut().resource_mut::<Assets<bevy::image::Image>>().add(target);
+        let (projection, transform) = crate::plugin::bevy_camera(&desc.camera, w, h);
+        let bg = desc.settings.background;
+        let s = &desc.settings;
+        let camera = app
+            .world_mut()
+            .spawn((
+                Camera { clear_color: ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },
+                RenderTarget::Image(target.clone().into()),
+                Projection::Perspective(projection),
+                transform,
+                Msaa::Off,
+                Tonemapping::None,
+                DebandDither::Disabled,
+                VoxelCamera { feedback: opts.feedback, debug: opts.debug, ..VoxelCamera::from(s) },
+            ))
+            .id();
+        let mut session = HeadlessSession {
+            app,
+            target,
+            camera,
+            volumes: Vec::new(),
+            size: (w, h),
+            streaming: matches!(opts.residency, Residency::Streaming(_)),
+            adapter: String::new(),
+            updates: 0,
+            stream: Vec::new(),
+            last_gpu: None,
         };
-        if let Some(at) = requested {
-            if frame > at + 1 && times.len() < measure as usize {
-                times.push(elapsed);
-            }
+        session.set_volumes(&desc.volumes);
+        setup(session.app.world_mut());
+        session.adapter = session.app.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone()).unwrap_or_default();
+        Ok(session)
+    }
+
+    /// Replaces every volume entity by `volumes` (spawn order is the working sets' order).
+    pub fn set_volumes(&mut self, volumes: &[crate::scene::VolumeDesc]) {
+        for e in self.volumes.drain(..) {
+            self.app.world_mut().despawn(e);
         }
-        if ready && requested.is_none() && frame >= 2 {
-            app.world_mut()
-                .spawn(Screenshot::image(target.clone()))
-                .observe(|ev: On<ScreenshotCaptured>, mut c: ResMut<Captured>| c.0 = Some(ev.image.clone()));
-            requested = Some(frame);
-        }
-        let done = app.world().resource::<Captured>().0.is_some();
-        if done && times.len() >= measure as usize {
-            break;
+        for v in volumes {
+            let e = self.app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform())).id();
+            self.volumes.push(e);
         }
     }
-    let working_sets: Vec<crate::reference::instance::VolumeInstance> = {
-        let world = app.world_mut();
-        let mut v: Vec<_> = if streaming {
+
+    /// Moves the camera and replaces its settings (the image size stays the session's).
+    pub fn set_view(
+        &mut self,
+        camera: &crate::reference::camera::Camera,
+        settings: &crate::reference::settings::RenderSettings,
+        feedback: crate::cache::FeedbackMode,
+    ) {
+        let (w, h) = self.size;
+        let (projection, transform) = crate::plugin::bevy_camera(camera, w, h);
+        let mut e = self.app.world_mut().entity_mut(self.camera);
+        *e.get_mut::<Projection>().expect("the session's camera has a projection") = Projection::Perspective(projection);
+        *e.get_mut::<Transform>().expect("the session's camera has a transform") = transform;
+        let mut vc = e.get_mut::<VoxelCamera>().expect("the session's camera is a voxel camera");
+        *vc = VoxelCamera { feedback, debug: vc.debug, ..VoxelCamera::from(settings) };
+    }
+
+    /// One update with the device polled to completion.
+    pub fn step(&mut self) -> Result<FrameSample, GpuError> {
+        let start = Instant::now();
+        self.app.update();
+        self.app.world().resource::<RenderDevice>().poll(PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("device poll: {e}")))?;
+        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.updates += 1;
+        let stream = if self.streaming { self.app.world().resource::<StreamStats>().0 } else { Default::default() };
+        if self.streaming {
+            self.stream.push(stream);
+        }
+        let mut gpu_ms = None;
+        if let Some(m) = self.app.world().get_resource::<bevy::diagnostic::DiagnosticsStore>().and_then(|d| d.get(&GPU_TIME_PATH)).and_then(|d| d.measurement())
+            && self.last_gpu != Some(m.time)
+        {
+            self.last_gpu = Some(m.time);
+            gpu_ms = Some(m.value);
+        }
+        Ok(FrameSample { wall_ms, gpu_ms, stream })
+    }
+
+    /// Runs updates until every volume's working set exists (preload) or the rays stopped
+    /// asking after the last change (streaming), at most `max_frames`.
+    pub fn converge(&mut self, max_frames: u32) -> Result<Convergence, GpuError> {
+        let start = self.stream.last().map_or(0, |s| s.frame);
+        let mut last_change = start;
+        let mut wall_ms = Vec::new();
+        for frame in 0..max_frames.max(1) {
+            let sample = self.step()?;
+            wall_ms.push(sample.wall_ms);
+            let ready = if self.streaming {
+                let st = sample.stream;
+                // A truncated list may have lost uses (never requests, which come first), but
+                // do not call it converged on incomplete feedback.
+                if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {
+                    last_change = st.frame;
+                } else if st.feedback_frame > last_change && st.feedback_frame > start && st.feedback_frame > 0 {
+                    return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: Some(st.feedback_frame) });
+                }
+                false
+            } else {
+                let world = self.app.world_mut();
+                let mut q = world.query::<&VolumeWorkingSet>();
+                q.iter(world).count() == self.volumes.len()
+            };
+            if ready && frame >= 2 {
+                return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: None });
+            }
+        }
+        Ok(Convergence { frames: max_frames, wall_ms, converged_at: None })
+    }
+
+    /// Captures the next rendered frame (a few updates: the copy is mapped asynchronously).
+    pub fn capture(&mut self) -> Result<GvImage, GpuError> {
+        self.app.world_mut().resource_mut::<Captured>().0 = None;
+        self.app
+            .world_mut()
+            .spawn(Screenshot::image(self.target.clone()))
+            .observe(|ev: On<ScreenshotCaptured>, mut c: ResMut<Captured>| c.0 = Some(ev.image.clone()));
+        for _ in 0..32 {
+            self.step()?;
+            if let Some(captured) = self.app.world_mut().resource_mut::<Captured>().0.take() {
+                let rgba = captured.try_into_dynamic().map_err(|e| GpuError::Failed(format!("captured image: {e}")))?.to_rgba8();
+                let (w, h) = self.size;
+                let mut image = GvImage::new(w, h);
+                for (i, p) in rgba.pixels().enumerate() {
+                    image.pixels[i] = [srgb_to_linear(p[0] as f32 / 255.0), srgb_to_linear(p[1] as f32 / 255.0), srgb_to_linear(p[2] as f32 / 255.0), 1.0];
+                }
+                return Ok(image);
+            }
+        }
+        Err(GpuError::Failed("no frame was captured in 32 updates".into()))
+    }
+
+    /// Each volume's working set as the GPU draws it (spawn order): the preload's tree, or the
+    /// resident tree of the streaming cache.
+    pub fn working_sets(&mut self) -> Vec<crate::reference::instance::VolumeInstance> {
+        let world = self.app.world_mut();
+        let mut v: Vec<_> = if self.streaming {
             world.query::<(Entity, &VolumeStream)>().iter(world).map(|(e, s)| (e, s.volume.instance())).collect()
         } else {
             world.query::<(Entity, &VolumeWorkingSet)>().iter(world).map(|(e, w)| (e, w.0.clone())).collect()
         };
         v.sort_by_key(|(e, _)| *e);
         v.into_iter().map(|(_, w)| w).collect()
-    };
-    let captured =
-        app.world_mut().resource_mut::<Captured>().0.take().ok_or_else(|| GpuError::Failed(format!("no frame was captured in {updates} updates")))?;
-    let rgba = captured.try_into_dynamic().map_err(|e| GpuError::Failed(format!("captured image: {e}")))?.to_rgba8();
-    let mut image = GvImage::new(w, h);
-    for (i, p) in rgba.pixels().enumerate() {
-        image.pixels[i] = [srgb_to_linear(p[0] as f32 / 255.0), srgb_to_linear(p[1] as f32 / 255.0), srgb_to_linear(p[2] as f32 / 255.0), 1.0];
     }
-    times.sort_by(f64::total_cmp);
-    let frame_ms = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-    Ok(GpuFrame { image, adapter, frame_ms, frames: times.len() as u32, working_sets, stream, converged_at })
+
+    /// Each streamed volume's pool occupancy (spawn order).
+    pub fn pool_use(&mut self) -> Vec<PoolUse> {
+        let world = self.app.world_mut();
+        let mut v: Vec<_> = world
+            .query::<(Entity, &VolumeStream)>()
+            .iter(world)
+            .map(|(e, s)| {
+                let c = &s.volume.cache;
+                let (tile_cap, brick_cap) = c.capacity();
+                let used = (0..brick_cap).filter(|&b| c.is_brick_resident(b) && c.brick_stamp(b) >= c.frame()).count() as u32;
+                let tile_bytes = c.info().n.pow(3) as u64 * 8;
+                (
+                    e,
+                    PoolUse {
+                        tiles: c.resident_tiles(),
+                        bricks: c.resident_bricks(),
+                        bricks_used: used,
+                        bricks_produced: c.counters.bricks_produced,
+                        bytes_in_use: c.resident_tiles() as u64 * tile_bytes + c.resident_bricks() as u64 * c.brick_bytes(),
+                        bytes_allocated: tile_cap as u64 * tile_bytes + brick_cap as u64 * c.brick_bytes(),
+                    },
+                )
+            })
+            .collect();
+        v.sort_by_key(|(e, _)| *e);
+        v.into_iter().map(|(_, s)| s).collect()
+    }
+
+    /// The app, for tests and tools that reach into the world.
+    pub fn app_mut(&mut self) -> &mut App {
+        &mut self.app
+    }
 }

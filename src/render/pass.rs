@@ -22,6 +22,7 @@ use bevy::core_pipeline::{Core3d, Core3dSystems};
 use bevy::math::{Affine3A, Mat4, Vec4Swizzles};
 use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
+use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::binding_types::{
     sampler, storage_buffer_read_only_sized, storage_buffer_sized, texture_2d, texture_3d, texture_depth_2d, uniform_buffer_sized,
@@ -763,8 +764,9 @@ pub fn view_params(clip_from_view: Mat4, world_from_view: Affine3A, viewport: UV
     let clip_from_world = clip_from_view * Mat4::from(world_from_view.inverse());
     let (_, rotation, position) = world_from_view.to_scale_rotation_translation();
     let tan_half = 1.0 / clip_from_view.y_axis.y;
+    let relative_from_view = Affine3A { translation: Default::default(), ..world_from_view };
     GpuViewParams {
-        world_from_clip: clip_from_world.inverse().to_cols_array_2d(),
+        relative_from_clip: (Mat4::from(relative_from_view) * clip_from_view.inverse()).to_cols_array_2d(),
         clip_from_world: clip_from_world.to_cols_array_2d(),
         camera_position: position.to_array(),
         slope: 2.0 * tan_half / size.y as f32,
@@ -775,22 +777,40 @@ pub fn view_params(clip_from_view: Mat4, world_from_view: Affine3A, viewport: UV
 }
 
 /// CPU twin of `gv::view::pixel_ray`: the world ray the pass builds for pixel position
-/// `frag` (pixel centres at +0.5) by unprojecting `world_from_clip`.
+/// `frag` (pixel centres at +0.5) by unprojecting `relative_from_clip` (eye-relative, so
+/// no cancellation against the camera's coordinates).
 pub fn pixel_ray_from_view(view: &GpuViewParams, frag: Vec2) -> crate::reference::camera::PixelRay {
-    let world_from_clip = Mat4::from_cols_array_2d(&view.world_from_clip);
+    let relative_from_clip = Mat4::from_cols_array_2d(&view.relative_from_clip);
     let vp = Vec4::from(view.viewport);
     let px = (frag - vp.xy()) / vp.zw();
     let ndc = Vec2::new(px.x * 2.0 - 1.0, 1.0 - px.y * 2.0);
-    let h = world_from_clip * Vec4::new(ndc.x, ndc.y, 1.0, 1.0);
+    let h = relative_from_clip * Vec4::new(ndc.x, ndc.y, 1.0, 1.0);
     let origin = Vec3::from(view.camera_position);
-    let dir = (h.xyz() / h.w - origin).normalize();
+    let dir = (h.xyz() / h.w).normalize();
     crate::reference::camera::PixelRay { origin, dir, t_near: view.near / dir.dot(Vec3::from(view.forward)), slope: view.slope }
 }
 
-/// The ray-cast pass: one fullscreen triangle per voxel camera.
+/// The ray-cast pass: one fullscreen triangle per voxel camera, then the feedback
+/// compaction. Both sit in one diagnostics time span, `render/gigavoxels/elapsed_gpu`
+/// (GPU timestamps where the adapter has them), read by `gigavoxels bench`.
 pub fn voxel_raycast_pass(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ViewRaycast)>, cache: Res<PipelineCache>, mut ctx: RenderContext) {
     let (camera, target, raycast) = view.into_inner();
     let Some(pipeline) = cache.get_render_pipeline(raycast.pipeline) else { return };
+    let diagnostics = ctx.diagnostic_recorder();
+    let diagnostics = diagnostics.as_deref();
+    let span = diagnostics.time_span(ctx.command_encoder(), "gigavoxels");
+    encode_raycast(camera, target, raycast, pipeline, &cache, &mut ctx);
+    span.end(ctx.command_encoder());
+}
+
+fn encode_raycast(
+    camera: &ExtractedCamera,
+    target: &ViewTarget,
+    raycast: &ViewRaycast,
+    pipeline: &RenderPipeline,
+    cache: &PipelineCache,
+    ctx: &mut RenderContext,
+) {
     let mut attachments = vec![Some(target.get_color_attachment())];
     if let ViewFeedback::Lists { targets, .. } = &raycast.feedback {
         for view in targets {

@@ -1,0 +1,441 @@
+//! `gigavoxels bench`: speed against error (issue 6; method: testing.md, "Speed against
+//! error").
+//!
+//! For every built-in scene, on the GPU pass in one headless Bevy app per scene:
+//! 1. **Views.** The six published views ([`views`]) in order, each after the previous (a
+//!    camera jump), the first from empty pools. Per view: the cold frames (wall time while
+//!    data streams in), frames to converge, traffic per frame, then after a warm-up the
+//!    frame time over `frames` frames (median, p95; GPU timestamps of the engine's passes
+//!    where the adapter has them, else the synchronised wall time of the frame), the
+//!    picture's error against the oracle, and pool bytes in use.
+//! 2. **Sweeps** at the overview ([`sweep`]): one knob at a time, the same measurements; the
+//!    Pareto front of (time, FLIP) over the sweep is marked.
+//! 3. **Dense baseline** ([`crate::production::dense`]) at the overview: each volume's finest
+//!    level that fits the dense budget and one coarser, at steps 2, 1, ½, ¼, timed the same
+//!    way in its own app; the cheapest dense setting at least as accurate as gigavoxels'
+//!    baseline gives the time ratio at equal error.
+//! 4. **CPU** renderer (the f32 mirror, from the preload) per view, for comparison.
+//!
+//! Ground truth is the f64 oracle at `oversample` steps per finest voxel; at the overview it
+//! is also rendered at half that, and the difference is reported (the oracle's own error).
+//! `--quick` (CI) runs every scene and view at a small size with few frames, asserts the
+//! error budgets ([`quick_budget`]) and only reports times.
+
+pub mod metrics;
+pub mod plot;
+pub mod report;
+pub mod sweep;
+pub mod views;
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use crate::cache::FeedbackMode;
+use crate::plugin::Residency;
+use crate::reference::image::Image;
+use crate::render::headless::{GpuOptions, HeadlessSession};
+use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};
+use metrics::{ImageError, image_error, median_p95};
+
+/// What a bench run measures.
+#[derive(Clone, Debug)]
+pub struct BenchConfig {
+    pub scenes: Vec<String>,
+    /// Image side in pixels.
+    pub size: u32,
+    /// Frames timed per measurement (after `warmup`).
+    pub frames: u32,
+    pub warmup: u32,
+    /// Oracle steps per finest voxel.
+    pub oversample: f64,
+    /// Oracle rays per pixel and axis (box-filtered: the pixel's area, not its centre).
+    pub supersample: u32,
+    /// Most frames a streaming render may take to converge.
+    pub max_frames: u32,
+    /// GPU bytes the dense baseline may use for all of a scene's volumes.
+    pub dense_budget: u64,
+    /// CI mode: views and one dense point only, budgets asserted.
+    pub quick: bool,
+    pub out: PathBuf,
+}
+
+impl BenchConfig {
+    /// The full bench.
+    pub fn full(out: PathBuf) -> Self {
+        BenchConfig {
+            scenes: crate::scene::builtin::NAMES.iter().map(|s| s.to_string()).collect(),
+            size: 96,
+            frames: 30,
+            warmup: 5,
+            oversample: 4.0,
+            supersample: 3,
+            max_frames: 200,
+            dense_budget: 512 << 20,
+            quick: false,
+            out,
+        }
+    }
+
+    /// The CI subset: every scene and view, small, few frames, one dense point.
+    pub fn quick(out: PathBuf) -> Self {
+        BenchConfig { size: 40, frames: 3, warmup: 2, oversample: 2.0, supersample: 2, dense_budget: 64 << 20, quick: true, ..Self::full(out) }
+    }
+}
+
+/// One measurement: a renderer at one view and setting.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Row {
+    pub scene: String,
+    /// `gigavoxels`, `dense` or `cpu`.
+    pub renderer: &'static str,
+    pub view: &'static str,
+    pub knob: &'static str,
+    pub value: String,
+    pub adapter: String,
+    pub width: u32,
+    pub height: u32,
+    pub frames_measured: u32,
+    pub wall_median_ms: f64,
+    pub wall_p95_ms: f64,
+    /// GPU time of the engine's passes (timestamp queries); NaN where the adapter has none.
+    pub gpu_median_ms: f64,
+    pub gpu_p95_ms: f64,
+    /// Median wall time of the frames before convergence (data streaming in).
+    pub cold_median_ms: f64,
+    /// Frames until the rays stopped asking (streaming), after this row's change.
+    pub frames_to_converge: Option<u32>,
+    pub converged: bool,
+    pub upload_bytes_per_frame: f64,
+    pub readback_bytes_per_frame: f64,
+    /// Bricks produced while converging.
+    pub bricks_produced: u64,
+    pub bricks_resident: u64,
+    /// Resident bricks the final frame's rays used.
+    pub bricks_used: u64,
+    pub pool_bytes_in_use: u64,
+    pub pool_bytes_allocated: u64,
+    /// A dense RGBA16F volume at every volume's finest level.
+    pub dense_finest_bytes: u64,
+    pub error: ImageError,
+    /// On the Pareto front of this scene's sweep (time, FLIP mean).
+    pub pareto: bool,
+}
+
+impl Row {
+    /// The time the comparisons use: GPU timestamps where present, else wall time.
+    pub fn time_ms(&self) -> f64 {
+        if self.gpu_median_ms.is_finite() { self.gpu_median_ms } else { self.wall_median_ms }
+    }
+    /// Which clock [`Row::time_ms`] read.
+    pub fn clock(&self) -> &'static str {
+        if self.gpu_median_ms.is_finite() { "gpu" } else { "wall" }
+    }
+}
+
+/// Everything measured for one scene.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SceneResult {
+    pub scene: String,
+    pub rows: Vec<Row>,
+    /// RMSE between the overview's oracle at `oversample` and at half of it.
+    pub oracle_self_rmse: f64,
+}
+
+/// A quick-mode error budget that failed.
+#[derive(Clone, Debug)]
+pub struct BudgetFailure(pub String);
+
+/// The CI error budgets (FLIP mean against the oracle) of the quick mode: the picture of
+/// each view once converged; `deep_zoom` and `inside` magnify the finest voxels far past a
+/// pixel, where the oracle is the continuous field and the error is the data's resolution.
+pub fn quick_budget(view: &str) -> f64 {
+    match view {
+        "deep_zoom" | "inside" => 0.35,
+        _ => 0.15,
+    }
+}
+
+fn scene_dir() -> PathBuf {
+    PathBuf::from(".")
+}
+
+/// Bytes of a dense RGBA16F volume at each volume's finest level.
+fn dense_finest_bytes(desc: &SceneDesc) -> Result<u64, String> {
+    let mut total = 0u64;
+    for v in &desc.volumes {
+        let (p, _) = crate::scene::load::make_producer(&v.producer, &scene_dir()).map_err(|e| e.to_string())?;
+        let info = p.info();
+        total = total.saturating_add(info.voxels_per_axis(info.max_level).saturating_pow(3).saturating_mul(8));
+    }
+    Ok(total)
+}
+
+/// The oracle's picture of `desc`: `supersample²` rays per pixel on a regular grid, averaged
+/// in linear colour (the pixel's area, as the LOD's cone assumes).
+fn oracle(desc: &SceneDesc, oversample: f64, supersample: u32) -> Result<Image, String> {
+    let k = supersample.max(1);
+    // The oracle reads the producers only: build the trees for a 1-pixel camera.
+    let mut tiny = desc.clone();
+    (tiny.settings.width, tiny.settings.height) = (1, 1);
+    let scene = crate::scene::load::build_scene(tiny, &scene_dir()).map_err(|e| e.to_string())?;
+    let mut fine = desc.settings;
+    (fine.width, fine.height) = (desc.settings.width * k, desc.settings.height * k);
+    let fine = crate::reference::oracle::render_oracle(&scene.volumes, &desc.camera, &fine, oversample).map_err(|e| e.to_string())?;
+    Ok(box_downsample(&fine, k))
+}
+
+/// Averages `k × k` pixel blocks (linear colour).
+pub fn box_downsample(fine: &Image, k: u32) -> Image {
+    let (w, h) = (fine.width / k, fine.height / k);
+    let mut out = Image::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let mut sum = [0.0f32; 4];
+            for dy in 0..k {
+                for dx in 0..k {
+                    let p = fine.get(x * k + dx, y * k + dy);
+                    for c in 0..4 {
+                        sum[c] += p[c];
+                    }
+                }
+            }
+            out.pixels[(y * w + x) as usize] = sum.map(|s| s / (k * k) as f32);
+        }
+    }
+    out
+}
+
+/// Measures one converged setting of a session: converge, capture, warm up, time.
+fn measure(session: &mut HeadlessSession, cfg: &BenchConfig, reference: &Image, row: &mut Row) -> Result<Image, String> {
+    let before = session.stream.len();
+    let conv = session.converge(cfg.max_frames).map_err(|e| e.to_string())?;
+    let frames = &session.stream[before..];
+    let n = frames.len().max(1) as f64;
+    row.upload_bytes_per_frame = frames.iter().map(|f| f.upload_bytes as f64).sum::<f64>() / n;
+    row.readback_bytes_per_frame = frames.iter().map(|f| f.readback_bytes as f64).sum::<f64>() / n;
+    row.bricks_produced = frames.iter().map(|f| f.produced as u64).sum();
+    row.cold_median_ms = median_p95(&conv.wall_ms).0;
+    let streaming = !session.stream.is_empty();
+    row.converged = !streaming || conv.converged_at.is_some();
+    row.frames_to_converge = streaming.then_some(conv.frames);
+    let image = session.capture().map_err(|e| e.to_string())?;
+    for _ in 0..cfg.warmup {
+        session.step().map_err(|e| e.to_string())?;
+    }
+    let (mut wall, mut gpu) = (Vec::new(), Vec::new());
+    for _ in 0..cfg.frames {
+        let s = session.step().map_err(|e| e.to_string())?;
+        wall.push(s.wall_ms);
+        gpu.extend(s.gpu_ms);
+    }
+    row.frames_measured = cfg.frames;
+    (row.wall_median_ms, row.wall_p95_ms) = median_p95(&wall);
+    (row.gpu_median_ms, row.gpu_p95_ms) = median_p95(&gpu);
+    let pools = session.pool_use();
+    row.bricks_resident = pools.iter().map(|p| p.bricks as u64).sum();
+    row.bricks_used = pools.iter().map(|p| p.bricks_used as u64).sum();
+    row.pool_bytes_in_use = pools.iter().map(|p| p.bytes_in_use).sum();
+    row.pool_bytes_allocated = pools.iter().map(|p| p.bytes_allocated).sum();
+    row.adapter = session.adapter.clone();
+    row.error = image_error(reference, &image);
+    Ok(image)
+}
+
+/// Each volume's deepest level whose dense lattice fits `budget / volumes` bytes (and one
+/// 3D-texture brick), minus `coarser`.
+fn dense_volumes(desc: &SceneDesc, budget: u64, coarser: u32) -> Result<Vec<VolumeDesc>, String> {
+    let share = budget / desc.volumes.len().max(1) as u64;
+    let mut out = Vec::new();
+    for v in &desc.volumes {
+        let (p, _) = crate::scene::load::make_producer(&v.producer, &scene_dir()).map_err(|e| e.to_string())?;
+        let info = p.info();
+        let fits = |l: u32| {
+            let side = info.voxels_per_axis(l);
+            side <= crate::production::dense::MAX_DENSE_SIDE && (side + 2).pow(3) * 8 <= share
+        };
+        let level = (0..=info.max_level).rev().find(|&l| fits(l)).ok_or_else(|| format!("no dense level of {} fits {share} bytes", p.name()))?;
+        let level = level.saturating_sub(coarser);
+        out.push(VolumeDesc { producer: ProducerDesc::Dense(DenseDesc { of: Box::new(v.producer.clone()), level }), ..v.clone() });
+    }
+    Ok(out)
+}
+
+fn new_session(desc: &SceneDesc, residency: Residency) -> Result<HeadlessSession, String> {
+    let opts = GpuOptions { residency, feedback: FeedbackMode::UsageStamps, ..GpuOptions::default() };
+    HeadlessSession::new(desc, &opts, |_| {}).map_err(|e| e.to_string())
+}
+
+/// Runs the bench for one scene; `log` gets a line per measurement.
+pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> Result<SceneResult, String> {
+    let (mut desc, _) = crate::scene::load::read_scene(name).map_err(|e| e.to_string())?;
+    desc.settings.width = cfg.size;
+    desc.settings.height = cfg.size;
+    let first = desc.volumes.first().ok_or_else(|| format!("scene {name} has no volume"))?;
+    let (p, _) = crate::scene::load::make_producer(&first.producer, &scene_dir()).map_err(|e| e.to_string())?;
+    let info = p.info();
+    let views = views::views(&desc, (info.n, info.m, info.max_level));
+    let dense_finest = dense_finest_bytes(&desc)?;
+    let mut result = SceneResult { scene: name.to_string(), ..Default::default() };
+    let base_row = |renderer, view, knob, value: String| Row {
+        scene: name.to_string(),
+        renderer,
+        view,
+        knob,
+        value,
+        width: cfg.size,
+        height: cfg.size,
+        dense_finest_bytes: dense_finest,
+        gpu_median_ms: f64::NAN,
+        gpu_p95_ms: f64::NAN,
+        ..Row::default()
+    };
+
+    // Ground truth per view.
+    let mut truth = Vec::new();
+    for v in &views {
+        let t = std::time::Instant::now();
+        truth.push(oracle(&v.apply(&desc), cfg.oversample, cfg.supersample)?);
+        log(&format!("{name}/{}: oracle in {:.1} s", v.name, t.elapsed().as_secs_f64()));
+    }
+    let half = oracle(&views[0].apply(&desc), cfg.oversample / 2.0, cfg.supersample)?;
+    result.oracle_self_rmse = half.srgb_error(&truth[0]).0;
+    let dir = cfg.out.join(name);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+
+    // gigavoxels over the views, then the sweeps at the overview.
+    let mut session = new_session(&views[0].apply(&desc), Residency::Streaming(desc.streaming))?;
+    let mut offset = views[0].offset;
+    for (v, reference) in views.iter().zip(&truth) {
+        let d = v.apply(&desc);
+        if v.offset != offset {
+            session.set_volumes(&d.volumes);
+            offset = v.offset;
+        }
+        session.set_view(&d.camera, &d.settings, FeedbackMode::UsageStamps);
+        let mut row = base_row("gigavoxels", v.name, "baseline", "scene".into());
+        let image = measure(&mut session, cfg, reference, &mut row)?;
+        image.save_png(&dir.join(format!("{}.png", v.name))).map_err(|e| e.to_string())?;
+        reference.save_png(&dir.join(format!("{}-oracle.png", v.name))).map_err(|e| e.to_string())?;
+        log(&describe(&row));
+        result.rows.push(row);
+    }
+    let overview = views[0].apply(&desc);
+    if offset != views[0].offset {
+        session.set_volumes(&overview.volumes);
+    }
+    if !cfg.quick {
+        let mut volumes_changed = false;
+        for point in sweep::sweep(&overview).into_iter().skip(1) {
+            if point.new_volumes || volumes_changed {
+                session.set_volumes(&point.desc.volumes);
+            }
+            volumes_changed = point.new_volumes;
+            session.set_view(&point.desc.camera, &point.desc.settings, point.feedback);
+            let mut row = base_row("gigavoxels", "overview", point.knob, point.value.clone());
+            measure(&mut session, cfg, &truth[0], &mut row)?;
+            log(&describe(&row));
+            result.rows.push(row);
+        }
+    }
+    drop(session);
+
+    // The dense baseline at the overview.
+    let (levels, steps): (&[u32], &[f32]) = if cfg.quick { (&[0], &[1.0]) } else { (&[0, 1], &[2.0, 1.0, 0.5, 0.25]) };
+    let mut dense = None::<HeadlessSession>;
+    for &coarser in levels {
+        let mut d = overview.clone();
+        d.volumes = dense_volumes(&overview, cfg.dense_budget, coarser)?;
+        let label: Vec<String> = d
+            .volumes
+            .iter()
+            .map(|v| match &v.producer {
+                ProducerDesc::Dense(x) => format!("L{}", x.level),
+                _ => String::new(),
+            })
+            .collect();
+        match dense.as_mut() {
+            Some(s) => s.set_volumes(&d.volumes),
+            None => dense = Some(new_session(&d, Residency::Preload)?),
+        }
+        let s = dense.as_mut().expect("the dense session was just made");
+        for &step in steps {
+            let mut ds = d.settings;
+            ds.step = step;
+            s.set_view(&d.camera, &ds, FeedbackMode::UsageStamps);
+            let mut row = base_row("dense", "overview", "step", format!("{step} @ {}", label.join(",")));
+            measure(s, cfg, &truth[0], &mut row)?;
+            row.pool_bytes_in_use = d.volumes.iter().map(|v| dense_bytes(v)).sum::<Result<u64, String>>()?;
+            row.pool_bytes_allocated = row.pool_bytes_in_use;
+            log(&describe(&row));
+            result.rows.push(row);
+        }
+    }
+    drop(dense);
+
+    // The CPU mirror per view (from the preload), for comparison.
+    for (v, reference) in views.iter().zip(&truth) {
+        let d = v.apply(&desc);
+        let scene = crate::scene::load::build_scene(d, &scene_dir()).map_err(|e| e.to_string())?;
+        let (image, stats) = crate::reference::render::render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?;
+        let mut row = base_row("cpu", v.name, "baseline", "scene".into());
+        row.adapter = format!("CPU, {} threads", stats.threads);
+        row.wall_median_ms = stats.time_ms;
+        row.wall_p95_ms = stats.time_ms;
+        row.frames_measured = 1;
+        row.converged = true;
+        row.error = image_error(reference, &image);
+        log(&describe(&row));
+        result.rows.push(row);
+    }
+    mark_pareto(&mut result.rows);
+    Ok(result)
+}
+
+/// GPU bytes of a dense volume's one brick (RGBA16F with its apron).
+fn dense_bytes(v: &VolumeDesc) -> Result<u64, String> {
+    let (p, _) = crate::scene::load::make_producer(&v.producer, &scene_dir()).map_err(|e| e.to_string())?;
+    Ok((p.info().brick_side() as u64).pow(3) * 8)
+}
+
+/// Marks the Pareto front of the gigavoxels overview rows (baseline and sweeps).
+fn mark_pareto(rows: &mut [Row]) {
+    let idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].renderer == "gigavoxels" && rows[i].view == "overview").collect();
+    let points: Vec<(f64, f64)> = idx.iter().map(|&i| (rows[i].time_ms(), rows[i].error.flip_mean)).collect();
+    for k in metrics::pareto_front(&points) {
+        rows[idx[k]].pareto = true;
+    }
+}
+
+fn describe(r: &Row) -> String {
+    format!(
+        "{}/{} {} {}={}: {:.2} ms ({}), FLIP {:.4}/{:.4}, PSNR {:.1} dB, {} frames to converge, {} bricks resident",
+        r.scene,
+        r.view,
+        r.renderer,
+        r.knob,
+        r.value,
+        r.time_ms(),
+        r.clock(),
+        r.error.flip_mean,
+        r.error.flip_p95,
+        r.error.psnr,
+        r.frames_to_converge.map_or("-".into(), |f| f.to_string()),
+        r.bricks_resident
+    )
+}
+
+/// Checks the quick mode's budgets: every view converged and within [`quick_budget`].
+pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
+    let mut out = Vec::new();
+    for r in results.iter().flat_map(|s| &s.rows).filter(|r| r.renderer == "gigavoxels") {
+        if !r.converged {
+            out.push(BudgetFailure(format!("{}/{}: did not converge", r.scene, r.view)));
+        }
+        let budget = quick_budget(r.view);
+        if !(r.error.flip_mean <= budget) {
+            out.push(BudgetFailure(format!("{}/{}: FLIP mean {:.4} against the oracle exceeds the budget {budget}", r.scene, r.view, r.error.flip_mean)));
+        }
+    }
+    out
+}

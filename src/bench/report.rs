@@ -1,0 +1,238 @@
+//! The bench's outputs: `bench.csv` (every row), `bench.md` (the tables) and
+//! `plots/<scene>.png` (error against time, Pareto front marked).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{BenchConfig, Row, SceneResult};
+
+const COLUMNS: &[&str] = &[
+    "scene",
+    "renderer",
+    "view",
+    "knob",
+    "value",
+    "adapter",
+    "width",
+    "height",
+    "frames_measured",
+    "clock",
+    "time_ms",
+    "wall_median_ms",
+    "wall_p95_ms",
+    "gpu_median_ms",
+    "gpu_p95_ms",
+    "cold_median_ms",
+    "frames_to_converge",
+    "converged",
+    "upload_bytes_per_frame",
+    "readback_bytes_per_frame",
+    "bricks_produced",
+    "bricks_resident",
+    "bricks_used",
+    "pool_bytes_in_use",
+    "pool_bytes_allocated",
+    "dense_finest_bytes",
+    "rmse",
+    "max_error",
+    "psnr_db",
+    "flip_mean",
+    "flip_p95",
+    "pareto",
+];
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
+}
+
+/// Every row as CSV, one header line.
+pub fn csv(results: &[SceneResult]) -> String {
+    let mut out = COLUMNS.join(",") + "\n";
+    for r in results.iter().flat_map(|s| &s.rows) {
+        let f = |x: f64| if x.is_finite() { format!("{x:.6}") } else { String::new() };
+        let fields = [
+            csv_field(&r.scene),
+            r.renderer.into(),
+            r.view.into(),
+            r.knob.into(),
+            csv_field(&r.value),
+            csv_field(&r.adapter),
+            r.width.to_string(),
+            r.height.to_string(),
+            r.frames_measured.to_string(),
+            r.clock().into(),
+            f(r.time_ms()),
+            f(r.wall_median_ms),
+            f(r.wall_p95_ms),
+            f(r.gpu_median_ms),
+            f(r.gpu_p95_ms),
+            f(r.cold_median_ms),
+            r.frames_to_converge.map_or(String::new(), |x| x.to_string()),
+            r.converged.to_string(),
+            f(r.upload_bytes_per_frame),
+            f(r.readback_bytes_per_frame),
+            r.bricks_produced.to_string(),
+            r.bricks_resident.to_string(),
+            r.bricks_used.to_string(),
+            r.pool_bytes_in_use.to_string(),
+            r.pool_bytes_allocated.to_string(),
+            r.dense_finest_bytes.to_string(),
+            f(r.error.rmse),
+            f(r.error.max),
+            f(r.error.psnr),
+            f(r.error.flip_mean),
+            f(r.error.flip_p95),
+            r.pareto.to_string(),
+        ];
+        out += &fields.join(",");
+        out.push('\n');
+    }
+    out
+}
+
+fn mib(b: u64) -> String {
+    if b >= 1 << 30 { format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64) } else { format!("{:.2} MiB", b as f64 / (1u64 << 20) as f64) }
+}
+
+fn ms(x: f64) -> String {
+    if x.is_finite() { format!("{x:.2}") } else { "–".into() }
+}
+
+/// The cheapest dense row at least as accurate (FLIP mean) as `target`, else the most accurate.
+pub fn dense_at_equal_error<'a>(rows: &'a [Row], target: f64) -> (Option<&'a Row>, bool) {
+    let dense: Vec<&Row> = rows.iter().filter(|r| r.renderer == "dense").collect();
+    let equal = dense.iter().filter(|r| r.error.flip_mean <= target).min_by(|a, b| a.time_ms().total_cmp(&b.time_ms())).copied();
+    match equal {
+        Some(r) => (Some(r), true),
+        None => (dense.iter().min_by(|a, b| a.error.flip_mean.total_cmp(&b.error.flip_mean)).copied(), false),
+    }
+}
+
+/// The summary table (one line per scene) that the README shows.
+pub fn summary_table(results: &[SceneResult]) -> String {
+    let mut out = String::from(
+        "| scene | gigavoxels ms | FLIP mean | dense at equal error | dense ms | time ratio gv/dense | pool in use | dense at finest level | frames to converge | Pareto front (overview sweep) |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for s in results {
+        let Some(gv) = s.rows.iter().find(|r| r.renderer == "gigavoxels" && r.view == "overview" && r.knob == "baseline") else { continue };
+        let (dense, equal) = dense_at_equal_error(&s.rows, gv.error.flip_mean);
+        let (dlabel, dms, ratio) = match dense {
+            Some(d) if equal => {
+                (format!("step {} (FLIP {:.4})", d.value, d.error.flip_mean), ms(d.time_ms()), format!("**{:.2}**", gv.time_ms() / d.time_ms()))
+            }
+            Some(d) => {
+                (format!("not reached; best step {} (FLIP {:.4})", d.value, d.error.flip_mean), ms(d.time_ms()), format!("< {:.2}", gv.time_ms() / d.time_ms()))
+            }
+            None => ("–".into(), "–".into(), "–".into()),
+        };
+        let front: Vec<String> =
+            s.rows.iter().filter(|r| r.pareto).map(|r| if r.knob == "baseline" { "baseline".to_string() } else { format!("{}={}", r.knob, r.value) }).collect();
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.4} | {} | {} | {} | {} | {} | {} | {} |",
+            s.scene,
+            ms(gv.time_ms()),
+            gv.error.flip_mean,
+            dlabel,
+            dms,
+            ratio,
+            mib(gv.pool_bytes_in_use),
+            mib(gv.dense_finest_bytes),
+            gv.frames_to_converge.map_or("–".into(), |f| f.to_string()),
+            front.join(", ")
+        );
+    }
+    out
+}
+
+fn detail_table(rows: &[&Row]) -> String {
+    let mut out = String::from(
+        "| renderer | view | knob | value | time ms (clock) | p95 ms | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let p95 = if r.gpu_p95_ms.is_finite() { r.gpu_p95_ms } else { r.wall_p95_ms };
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {} |",
+            r.renderer,
+            r.view,
+            r.knob,
+            r.value,
+            ms(r.time_ms()),
+            r.clock(),
+            ms(p95),
+            ms(r.cold_median_ms),
+            r.frames_to_converge.map_or("–".into(), |f| if r.converged { f.to_string() } else { format!("> {f}") }),
+            r.upload_bytes_per_frame,
+            r.readback_bytes_per_frame,
+            r.bricks_produced,
+            r.bricks_resident,
+            r.bricks_used,
+            mib(r.pool_bytes_in_use),
+            r.error.rmse,
+            r.error.psnr,
+            r.error.flip_mean,
+            r.error.flip_p95,
+            if r.pareto { "●" } else { "" }
+        );
+    }
+    out
+}
+
+/// The whole Markdown report.
+pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "# gigavoxels bench{}\n", if cfg.quick { " (quick)" } else { "" });
+    let _ = writeln!(
+        out,
+        "Adapter: **{adapter}**. {}×{} pixels, {} frames timed after {} warm-up frames; oracle: f64, {} steps per finest voxel, {}×{} rays per pixel (box filter). \
+         Times are GPU timestamps of the engine's passes where the adapter has them (`gpu`), else the synchronised wall time of a frame (`wall`); \
+         compare them only as ratios within this run. Errors are against the oracle, on the 8-bit sRGB picture.\n",
+        cfg.size, cfg.size, cfg.frames, cfg.warmup, cfg.oversample, cfg.supersample, cfg.supersample
+    );
+    out += "## Summary (overview view)\n\n";
+    out += &summary_table(results);
+    for s in results {
+        let _ = writeln!(
+            out,
+            "\n## {}\n\nOracle self-check: RMSE {:.5} between {} and {} steps per voxel at the overview.\n",
+            s.scene,
+            s.oracle_self_rmse,
+            cfg.oversample / 2.0,
+            cfg.oversample
+        );
+        let views: Vec<&Row> = s.rows.iter().filter(|r| r.knob == "baseline").collect();
+        out += "### Views\n\n";
+        out += &detail_table(&views);
+        let sweeps: Vec<&Row> = s
+            .rows
+            .iter()
+            .filter(|r| r.knob != "baseline" && r.renderer == "gigavoxels" || (r.knob == "baseline" && r.view == "overview" && r.renderer == "gigavoxels"))
+            .collect();
+        if sweeps.len() > 1 {
+            out += "\n### Sweeps (overview)\n\n";
+            out += &detail_table(&sweeps);
+        }
+        let dense: Vec<&Row> = s.rows.iter().filter(|r| r.renderer == "dense").collect();
+        out += "\n### Dense baseline (overview)\n\n";
+        out += &detail_table(&dense);
+        let _ = writeln!(out, "\n![error against time, {}](plots/{}.png)", s.scene, s.scene);
+    }
+    out
+}
+
+/// Writes `bench.csv`, `bench.md` and the plots into `cfg.out`.
+pub fn write_all(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> Result<(), String> {
+    let out: &Path = &cfg.out;
+    let err = |p: &Path, e: std::io::Error| format!("cannot write {}: {e}", p.display());
+    std::fs::create_dir_all(out.join("plots")).map_err(|e| err(&out.join("plots"), e))?;
+    let p = out.join("bench.csv");
+    std::fs::write(&p, csv(results)).map_err(|e| err(&p, e))?;
+    let p = out.join("bench.md");
+    std::fs::write(&p, markdown(results, cfg, adapter)).map_err(|e| err(&p, e))?;
+    for s in results {
+        let p = out.join("plots").join(format!("{}.png", s.scene));
+        super::plot::error_vs_time(s, adapter).save(&p).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    Ok(())
+}

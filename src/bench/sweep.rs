@@ -1,0 +1,124 @@
+//! The knobs the bench sweeps, one at a time around a scene's own settings (testing.md:
+//! "Sweep one knob at a time"), each only where the scene has it:
+//!
+//! | knob | values | where |
+//! |---|---|---|
+//! | `lod_bias` (cone scale) | 0.5, 2, 4 (scene: 1) | every scene |
+//! | `step` (footprints) | 0.25, 1, 2 (scene: 0.5) | every scene |
+//! | `opacity_threshold` τ | 0.9, 0.95, 1 (scene: 0.99) | every scene |
+//! | `mip_filtering` | off | every scene |
+//! | `preintegration` | off | scenes with a scalar (transfer-function) volume |
+//! | `feedback` | node lists (scene: usage stamps) | every scene |
+//! | `M` | half and double, the deepest level moved so the finest resolution stays | producers with a brick size: shapes, noise, scans; Menger `3^k` |
+//! | `N` | 4 for N = 2 at an even depth (same finest resolution); 3 for scans | shapes, noise, scans |
+
+use crate::cache::FeedbackMode;
+use crate::scene::{ProducerDesc, SceneDesc};
+
+/// One point of a sweep: the scene as changed, and the camera's feedback mode.
+#[derive(Clone, Debug)]
+pub struct SweepPoint {
+    pub knob: &'static str,
+    pub value: String,
+    pub desc: SceneDesc,
+    pub feedback: FeedbackMode,
+    /// The volumes differ from the scene's (the streaming restarts from empty pools).
+    pub new_volumes: bool,
+}
+
+fn setting(desc: &SceneDesc, knob: &'static str, value: String, f: impl FnOnce(&mut SceneDesc)) -> SweepPoint {
+    let mut d = desc.clone();
+    f(&mut d);
+    SweepPoint { knob, value, desc: d, feedback: FeedbackMode::UsageStamps, new_volumes: false }
+}
+
+/// Brick size halved or doubled, the deepest level moved one the other way (N = 2).
+fn remap(m: u32, level: u32, double: bool) -> Option<(u32, u32)> {
+    if double { (level >= 1 && m * 2 <= 64).then(|| (m * 2, level - 1)) } else { (m >= 8 && m % 2 == 0).then(|| (m / 2, level + 1)) }
+}
+
+/// `p` with its brick size halved or doubled, keeping the finest resolution.
+fn rescale_m(p: &ProducerDesc, double: bool) -> Option<ProducerDesc> {
+    use crate::production::{menger::Menger, noise::NoiseCloud, shapes::Shape};
+    match p {
+        ProducerDesc::Shape(s) if s.n == 2 => remap(s.m, s.max_level, double).map(|(m, l)| ProducerDesc::Shape(Shape { m, max_level: l, ..s.clone() })),
+        ProducerDesc::Noise(s) if s.n == 2 => remap(s.m, s.max_level, double).map(|(m, l)| ProducerDesc::Noise(NoiseCloud { m, max_level: l, ..s.clone() })),
+        // A scan's depth follows from its size and M.
+        ProducerDesc::File(f) => Some(ProducerDesc::File(crate::scene::FileVolumeDesc { m: if double { f.m * 2 } else { (f.m / 2).max(4) }, ..f.clone() })),
+        ProducerDesc::Menger(g) => {
+            let (bl, ml) =
+                if double { (g.brick_levels + 1, g.max_level.checked_sub(1)?) } else { (g.brick_levels.checked_sub(1).filter(|&b| b >= 1)?, g.max_level + 1) };
+            Some(ProducerDesc::Menger(Menger { brick_levels: bl, max_level: ml, ..g.clone() }))
+        }
+        _ => None,
+    }
+}
+
+/// `p` with N = 4 (from 2, at an even depth: the same finest resolution) or a scan with N = 3.
+fn rearity(p: &ProducerDesc) -> Option<ProducerDesc> {
+    use crate::production::{noise::NoiseCloud, shapes::Shape};
+    match p {
+        ProducerDesc::Shape(s) if s.n == 2 && s.max_level % 2 == 0 => Some(ProducerDesc::Shape(Shape { n: 4, max_level: s.max_level / 2, ..s.clone() })),
+        ProducerDesc::Noise(s) if s.n == 2 && s.max_level % 2 == 0 => Some(ProducerDesc::Noise(NoiseCloud { n: 4, max_level: s.max_level / 2, ..s.clone() })),
+        ProducerDesc::File(f) if f.n == 2 && f.tiling == 1 => Some(ProducerDesc::File(crate::scene::FileVolumeDesc { n: 3, ..f.clone() })),
+        _ => None,
+    }
+}
+
+/// The label of a volume list's brick sizes or arities, e.g. `M=16` or `M=54,16`.
+fn label(desc: &SceneDesc, what: &str) -> String {
+    let values: Vec<String> = desc
+        .volumes
+        .iter()
+        .map(|v| match (&v.producer, what) {
+            (ProducerDesc::Shape(s), "M") => s.m.to_string(),
+            (ProducerDesc::Noise(s), "M") => s.m.to_string(),
+            (ProducerDesc::File(f), "M") => f.m.to_string(),
+            (ProducerDesc::Menger(g), "M") => 3u32.pow(g.brick_levels).to_string(),
+            (ProducerDesc::Shape(s), _) => s.n.to_string(),
+            (ProducerDesc::Noise(s), _) => s.n.to_string(),
+            (ProducerDesc::File(f), _) => f.n.to_string(),
+            (ProducerDesc::Menger(_), _) => "3".into(),
+            (ProducerDesc::Dense(_), _) => "-".into(),
+        })
+        .collect();
+    format!("{what}={}", values.join(","))
+}
+
+/// Volumes changed by `f`, if it changes at least one.
+fn volumes_point(desc: &SceneDesc, knob: &'static str, f: impl Fn(&ProducerDesc) -> Option<ProducerDesc>) -> Option<SweepPoint> {
+    let mut d = desc.clone();
+    let mut changed = false;
+    for v in &mut d.volumes {
+        if let Some(p) = f(&v.producer) {
+            v.producer = p;
+            changed = true;
+        }
+    }
+    changed.then(|| SweepPoint { knob, value: label(&d, knob), desc: d, feedback: FeedbackMode::UsageStamps, new_volumes: true })
+}
+
+/// The baseline (the scene as it is) followed by every sweep point of `desc`.
+pub fn sweep(desc: &SceneDesc) -> Vec<SweepPoint> {
+    let mut points = vec![setting(desc, "baseline", "scene".into(), |_| {})];
+    for v in [0.5f32, 2.0, 4.0] {
+        points.push(setting(desc, "lod_bias", format!("{v}"), |d| d.settings.lod_bias = v));
+    }
+    for v in [0.25f32, 1.0, 2.0] {
+        points.push(setting(desc, "step", format!("{v}"), |d| d.settings.step = v));
+    }
+    for v in [0.9f32, 0.95, 1.0] {
+        points.push(setting(desc, "opacity_threshold", format!("{v}"), |d| d.settings.opacity_threshold = v));
+    }
+    points.push(setting(desc, "mip_filtering", "off".into(), |d| d.settings.mip_filtering = false));
+    if desc.volumes.iter().any(|v| matches!(v.producer, ProducerDesc::File(_))) {
+        points.push(setting(desc, "preintegration", "off".into(), |d| d.settings.preintegration = false));
+    }
+    let mut lists = setting(desc, "feedback", "node_lists".into(), |_| {});
+    lists.feedback = FeedbackMode::NodeLists;
+    points.push(lists);
+    points.extend(volumes_point(desc, "M", |p| rescale_m(p, false)));
+    points.extend(volumes_point(desc, "M", |p| rescale_m(p, true)));
+    points.extend(volumes_point(desc, "N", rearity));
+    points
+}

@@ -1,0 +1,84 @@
+//! `gigavoxels bench`: the statistics it reports, and the quick mode end to end (every
+//! built-in scene and view on the GPU adapter, error budgets asserted by the command; without
+//! an adapter the command fails, and so does the test).
+
+use gigavoxels::bench::metrics::{median_p95, pareto_front};
+use gigavoxels::bench::views::{FAR_OFFSET, VIEW_NAMES, views};
+use gigavoxels::bench::{box_downsample, sweep::sweep};
+use gigavoxels::reference::image::Image;
+use gigavoxels::scene::builtin;
+
+#[test]
+fn median_and_p95_are_nearest_ranks() {
+    let v: Vec<f64> = (1..=40).map(|x| x as f64).collect();
+    assert_eq!(median_p95(&v), (20.0, 38.0));
+    assert_eq!(median_p95(&[3.0]), (3.0, 3.0));
+    assert!(median_p95(&[]).0.is_nan());
+    assert_eq!(median_p95(&[f64::NAN, 2.0, 4.0]), (2.0, 4.0));
+}
+
+#[test]
+fn pareto_front_keeps_only_undominated_points() {
+    // (time, error)
+    let pts = [(1.0, 0.5), (2.0, 0.2), (3.0, 0.3), (4.0, 0.1), (2.0, 0.2), (f64::NAN, 0.0), (0.5, 0.9)];
+    assert_eq!(pareto_front(&pts), vec![0, 1, 3, 4, 6]);
+}
+
+#[test]
+fn box_downsample_averages_blocks_in_linear_colour() {
+    let mut fine = Image::new(4, 2);
+    for (i, p) in fine.pixels.iter_mut().enumerate() {
+        *p = [i as f32, 0.0, 1.0, 1.0];
+    }
+    let small = box_downsample(&fine, 2);
+    assert_eq!((small.width, small.height), (2, 1));
+    assert_eq!(small.pixels[0], [(0.0 + 1.0 + 4.0 + 5.0) / 4.0, 0.0, 1.0, 1.0]);
+    assert_eq!(small.pixels[1], [(2.0 + 3.0 + 6.0 + 7.0) / 4.0, 0.0, 1.0, 1.0]);
+}
+
+#[test]
+fn six_views_and_one_knob_sweeps_per_scene() {
+    for name in builtin::NAMES {
+        let desc = builtin::scene(name).unwrap();
+        let v = views(&desc, (2, 16, 4));
+        assert_eq!(v.iter().map(|v| v.name).collect::<Vec<_>>(), VIEW_NAMES);
+        let far = v.iter().find(|v| v.name == "far").unwrap().apply(&desc);
+        assert_eq!(far.volumes[0].translation[0], desc.volumes[0].translation[0] + FAR_OFFSET[0]);
+        assert_eq!(far.camera.position[1], desc.camera.position[1] + FAR_OFFSET[1]);
+        let points = sweep(&desc);
+        assert_eq!(points[0].knob, "baseline");
+        for p in &points[1..] {
+            // One knob at a time: exactly one of settings, feedback or volumes differs.
+            let changed = [p.desc.settings != desc.settings, p.feedback != points[0].feedback, p.desc.volumes != desc.volumes];
+            assert_eq!(changed.iter().filter(|&&c| c).count(), 1, "{name}: {} = {}", p.knob, p.value);
+        }
+        let has = |k: &str| points.iter().any(|p| p.knob == k);
+        assert!(has("lod_bias") && has("step") && has("opacity_threshold") && has("mip_filtering") && has("feedback") && has("M"), "{name}");
+        assert_eq!(has("preintegration"), *name == "brain", "{name}: pre-integration only for the scalar scan");
+    }
+}
+
+/// The README's bench in CI mode: exits 0 (every view converged within its FLIP budget
+/// against the oracle) and writes the CSV, the Markdown naming the adapter, and a plot per scene.
+#[test]
+fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
+    let out = std::env::temp_dir().join(format!("gigavoxels-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_gigavoxels")).args(["bench", "--quick", "--out"]).arg(&out).status().expect("gigavoxels runs");
+    assert!(status.success(), "gigavoxels bench --quick failed (see its output above)");
+    let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    for name in builtin::NAMES {
+        for view in VIEW_NAMES {
+            for renderer in ["gigavoxels", "cpu"] {
+                assert!(rows.iter().any(|r| r.starts_with(&format!("{name},{renderer},{view},"))), "no {renderer} row for {name}/{view}");
+            }
+        }
+        assert!(rows.iter().any(|r| r.starts_with(&format!("{name},dense,overview,"))), "no dense row for {name}");
+        assert!(out.join("plots").join(format!("{name}.png")).is_file(), "no plot for {name}");
+    }
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    let adapter = gigavoxels::render::headless::find_adapter().unwrap();
+    assert!(md.contains(&adapter), "bench.md names the adapter");
+    let _ = std::fs::remove_dir_all(&out);
+}
