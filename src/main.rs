@@ -55,6 +55,11 @@ struct BenchArgs {
     /// GPU memory the dense baseline may use, MiB (default: 512, quick 64).
     #[arg(long)]
     dense_budget_mib: Option<u64>,
+    /// Internal: bench the one scene of --scenes in this process and write its results as
+    /// RON here (the parent runs every scene in its own process, so one scene's memory is
+    /// returned to the system before the next).
+    #[arg(long, hide = true)]
+    scene_results: Option<PathBuf>,
 }
 
 fn bench(args: &BenchArgs) -> Result<(), String> {
@@ -77,9 +82,34 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
     }
     let adapter = gigavoxels::render::headless::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
     eprintln!("gigavoxels bench on {adapter}: {} scenes at {}², results in {}", cfg.scenes.len(), cfg.size, cfg.out.display());
+    if let Some(json) = &args.scene_results {
+        let [name] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
+        let result = bench_scene(name, &cfg, &mut |line| eprintln!("{line}"))?;
+        // RON keeps NaN (an unmeasured time), which JSON cannot.
+        let text = ron::to_string(&result).map_err(|e| e.to_string())?;
+        return std::fs::write(json, text).map_err(|e| format!("cannot write {}: {e}", json.display()));
+    }
+    std::fs::create_dir_all(&cfg.out).map_err(|e| format!("cannot create {}: {e}", cfg.out.display()))?;
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find the gigavoxels executable: {e}"))?;
     let mut results = Vec::new();
     for name in &cfg.scenes {
-        results.push(bench_scene(name, &cfg, &mut |line| eprintln!("{line}"))?);
+        let json = cfg.out.join(format!("{name}.ron"));
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["bench", "--scenes", name, "--size", &cfg.size.to_string(), "--frames", &cfg.frames.to_string()])
+            .args(["--oversample", &cfg.oversample.to_string(), "--dense-budget-mib", &(cfg.dense_budget >> 20).to_string(), "--out"])
+            .arg(&cfg.out)
+            .arg("--scene-results")
+            .arg(&json);
+        if cfg.quick {
+            cmd.arg("--quick");
+        }
+        let status = cmd.status().map_err(|e| format!("cannot run the bench of {name}: {e}"))?;
+        if !status.success() {
+            return Err(format!("the bench of scene {name} failed ({status})"));
+        }
+        let text = std::fs::read_to_string(&json).map_err(|e| format!("cannot read {}: {e}", json.display()))?;
+        results.push(ron::from_str(&text).map_err(|e| format!("{}: {e}", json.display()))?);
+        let _ = std::fs::remove_file(&json);
     }
     report::write_all(&results, &cfg, &adapter)?;
     println!("{}", report::summary_table(&results));

@@ -4,12 +4,12 @@
 //! over the colour channels in [0, 1], PSNR in dB, and FLIP (nv-flip, default 67 pixels per
 //! degree) mean and 95th percentile. Times are medians and 95th percentiles (nearest rank).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::reference::image::Image;
 
 /// Error of a picture against the oracle's.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ImageError {
     pub rmse: f64,
     pub max: f64,

@@ -1,5 +1,5 @@
 //! PNG plots of the bench, drawn directly into an RGB image (no plotting dependency): FLIP
-//! mean against time (log scale) per scene — gigavoxels' sweep points in blue, its Pareto
+//! mean against time relative to the interleaved reference (log scale) per scene — gigavoxels' sweep points in blue, its Pareto
 //! front joined in orange, the baseline setting in green, the dense baseline in red — with
 //! tick labels in a 3×5 pixel font.
 
@@ -128,10 +128,10 @@ fn dot(img: &mut RgbImage, (x, y): (i32, i32), r: i32, c: Rgb<u8>, square: bool)
 /// FLIP mean against time for one scene's overview measurements.
 pub fn error_vs_time(s: &SceneResult, adapter: &str) -> RgbImage {
     let mut img = RgbImage::from_pixel(W, H, BG);
-    let rows: Vec<_> = s.rows.iter().filter(|r| r.view == "overview" && r.renderer != "cpu" && r.time_ms() > 0.0 && r.error.flip_mean.is_finite()).collect();
+    let rows: Vec<_> = s.rows.iter().filter(|r| r.view == "overview" && r.renderer != "cpu" && r.relative() > 0.0 && r.error.flip_mean.is_finite()).collect();
     let (pw, ph) = (W as i32 - LEFT - RIGHT, H as i32 - TOP - BOTTOM);
-    let tmin = rows.iter().map(|r| r.time_ms()).fold(f64::INFINITY, f64::min);
-    let tmax = rows.iter().map(|r| r.time_ms()).fold(0.0f64, f64::max);
+    let tmin = rows.iter().map(|r| r.relative()).fold(f64::INFINITY, f64::min);
+    let tmax = rows.iter().map(|r| r.relative()).fold(0.0f64, f64::max);
     let (lo, hi) = if tmin.is_finite() && tmax > 0.0 { ((tmin * 0.8).log10().floor(), (tmax * 1.25).log10().ceil()) } else { (0.0, 1.0) };
     let hi = if hi <= lo { lo + 1.0 } else { hi };
     let emax = rows.iter().map(|r| r.error.flip_mean).fold(0.0f64, f64::max).max(1e-3) * 1.15;
@@ -150,7 +150,7 @@ pub fn error_vs_time(s: &SceneResult, adapter: &str) -> RgbImage {
             }
             let (x, _) = to_px(t, 0.0);
             line(&mut img, (x, TOP), (x, TOP + ph), GRID);
-            let label = if t >= 1.0 { format!("{t:.0}") } else { format!("{t}") };
+            let label = if t >= 1.0 { format!("{t:.0}") } else { format!("{t:.2}") };
             text(&mut img, x - text_width(&label) / 2, TOP + ph + 8, &label, AXIS);
         }
         d += 1.0;
@@ -164,7 +164,7 @@ pub fn error_vs_time(s: &SceneResult, adapter: &str) -> RgbImage {
     }
     line(&mut img, (LEFT, TOP + ph), (LEFT + pw, TOP + ph), AXIS);
     line(&mut img, (LEFT, TOP), (LEFT, TOP + ph), AXIS);
-    text(&mut img, LEFT + pw / 2 - text_width("time ms (log)") / 2, H as i32 - 18, "time ms (log)", AXIS);
+    text(&mut img, LEFT + pw / 2 - text_width("time / reference (log)") / 2, H as i32 - 18, "time / reference (log)", AXIS);
     text(&mut img, 8, 8, &format!("{}: flip mean vs time", s.scene), AXIS);
     let short: String = adapter.chars().take(40).collect();
     text(&mut img, W as i32 - RIGHT - text_width(&short), 8, &short, AXIS);
@@ -178,15 +178,15 @@ pub fn error_vs_time(s: &SceneResult, adapter: &str) -> RgbImage {
     }
     // The front, joined in time order.
     let gv: Vec<_> = rows.iter().filter(|r| r.renderer == "gigavoxels").collect();
-    let pts: Vec<(f64, f64)> = gv.iter().map(|r| (r.time_ms(), r.error.flip_mean)).collect();
+    let pts: Vec<(f64, f64)> = gv.iter().map(|r| (r.relative(), r.error.flip_mean)).collect();
     let mut front: Vec<(f64, f64)> = pareto_front(&pts).into_iter().map(|i| pts[i]).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
     for w in front.windows(2) {
         line(&mut img, to_px(w[0].0, w[0].1), to_px(w[1].0, w[1].1), FRONT);
     }
     for r in &rows {
-        let p = to_px(r.time_ms(), r.error.flip_mean);
-        match (r.renderer, r.knob) {
+        let p = to_px(r.relative(), r.error.flip_mean);
+        match (r.renderer.as_str(), r.knob.as_str()) {
             ("dense", _) => dot(&mut img, p, 4, DENSE, true),
             (_, "baseline") => dot(&mut img, p, 5, BASE, false),
             _ => dot(&mut img, p, 4, if r.pareto { FRONT } else { SWEEP }, false),

@@ -23,6 +23,8 @@ const COLUMNS: &[&str] = &[
     "gpu_median_ms",
     "gpu_p95_ms",
     "cold_median_ms",
+    "paired_reference_ms",
+    "relative_time",
     "frames_to_converge",
     "converged",
     "upload_bytes_per_frame",
@@ -52,9 +54,9 @@ pub fn csv(results: &[SceneResult]) -> String {
         let f = |x: f64| if x.is_finite() { format!("{x:.6}") } else { String::new() };
         let fields = [
             csv_field(&r.scene),
-            r.renderer.into(),
-            r.view.into(),
-            r.knob.into(),
+            r.renderer.clone(),
+            r.view.clone(),
+            r.knob.clone(),
             csv_field(&r.value),
             csv_field(&r.adapter),
             r.width.to_string(),
@@ -67,6 +69,8 @@ pub fn csv(results: &[SceneResult]) -> String {
             f(r.gpu_median_ms),
             f(r.gpu_p95_ms),
             f(r.cold_median_ms),
+            f(r.paired_ms),
+            f(r.relative()),
             r.frames_to_converge.map_or(String::new(), |x| x.to_string()),
             r.converged.to_string(),
             f(r.upload_bytes_per_frame),
@@ -101,7 +105,7 @@ fn ms(x: f64) -> String {
 /// The cheapest dense row at least as accurate (FLIP mean) as `target`, else the most accurate.
 pub fn dense_at_equal_error<'a>(rows: &'a [Row], target: f64) -> (Option<&'a Row>, bool) {
     let dense: Vec<&Row> = rows.iter().filter(|r| r.renderer == "dense").collect();
-    let equal = dense.iter().filter(|r| r.error.flip_mean <= target).min_by(|a, b| a.time_ms().total_cmp(&b.time_ms())).copied();
+    let equal = dense.iter().filter(|r| r.error.flip_mean <= target).min_by(|a, b| a.relative().total_cmp(&b.relative())).copied();
     match equal {
         Some(r) => (Some(r), true),
         None => (dense.iter().min_by(|a, b| a.error.flip_mean.total_cmp(&b.error.flip_mean)).copied(), false),
@@ -114,19 +118,19 @@ pub fn summary_table(results: &[SceneResult]) -> String {
         "| scene | gigavoxels ms | FLIP mean | dense at equal error | dense ms | time ratio gv/dense | pool in use | dense at finest level | frames to converge | Pareto front (overview sweep) |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for s in results {
-        let Some(gv) = s.rows.iter().find(|r| r.renderer == "gigavoxels" && r.view == "overview" && r.knob == "baseline") else { continue };
+        let Some(gv) = s.rows.iter().find(|r| r.renderer == "gigavoxels" && r.view == "overview" && r.knob == "reference") else { continue };
         let (dense, equal) = dense_at_equal_error(&s.rows, gv.error.flip_mean);
         let (dlabel, dms, ratio) = match dense {
-            Some(d) if equal => {
-                (format!("step {} (FLIP {:.4})", d.value, d.error.flip_mean), ms(d.time_ms()), format!("**{:.2}**", gv.time_ms() / d.time_ms()))
-            }
-            Some(d) => {
-                (format!("not reached; best step {} (FLIP {:.4})", d.value, d.error.flip_mean), ms(d.time_ms()), format!("< {:.2}", gv.time_ms() / d.time_ms()))
-            }
+            Some(d) if equal => (format!("step {} (FLIP {:.4})", d.value, d.error.flip_mean), ms(d.time_ms()), format!("**{:.2}**", 1.0 / d.relative())),
+            Some(d) => (format!("not reached; best step {} (FLIP {:.4})", d.value, d.error.flip_mean), ms(d.time_ms()), format!("< {:.2}", 1.0 / d.relative())),
             None => ("–".into(), "–".into(), "–".into()),
         };
-        let front: Vec<String> =
-            s.rows.iter().filter(|r| r.pareto).map(|r| if r.knob == "baseline" { "baseline".to_string() } else { format!("{}={}", r.knob, r.value) }).collect();
+        let front: Vec<String> = s
+            .rows
+            .iter()
+            .filter(|r| r.pareto)
+            .map(|r| if r.knob == "baseline" { "scene settings".to_string() } else { format!("{}={}", r.knob, r.value) })
+            .collect();
         let _ = writeln!(
             out,
             "| {} | {} | {:.4} | {} | {} | {} | {} | {} | {} | {} |",
@@ -145,15 +149,41 @@ pub fn summary_table(results: &[SceneResult]) -> String {
     out
 }
 
+/// GPU memory per scene: the fixed streaming pools, what the views kept resident, the dense
+/// baseline that fitted, and a dense volume at the finest level.
+pub fn memory_table(results: &[SceneResult]) -> String {
+    let mut out = String::from(
+        "| scene | streaming pools allocated | in use, overview | in use, largest view | dense baseline (finest that fits) | dense at the finest level | finest / in use (overview) |\n|---|---|---|---|---|---|---|\n",
+    );
+    for s in results {
+        let gv = s.rows.iter().filter(|r| r.renderer == "gigavoxels" && r.knob == "baseline");
+        let Some(overview) = s.rows.iter().find(|r| r.renderer == "gigavoxels" && r.knob == "reference") else { continue };
+        let (largest, view) = gv.map(|r| (r.pool_bytes_in_use, r.view.as_str())).max().unwrap_or((0, "–"));
+        let dense = s.rows.iter().filter(|r| r.renderer == "dense").map(|r| r.pool_bytes_in_use).max().unwrap_or(0);
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} ({view}) | {} | {} | {:.0}× |",
+            s.scene,
+            mib(overview.pool_bytes_allocated),
+            mib(overview.pool_bytes_in_use),
+            mib(largest),
+            mib(dense),
+            mib(overview.dense_finest_bytes),
+            overview.dense_finest_bytes as f64 / overview.pool_bytes_in_use.max(1) as f64
+        );
+    }
+    out
+}
+
 fn detail_table(rows: &[&Row]) -> String {
     let mut out = String::from(
-        "| renderer | view | knob | value | time ms (clock) | p95 ms | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| renderer | view | knob | value | time ms (clock) | p95 ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let p95 = if r.gpu_p95_ms.is_finite() { r.gpu_p95_ms } else { r.wall_p95_ms };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {} |",
+            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {} |",
             r.renderer,
             r.view,
             r.knob,
@@ -161,6 +191,13 @@ fn detail_table(rows: &[&Row]) -> String {
             ms(r.time_ms()),
             r.clock(),
             ms(p95),
+            if r.knob == "reference" {
+                "1".into()
+            } else if r.paired_ms.is_finite() {
+                format!("{:.2}", r.relative())
+            } else {
+                "–".into()
+            },
             ms(r.cold_median_ms),
             r.frames_to_converge.map_or("–".into(), |f| if r.converged { f.to_string() } else { format!("> {f}") }),
             r.upload_bytes_per_frame,
@@ -187,11 +224,15 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
         out,
         "Adapter: **{adapter}**. {}×{} pixels, {} frames timed after {} warm-up frames; oracle: f64, {} steps per finest voxel, {}×{} rays per pixel (box filter). \
          Times are GPU timestamps of the engine's passes where the adapter has them (`gpu`), else the synchronised wall time of a frame (`wall`); \
-         compare them only as ratios within this run. Errors are against the oracle, on the 8-bit sRGB picture.\n",
+         compare them only as ratios within this run: every measurement after the first steps its frames alternately with a reference session \
+         (gigavoxels at the overview with the scene's settings), and `× reference` is the ratio over those same frames, so a change of the machine's load \
+         between measurements cancels. Errors are against the oracle, on the 8-bit sRGB picture.\n",
         cfg.size, cfg.size, cfg.frames, cfg.warmup, cfg.oversample, cfg.supersample, cfg.supersample
     );
     out += "## Summary (overview view)\n\n";
     out += &summary_table(results);
+    out += "\n## Memory\n\n";
+    out += &memory_table(results);
     for s in results {
         let _ = writeln!(
             out,
@@ -201,14 +242,10 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
             cfg.oversample / 2.0,
             cfg.oversample
         );
-        let views: Vec<&Row> = s.rows.iter().filter(|r| r.knob == "baseline").collect();
+        let views: Vec<&Row> = s.rows.iter().filter(|r| r.knob == "baseline" || r.knob == "reference").collect();
         out += "### Views\n\n";
         out += &detail_table(&views);
-        let sweeps: Vec<&Row> = s
-            .rows
-            .iter()
-            .filter(|r| r.knob != "baseline" && r.renderer == "gigavoxels" || (r.knob == "baseline" && r.view == "overview" && r.renderer == "gigavoxels"))
-            .collect();
+        let sweeps: Vec<&Row> = s.rows.iter().filter(|r| r.renderer == "gigavoxels" && r.view == "overview" && r.knob != "reference").collect();
         if sweeps.len() > 1 {
             out += "\n### Sweeps (overview)\n\n";
             out += &detail_table(&sweeps);

@@ -9,7 +9,7 @@
 //! | `mip_filtering` | off | every scene |
 //! | `preintegration` | off | scenes with a scalar (transfer-function) volume |
 //! | `feedback` | node lists (scene: usage stamps) | every scene |
-//! | `M` | half and double, the deepest level moved so the finest resolution stays | producers with a brick size: shapes, noise, scans; Menger `3^k` |
+//! | `M` | half and double (≤ 64), the deepest level moved so the finest resolution stays; the streaming brick pool keeps its bytes | producers with a brick size: shapes, noise, scans; Menger 27 → 9 |
 //! | `N` | 4 for N = 2 at an even depth (same finest resolution); 3 for scans | shapes, noise, scans |
 
 use crate::cache::FeedbackMode;
@@ -45,10 +45,10 @@ fn rescale_m(p: &ProducerDesc, double: bool) -> Option<ProducerDesc> {
         ProducerDesc::Noise(s) if s.n == 2 => remap(s.m, s.max_level, double).map(|(m, l)| ProducerDesc::Noise(NoiseCloud { m, max_level: l, ..s.clone() })),
         // A scan's depth follows from its size and M.
         ProducerDesc::File(f) => Some(ProducerDesc::File(crate::scene::FileVolumeDesc { m: if double { f.m * 2 } else { (f.m / 2).max(4) }, ..f.clone() })),
-        ProducerDesc::Menger(g) => {
-            let (bl, ml) =
-                if double { (g.brick_levels + 1, g.max_level.checked_sub(1)?) } else { (g.brick_levels.checked_sub(1).filter(|&b| b >= 1)?, g.max_level + 1) };
-            Some(ProducerDesc::Menger(Menger { brick_levels: bl, max_level: ml, ..g.clone() }))
+        // 81^3 bricks would make the fixed streaming pool gigabytes: Menger only halves (27 → 9).
+        ProducerDesc::Menger(g) if !double => {
+            let bl = g.brick_levels.checked_sub(1).filter(|&b| b >= 1)?;
+            Some(ProducerDesc::Menger(Menger { brick_levels: bl, max_level: g.max_level + 1, ..g.clone() }))
         }
         _ => None,
     }
@@ -65,7 +65,7 @@ fn rearity(p: &ProducerDesc) -> Option<ProducerDesc> {
     }
 }
 
-/// The label of a volume list's brick sizes or arities, e.g. `M=16` or `M=54,16`.
+/// A volume list's brick sizes or arities, e.g. `16` or `9,8`.
 fn label(desc: &SceneDesc, what: &str) -> String {
     let values: Vec<String> = desc
         .volumes
@@ -82,7 +82,7 @@ fn label(desc: &SceneDesc, what: &str) -> String {
             (ProducerDesc::Dense(_), _) => "-".into(),
         })
         .collect();
-    format!("{what}={}", values.join(","))
+    values.join(",")
 }
 
 /// Volumes changed by `f`, if it changes at least one.
@@ -95,6 +95,13 @@ fn volumes_point(desc: &SceneDesc, knob: &'static str, f: impl Fn(&ProducerDesc)
             changed = true;
         }
     }
+    // The fixed brick pool keeps its bytes: larger bricks, fewer slots.
+    let side = |v: &crate::scene::VolumeDesc| {
+        crate::scene::load::make_producer(&v.producer, std::path::Path::new(".")).map_or(1.0, |(p, _)| (p.info().brick_side() as f64).powi(3))
+    };
+    let (before, after) = (desc.volumes.iter().map(side).fold(0.0, f64::max), d.volumes.iter().map(side).fold(0.0, f64::max));
+    let slots = (desc.streaming.pool.brick_slots as f64 * before / after).round() as u32;
+    d.streaming.pool.brick_slots = slots.clamp(64, desc.streaming.pool.brick_slots.max(64));
     changed.then(|| SweepPoint { knob, value: label(&d, knob), desc: d, feedback: FeedbackMode::UsageStamps, new_volumes: true })
 }
 

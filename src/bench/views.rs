@@ -9,6 +9,9 @@
 //! | `deep_zoom` | eye `c + (0.08, 0.12, 0.9·e)`, looking at `c + (0.08, 0.12, 0)`, FOV 4°: voxels of the finest level cover many pixels |
 //! | `far` | `overview` with camera and volumes moved by (4096, 4096, −4096) (f32 ulp there: 4.9e-4) |
 //! | `lod_transition` | on the overview's line of sight at the distance where the LOD at `c` is half-way between two levels, `λ = L_max − 1.5` |
+//!
+//! `far` moves the volumes, so their streaming restarts from empty pools there and again at
+//! `lod_transition` (moved back); every other view starts from the previous view's pools.
 
 use crate::reference::camera::Camera;
 use crate::scene::SceneDesc;

@@ -255,6 +255,13 @@ impl HeadlessSession {
         }
     }
 
+    /// Replaces the streaming configuration; volumes spawned afterwards get its pools.
+    pub fn set_streaming(&mut self, config: crate::cache::StreamingConfig) {
+        if self.streaming {
+            self.app.world_mut().insert_resource(Residency::Streaming(config));
+        }
+    }
+
     /// Moves the camera and replaces its settings (the image size stays the session's).
     pub fn set_view(
         &mut self,
