@@ -537,8 +537,15 @@ pub struct ViewRaycast {
     pipeline: CachedRenderPipelineId,
     pools: BindGroup,
     view: BindGroup,
+    /// What `pools` and `view` bind: they are rebuilt only when one of these changes.
+    key: BindKey,
     feedback: ViewFeedback,
 }
+
+/// The resources of a view's two main bind groups (uniforms, node and volume buffers,
+/// transfer table; atlas and depth views).
+#[derive(Clone, Copy, PartialEq)]
+struct BindKey([BufferId; 5], [TextureViewId; 2]);
 
 /// Streaming work of a view after its ray-cast pass.
 enum ViewFeedback {
@@ -591,13 +598,14 @@ fn prepare_views(
         Option<&RaycastUniforms>,
         Option<&NodeListTargets>,
         Option<&ExactRays>,
+        Option<&ViewRaycast>,
     )>,
     streams: Res<ExtractedStreams>,
     shader_buffers: Res<RenderAssets<GpuShaderBuffer>>,
     mut warned: Local<bool>,
 ) {
     let (Some(pipeline), Some(pools)) = (pipeline, pools) else { return };
-    for (entity, view, camera, depth, msaa, settings, uniforms, lists, exact) in &views {
+    for (entity, view, camera, depth, msaa, settings, uniforms, lists, exact, previous) in &views {
         if *msaa != Msaa::Off {
             if !*warned {
                 error!("gigavoxels: voxel cameras need `Msaa::Off` (the pass samples the depth buffer); this camera draws no volumes");
@@ -634,23 +642,11 @@ fn prepare_views(
             }
         };
         let (params_buf, view_buf) = (&uniforms.params, &uniforms.view);
-        let pools_group = device.create_bind_group(
-            "gv_pools",
-            &cache.get_bind_group_layout(&pipeline.pools_layout),
-            &BindGroupEntries::sequential((
-                params_buf.as_entire_binding(),
-                pools.nodes.as_entire_binding(),
-                pools.volumes.as_entire_binding(),
-                &pools.atlas_view,
-                &pools.sampler,
-                pools.tf.as_entire_binding(),
-            )),
-        );
-        let view_group = device.create_bind_group(
-            "gv_view",
-            &cache.get_bind_group_layout(&pipeline.view_layout),
-            &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())),
-        );
+        let key = BindKey([params_buf.id(), pools.nodes.id(), pools.volumes.id(), pools.tf.id(), view_buf.id()], [pools.atlas_view.id(), depth.view().id()]);
+        let (pools_group, view_group) = match previous.filter(|p| p.key == key) {
+            Some(p) => (p.pools.clone(), p.view.clone()),
+            None => make_main_groups(&device, &cache, &pipeline, &pools, params_buf, view_buf, depth),
+        };
         let readback = streams.readback.as_ref().and_then(|h| shader_buffers.get(h));
         let capacity = streams.readback_words.saturating_sub(super::shader_defs::COMPACT_HEADER);
         let (feedback, mode) = match (&pools.feedback, readback, settings.0.feedback) {
@@ -754,8 +750,38 @@ fn prepare_views(
             }
         };
         let id = pipelines.specialize(&cache, &pipeline, (view.target_format, mode));
-        commands.entity(entity).insert(ViewRaycast { pipeline: id, pools: pools_group, view: view_group, feedback });
+        commands.entity(entity).insert(ViewRaycast { pipeline: id, pools: pools_group, view: view_group, key, feedback });
     }
+}
+
+/// The pass's bind groups 0 (pools) and 1 (view).
+fn make_main_groups(
+    device: &RenderDevice,
+    cache: &PipelineCache,
+    pipeline: &RaycastPipeline,
+    pools: &GpuPools,
+    params_buf: &Buffer,
+    view_buf: &Buffer,
+    depth: &ViewDepthTexture,
+) -> (BindGroup, BindGroup) {
+    let pools_group = device.create_bind_group(
+        "gv_pools",
+        &cache.get_bind_group_layout(&pipeline.pools_layout),
+        &BindGroupEntries::sequential((
+            params_buf.as_entire_binding(),
+            pools.nodes.as_entire_binding(),
+            pools.volumes.as_entire_binding(),
+            &pools.atlas_view,
+            &pools.sampler,
+            pools.tf.as_entire_binding(),
+        )),
+    );
+    let view_group = device.create_bind_group(
+        "gv_view",
+        &cache.get_bind_group_layout(&pipeline.view_layout),
+        &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())),
+    );
+    (pools_group, view_group)
 }
 
 /// The per-view uniform of the pass from a camera's projection, transform and viewport
