@@ -423,13 +423,14 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
             None => dense = Some(new_session(&d, Residency::Preload)?),
         }
         let s = dense.as_mut().expect("the dense session was just made");
+        let dense_pool_bytes = d.volumes.iter().map(dense_bytes).sum::<Result<u64, String>>()?;
         for &step in steps {
             let mut ds = d.settings;
             ds.step = step;
             s.set_view(&d.camera, &ds, FeedbackMode::UsageStamps);
             let mut row = base_row("dense", "overview", "step", format!("{step} @ {}", label.join(",")));
             measure(s, cfg, &truth[0], &mut row, Some(&mut reference_session))?;
-            row.pool_bytes_in_use = d.volumes.iter().map(|v| dense_bytes(v)).sum::<Result<u64, String>>()?;
+            row.pool_bytes_in_use = dense_pool_bytes;
             row.pool_bytes_allocated = row.pool_bytes_in_use;
             log(&describe(&row));
             result.rows.push(row);
@@ -458,9 +459,13 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
 }
 
 /// GPU bytes of a dense volume's one brick (RGBA16F with its apron).
+/// Read from the wrapped producer's lattice size: building the dense lattice itself would
+/// produce every brick of its level just to measure it.
 fn dense_bytes(v: &VolumeDesc) -> Result<u64, String> {
-    let (p, _) = crate::scene::load::make_producer(&v.producer, &scene_dir()).map_err(|e| e.to_string())?;
-    Ok((p.info().brick_side() as u64).pow(3) * 8)
+    let ProducerDesc::Dense(d) = &v.producer else { return Err("dense_bytes of a volume that is not dense".into()) };
+    let (inner, _) = crate::scene::load::make_producer(&d.of, &scene_dir()).map_err(|e| e.to_string())?;
+    let side = inner.info().voxels_per_axis(d.level) + 2 * crate::structure::APRON as u64;
+    Ok(side.pow(3) * 8)
 }
 
 /// Marks the Pareto front of the gigavoxels overview rows (baseline and sweeps).

@@ -302,8 +302,8 @@ impl HeadlessSession {
     /// Runs updates until every volume's working set exists (preload) or the rays stopped
     /// asking after the last change (streaming), at most `max_frames`.
     pub fn converge(&mut self, max_frames: u32) -> Result<Convergence, GpuError> {
-        let start = self.stream.last().map_or(0, |s| s.frame);
-        let mut last_change = start;
+        // Feedback counts only from a frame after this call began (and after the last change).
+        let mut last_change = self.stream.last().map_or(0, |s| s.frame);
         let mut wall_ms = Vec::new();
         for frame in 0..max_frames.max(1) {
             let sample = self.step()?;
@@ -314,7 +314,7 @@ impl HeadlessSession {
                 // do not call it converged on incomplete feedback.
                 if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {
                     last_change = st.frame;
-                } else if st.feedback_frame > last_change && st.feedback_frame > start && st.feedback_frame > 0 {
+                } else if st.feedback_frame > last_change {
                     return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: Some(st.feedback_frame) });
                 }
                 false

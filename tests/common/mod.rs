@@ -72,11 +72,9 @@ pub fn trace(tree: &VolumeTree, ray: &LocalRay, step: f32, threshold: f32) -> (A
     (acc, stats, visits, t)
 }
 
-/// FLIP (nv-flip) of `test` against `reference`: (mean, 95th percentile).
+/// FLIP (nv-flip) of `test` against `reference`: (mean, 95th percentile); the bench's
+/// metric, in the f32 the tests' budgets are written in (lossless: nv-flip computes in f32).
 pub fn flip(reference: &gigavoxels::reference::image::Image, test: &gigavoxels::reference::image::Image) -> (f32, f32) {
-    let r = nv_flip::FlipImageRgb8::with_data(reference.width, reference.height, &reference.to_srgb8());
-    let t = nv_flip::FlipImageRgb8::with_data(test.width, test.height, &test.to_srgb8());
-    let map = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
-    let mut pool = nv_flip::FlipPool::from_image(&map);
-    (pool.mean(), pool.get_percentile(0.95, false))
+    let (mean, p95) = gigavoxels::bench::metrics::flip(reference, test);
+    (mean as f32, p95 as f32)
 }
