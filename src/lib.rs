@@ -6,9 +6,13 @@
 //!
 //! Reading order: [`structure`] is the data, [`production`] fills it, [`reference`] draws
 //! it on the CPU (the twin that defines "correct"), [`scene`] describes what to draw.
+//! [`materials`] makes hypertexture materials hot-reloading Bevy assets; [`example`] is the
+//! runner of the `examples/` (windowed, or headless with `--frames N --screenshot out.png`).
 
 pub mod bench;
 pub mod cache;
+pub mod example;
+pub mod materials;
 pub mod plugin;
 pub mod production;
 pub mod reference;

@@ -23,6 +23,25 @@ enum Command {
     /// Speed against error: every built-in scene over six views and one-knob sweeps, against
     /// a dense baseline in the same run; writes bench.csv, bench.md and plots/ to --out.
     Bench(BenchArgs),
+    /// Brick production speed: the GPU producer (a compute shader writing the atlas) against
+    /// the CPU producer on every thread, for the same bricks (equal bits).
+    BenchProducers {
+        /// Bricks to produce.
+        #[arg(long, default_value_t = 512)]
+        bricks: usize,
+        /// Brick size M (a power of two).
+        #[arg(long, default_value_t = 16)]
+        m: u32,
+        /// Tree level of the bricks.
+        #[arg(long, default_value_t = 5)]
+        level: u32,
+        /// Interleaved rounds (median reported).
+        #[arg(long, default_value_t = 5)]
+        rounds: usize,
+        /// Also write the Markdown table here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
@@ -352,7 +371,25 @@ fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavo
         FeedbackArg::UsageStamps => gigavoxels::cache::FeedbackMode::UsageStamps,
         FeedbackArg::NodeLists => gigavoxels::cache::FeedbackMode::NodeLists,
     };
-    gigavoxels::render::headless::GpuOptions { measure: 10, with_log: true, residency, max_frames: args.max_frames, feedback, debug: debug_view(args) }
+    gigavoxels::render::headless::GpuOptions {
+        measure: 10,
+        with_log: true,
+        residency,
+        max_frames: args.max_frames,
+        feedback,
+        debug: debug_view(args),
+        ..Default::default()
+    }
+}
+
+fn bench_producers(bricks: usize, m: u32, level: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
+    let speed = gigavoxels::bench::producers::measure(bricks, m, level, rounds)?;
+    let table = speed.markdown();
+    print!("{table}");
+    if let Some(path) = out {
+        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -361,6 +398,7 @@ fn main() -> ExitCode {
         Some(Command::Render(args)) => render(args),
         Some(Command::Bench(args)) => bench(args),
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
+        Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
         None => render(&RenderArgs::default()),
     };
     match result {

@@ -137,8 +137,8 @@ impl Plugin for GigaVoxelsCorePlugin {
                 PostUpdate,
                 (Preload, ReadFeedback, UpdateLru, Request, Produce, Upload).chain().after(bevy::transform::TransformSystems::Propagate),
             )
-            .add_systems(PostUpdate, (enable_depth_sampling, preload_volumes.run_if(preload)).chain().in_set(Preload))
-            .add_plugins(crate::streaming::StreamingPlugin);
+            .add_systems(PostUpdate, (enable_depth_sampling, reset_changed_working_sets, preload_volumes.run_if(preload)).chain().in_set(Preload))
+            .add_plugins((crate::streaming::StreamingPlugin, crate::materials::HypertextureMaterialPlugin));
     }
 }
 
@@ -181,10 +181,17 @@ pub fn camera_frame(transform: &GlobalTransform, projection: &Projection) -> Opt
     })
 }
 
+/// A volume whose producer changed (e.g. a reloaded material) is preloaded again.
+fn reset_changed_working_sets(mut commands: Commands, changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeWorkingSet>)>) {
+    for entity in &changed {
+        commands.entity(entity).remove::<VolumeWorkingSet>();
+    }
+}
+
 fn preload_volumes(
     mut commands: Commands,
     limits: Res<GigaVoxelsLimits>,
-    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeWorkingSet>, Without<VolumeError>)>,
+    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeWorkingSet>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>)>,
     cameras: Query<(&Camera, &GlobalTransform, &Projection, &VoxelCamera)>,
 ) {
     let Some((camera, cam_xf, projection, settings)) = cameras.iter().find(|(c, ..)| c.is_active) else { return };

@@ -191,7 +191,7 @@ fn setup_readback(mut commands: Commands, mut buffers: ResMut<Assets<ShaderBuffe
 fn init_streams(
     mut commands: Commands,
     residency: Res<Residency>,
-    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeStream>, Without<VolumeError>)>,
+    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeStream>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>)>,
     changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeStream>)>,
     mut next_id: Local<u64>,
 ) {

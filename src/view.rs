@@ -7,6 +7,7 @@ use bevy::input::mouse::AccumulatedMouseMotion;
 use bevy::prelude::*;
 
 use crate::plugin::{GigaVoxelsPlugin, VoxelCamera, VoxelVolume};
+use crate::scene::SceneDesc;
 use crate::scene::load::read_scene;
 
 /// A simple fly camera: WASD to move, Q/E down/up, right mouse button to look, shift = fast.
@@ -20,12 +21,22 @@ pub struct FlyCamera {
 /// Opens the window; returns when it closes.
 pub fn run(scene: &str) -> Result<(), String> {
     let (desc, _) = read_scene(scene).map_err(|e| e.to_string())?;
-    crate::render::headless::find_adapter().map_err(|e| format!("{e}: `view` needs a GPU (use `render --renderer cpu` without one)"))?;
+    windowed_app(&desc, &format!("gigavoxels — {scene}"))?.run();
+    Ok(())
+}
+
+/// A windowed app on `desc`: its camera as a fly camera, its volumes, the debug keys and the
+/// streaming counters in the title. Add to it, then `run()`.
+pub fn windowed_app(desc: &SceneDesc, title: &str) -> Result<App, String> {
+    crate::render::headless::find_adapter().map_err(|e| format!("{e}: a window needs a GPU (use `render --renderer cpu` without one)"))?;
     let mut app = App::new();
     app.add_plugins((
-        DefaultPlugins.set(WindowPlugin { primary_window: Some(Window { title: format!("gigavoxels — {scene}"), ..default() }), ..default() }),
+        DefaultPlugins
+            .set(WindowPlugin { primary_window: Some(Window { title: title.to_string(), ..default() }), ..default() })
+            .set(crate::materials::asset_plugin(true)),
         GigaVoxelsPlugin,
     ));
+    app.insert_resource(crate::plugin::Residency::Streaming(desc.streaming.clone()));
     let cam = desc.camera;
     let bg = desc.settings.background;
     // The window's size sets the aspect ratio once it opens; the preload uses the live camera.
@@ -43,8 +54,7 @@ pub fn run(scene: &str) -> Result<(), String> {
         app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
     }
     app.add_systems(Update, (fly_camera, debug_keys, stream_overlay));
-    app.run();
-    Ok(())
+    Ok(app)
 }
 
 fn debug_keys(keys: Res<ButtonInput<KeyCode>>, mut cams: Query<&mut VoxelCamera>) {

@@ -68,7 +68,7 @@ fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
     assert!(status.success(), "gigavoxels bench --quick failed (see its output above)");
     let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
-    for name in builtin::NAMES {
+    for name in gigavoxels::bench::SCENES {
         for view in VIEW_NAMES {
             for renderer in ["gigavoxels", "cpu"] {
                 assert!(rows.iter().any(|r| r.starts_with(&format!("{name},{renderer},{view},"))), "no {renderer} row for {name}/{view}");

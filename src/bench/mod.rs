@@ -31,6 +31,7 @@
 
 pub mod metrics;
 pub mod plot;
+pub mod producers;
 pub mod report;
 pub mod sweep;
 pub mod views;
@@ -68,11 +69,18 @@ pub struct BenchConfig {
     pub out: PathBuf,
 }
 
+/// The scenes a bench runs by default (`--scenes` names any built-in): the six of the
+/// speed-against-error study. The paper's scenes (`scan`, `bunny`, `cumulus`) are left out
+/// of the default run for now: on llvmpipe their oracles take 10–40 s per view and the
+/// bunny's deep-zoom view needs ~100 frames of ~2 s to converge, which the CI's quick bench
+/// cannot afford; their GPU pictures are tested against the CPU renderer instead.
+pub const SCENES: &[&str] = &["default", "sphere", "slab", "menger", "cloud", "brain"];
+
 impl BenchConfig {
     /// The full bench.
     pub fn full(out: PathBuf) -> Self {
         BenchConfig {
-            scenes: crate::scene::builtin::NAMES.iter().map(|s| s.to_string()).collect(),
+            scenes: SCENES.iter().map(|s| s.to_string()).collect(),
             size: 96,
             frames: 30,
             warmup: 5,

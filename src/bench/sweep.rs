@@ -79,6 +79,8 @@ fn label(desc: &SceneDesc, what: &str) -> String {
             (ProducerDesc::Noise(s), _) => s.n.to_string(),
             (ProducerDesc::File(f), _) => f.n.to_string(),
             (ProducerDesc::Menger(_), _) => "3".into(),
+            (ProducerDesc::Hypertexture(h), "M") => h.m.to_string(),
+            (ProducerDesc::Hypertexture(h), _) => h.n.to_string(),
             (ProducerDesc::Dense(_), _) => "-".into(),
         })
         .collect();

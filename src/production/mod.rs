@@ -11,8 +11,12 @@
 //! equals its neighbours' interior voxels bitwise.
 
 pub mod dense;
+pub mod detail;
 pub mod explicit;
+pub mod gpu_noise;
+pub mod hypertexture;
 pub mod menger;
+pub mod mesh_sdf;
 pub mod noise;
 pub mod perlin;
 pub mod shapes;

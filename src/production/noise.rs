@@ -1,7 +1,7 @@
 //! A noise-amplified density: a soft ball carved by fractal improved Perlin noise — the
 //! paper's procedural amplification (§7 Examples 1 and 4) in its simplest form.
 //!
-//! `σ(p) = σ_max · clamp(1 − |p − c| / r + A · Σ_o w_o 2^{-o·h} noise(2^o f₀ p), 0, 1)`,
+//! `σ(p) = σ_max · clamp(1 − |p − c|² / r² + A · Σ_o w_o 2^{-o·h} noise(2^o f₀ p), 0, 1)`,
 //! colour constant. Band limiting (the mip of a procedural volume, paper §5.2): at level
 //! `L` the lattice has `R = M·N^L` voxels per axis; an octave of frequency `f_o` is kept
 //! with weight `w_o = clamp(R / (2 f_o) − 1, 0, 1)` — whole when a noise cell spans ≥ 4
@@ -9,12 +9,13 @@
 //! replaced by its average, which is what box-filtering the finer level would give.
 //!
 //! Nodes whose region (grown by one voxel for the apron) cannot reach positive density
-//! (`1 − d_min/r + A·Σ 2^{-o·h} ≤ 0`) are empty.
+//! (`1 − d_min²/r² + A·Σ 2^{-o·h} ≤ 0`) are empty. The voxels are computed with f32 products and
+//! sums only, so the GPU producer reproduces them (H14).
 
 use serde::{Deserialize, Serialize};
 
-use super::perlin::{lattice_point, lattice_point_f64, perlin3};
-use super::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick, voxel_centre};
+use super::perlin::Fbm;
+use super::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick};
 use crate::structure::voxel::material;
 use crate::structure::{NodeKey, Voxel, VoxelKind};
 
@@ -68,37 +69,45 @@ impl Default for NoiseCloud {
 }
 
 impl NoiseCloud {
-    fn octave_amplitude(&self, o: u32) -> f32 {
-        self.amplitude * (2f32).powf(-(o as f32) * self.roughness)
+    /// The cloud's octaves as an [`Fbm`].
+    pub fn fbm(&self) -> Fbm {
+        Fbm { seed: self.seed, base_frequency: self.base_frequency, octaves: self.octaves, amplitude: self.amplitude, roughness: self.roughness }
     }
 
     /// Band-limiting weight of octave `o` on a lattice of `r` voxels per axis.
     pub fn octave_weight(&self, o: u32, r: u64) -> f32 {
-        let f = (self.base_frequency << o) as f64;
-        ((r as f64 / (2.0 * f)) - 1.0).clamp(0.0, 1.0) as f32
+        self.fbm().octave_weight(o, r)
     }
 
     fn density(&self, falloff: f32, noise: f32) -> f32 {
         self.sigma * (falloff + noise).clamp(0.0, 1.0)
     }
 
-    /// Density of global voxel `g` on the lattice of `r` voxels per axis.
-    fn voxel(&self, g: [u64; 3], r: u64, centre: [f64; 3]) -> Voxel {
-        let mut noise = 0.0;
-        for o in 0..self.octaves {
-            let w = self.octave_weight(o, r);
-            if w > 0.0 {
-                let (c, f) = lattice_point(g, r, self.base_frequency << o);
-                noise += w * self.octave_amplitude(o) * perlin3(c, f, self.seed.wrapping_add(o));
-            }
-        }
-        material(self.colour, self.density(self.falloff(centre), noise))
+    /// Density of global voxel `g` on the lattice of `r` voxels per axis — f32 arithmetic
+    /// only (products and sums, no division or square root), so the GPU producer
+    /// (`shaders/produce_noise.wgsl`) computes the same bits, up to fused multiply-adds.
+    pub fn voxel(&self, g: [u64; 3], r: u64) -> Voxel {
+        let p = g.map(|c| centre_f32(c, r));
+        material(self.colour, self.density(self.falloff_f32(p), self.fbm().at_voxel(g, r)))
     }
 
-    fn falloff(&self, p: [f64; 3]) -> f32 {
-        let d = ((0..3).map(|a| (p[a] - self.centre[a]).powi(2)).sum::<f64>()).sqrt();
-        (1.0 - d / self.radius) as f32
+    /// `1 − |p − c|² / radius²` (a smooth ball), f32 in a fixed order.
+    pub fn falloff_f32(&self, p: [f32; 3]) -> f32 {
+        let c = self.centre.map(|x| x as f32);
+        let inv_r2 = (1.0 / (self.radius * self.radius)) as f32;
+        let (dx, dy, dz) = (p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+        1.0 - (dx * dx + dy * dy + dz * dz) * inv_r2
     }
+
+    fn falloff_f64(&self, p: [f64; 3]) -> f64 {
+        1.0 - (0..3).map(|a| (p[a] - self.centre[a]).powi(2)).sum::<f64>() / (self.radius * self.radius)
+    }
+}
+
+/// Centre of voxel `g` of a lattice of `r` voxels, `(2g + 1) · (1 / 2r)` in f32: the integer
+/// rounded once, the reciprocal rounded once (exact when `r` is a power of two), one product.
+pub fn centre_f32(g: u64, r: u64) -> f32 {
+    ((2 * g + 1) as f32) * ((0.5 / r as f64) as f32)
 }
 
 impl BrickProducer for NoiseCloud {
@@ -113,32 +122,24 @@ impl BrickProducer for NoiseCloud {
         let lo = key.min_corner(self.n);
         let size = key.size(self.n);
         let grow = 1.0 / r as f64;
-        let d_min = (0..3)
+        let d2_min: f64 = (0..3)
             .map(|a| {
                 let (a0, a1) = (lo[a] - grow, lo[a] + size + grow);
                 (self.centre[a] - self.centre[a].clamp(a0, a1)).powi(2)
             })
-            .sum::<f64>()
-            .sqrt();
-        let max_noise: f32 = (0..self.octaves).map(|o| self.octave_amplitude(o)).sum();
-        if (1.0 - d_min / self.radius) as f32 + max_noise <= 0.0 {
+            .sum();
+        // f32 rounding of the voxels' falloff is far below this margin.
+        let max_falloff = 1.0 - d2_min / (self.radius * self.radius) + 1e-5;
+        if max_falloff as f32 + self.fbm().bound() <= 0.0 {
             return Produced { content: NodeContent::Empty, terminal: true };
         }
-        fill_brick(&info, key, brick, |g| self.voxel(g, r, voxel_centre(&info, key.level, g)));
+        fill_brick(&info, key, brick, |g| self.voxel(g, r));
         Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
         let r = self.info().voxels_per_axis(self.max_level);
-        let mut noise = 0.0;
-        for o in 0..self.octaves {
-            let w = self.octave_weight(o, r);
-            if w > 0.0 {
-                let (c, f) = lattice_point_f64(p, self.base_frequency << o);
-                noise += w * self.octave_amplitude(o) * perlin3(c, f, self.seed.wrapping_add(o));
-            }
-        }
-        let v = material(self.colour, self.density(self.falloff(p), noise));
+        let v = material(self.colour, self.density(self.falloff_f64(p) as f32, self.fbm().at_point(p, r)));
         v.map(|x| x as f64)
     }
 

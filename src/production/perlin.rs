@@ -85,3 +85,67 @@ pub fn lattice_point_f64(p: [f64; 3], freq: u64) -> ([u32; 3], [f32; 3]) {
     }
     (cell, frac)
 }
+
+/// Fractal sum of improved Perlin noise octaves on the exact lattice, band-limited per
+/// level (the mip of a procedural volume, paper §5.2): octave `o` has frequency
+/// `base_frequency · 2^o` cells per unit cube, amplitude `amplitude · 2^{-o·roughness}` and
+/// seed `seed + o`; on a lattice of `r` voxels per axis it is kept with weight
+/// `clamp(r / (2 f_o) − 1, 0, 1)` — whole when a noise cell spans ≥ 4 voxels, gone at 2
+/// (Nyquist). Perlin noise has zero mean, so a dropped octave is replaced by its average,
+/// which is what box-filtering the finer level would give.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fbm {
+    pub seed: u32,
+    pub base_frequency: u64,
+    pub octaves: u32,
+    pub amplitude: f32,
+    pub roughness: f32,
+}
+
+/// Most octaves of an [`Fbm`]: octave frequencies `f₀·2^o` stay exact in the u128 lattice
+/// arithmetic and the cell index in 32 bits for any level a tree can have.
+pub const MAX_OCTAVES: u32 = 24;
+
+impl Fbm {
+    pub fn octave_amplitude(&self, o: u32) -> f32 {
+        self.amplitude * (2f32).powf(-(o as f32) * self.roughness)
+    }
+
+    /// Band-limiting weight of octave `o` on a lattice of `r` voxels per axis.
+    pub fn octave_weight(&self, o: u32, r: u64) -> f32 {
+        let f = (self.base_frequency << o) as f64;
+        ((r as f64 / (2.0 * f)) - 1.0).clamp(0.0, 1.0) as f32
+    }
+
+    /// Largest |sum| over any point and lattice: `Σ_o |amplitude_o|` (improved Perlin noise
+    /// stays within ±1 for these gradients).
+    pub fn bound(&self) -> f32 {
+        (0..self.octaves).map(|o| self.octave_amplitude(o).abs()).sum()
+    }
+
+    /// The sum at the centre of global voxel `g` of the lattice of `r` voxels per axis.
+    pub fn at_voxel(&self, g: [u64; 3], r: u64) -> f32 {
+        let mut noise = 0.0;
+        for o in 0..self.octaves {
+            let w = self.octave_weight(o, r);
+            if w > 0.0 {
+                let (c, f) = lattice_point(g, r, self.base_frequency << o);
+                noise += w * self.octave_amplitude(o) * perlin3(c, f, self.seed.wrapping_add(o));
+            }
+        }
+        noise
+    }
+
+    /// The sum at a continuous point, band-limited for a lattice of `r` voxels per axis (the oracle).
+    pub fn at_point(&self, p: [f64; 3], r: u64) -> f32 {
+        let mut noise = 0.0;
+        for o in 0..self.octaves {
+            let w = self.octave_weight(o, r);
+            if w > 0.0 {
+                let (c, f) = lattice_point_f64(p, self.base_frequency << o);
+                noise += w * self.octave_amplitude(o) * perlin3(c, f, self.seed.wrapping_add(o));
+            }
+        }
+        noise
+    }
+}

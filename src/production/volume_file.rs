@@ -101,6 +101,10 @@ pub enum VolumeError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("bad explicit-volume parameters: {0}")]
     BadParameters(String),
+    #[error("hypertexture: {0}")]
+    Hypertexture(String),
+    #[error("noise detail: {0}")]
+    Detail(String),
 }
 
 fn io_error(path: &Path, e: std::io::Error) -> VolumeError {

@@ -54,11 +54,24 @@ pub struct GpuOptions {
     pub feedback: crate::cache::FeedbackMode,
     /// The camera's debug view.
     pub debug: crate::reference::debug_view::DebugView,
+    /// Bevy's asset folder (default [`crate::materials::asset_root`]).
+    pub asset_root: Option<std::path::PathBuf>,
+    /// Bevy's file watcher on the asset folder (hot-reloaded materials).
+    pub watch_assets: bool,
 }
 
 impl Default for GpuOptions {
     fn default() -> Self {
-        GpuOptions { measure: 0, with_log: false, residency: Residency::Preload, max_frames: 2000, feedback: Default::default(), debug: Default::default() }
+        GpuOptions {
+            measure: 0,
+            with_log: false,
+            residency: Residency::Preload,
+            max_frames: 2000,
+            feedback: Default::default(),
+            debug: Default::default(),
+            asset_root: None,
+            watch_assets: false,
+        }
     }
 }
 
@@ -196,6 +209,11 @@ impl HeadlessSession {
                 synchronous_pipeline_compilation: true,
                 ..default()
             })
+            .set(bevy::asset::AssetPlugin {
+                file_path: opts.asset_root.clone().unwrap_or_else(crate::materials::asset_root).to_string_lossy().into_owned(),
+                watch_for_changes_override: Some(opts.watch_assets),
+                ..default()
+            })
             .disable::<bevy::winit::WinitPlugin>()
             .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();
         if !opts.with_log {
@@ -308,8 +326,14 @@ impl HeadlessSession {
         for frame in 0..max_frames.max(1) {
             let sample = self.step()?;
             wall_ms.push(sample.wall_ms);
+            let world = self.app.world_mut();
+            let awaiting = world.query_filtered::<(), With<crate::materials::AwaitingMaterial>>().iter(world).count() > 0;
             let ready = if self.streaming {
                 let st = sample.stream;
+                if awaiting {
+                    // A volume still waits for its material file: nothing to converge yet.
+                    last_change = st.frame;
+                }
                 // A truncated list may have lost uses (never requests, which come first), but
                 // do not call it converged on incomplete feedback.
                 if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {

@@ -8,15 +8,20 @@
 //! | `menger` | Menger sponge, one instanced brick | holes along the axis |
 //! | `cloud` | noise-amplified cloud, Perlin fBm | procedural bricks, mip blending |
 //! | `brain` | MNI152 T1 scan, 197×233×189, N = 2, M = 16 | explicit volume, transfer function |
+//! | `scan` | the brain tiled 2×2×2 (512^3) with Perlin detail (§7 Example 1) | tiling, procedural detail |
+//! | `bunny` | the Stanford bunny's distance field, 8 octaves in a shell (§7 Example 3) | mesh SDF, hypertexture material |
+//! | `cumulus` | noise-amplified balls, N = 2, M = 32, 2048^3 (§7 Example 4) | large bricks, soft density |
 
-use super::{FileVolumeDesc, ProducerDesc, SceneDesc, VolumeDesc};
+use super::{FileVolumeDesc, HypertextureDesc, MaterialRef, ProducerDesc, SceneDesc, VolumeDesc};
+use crate::production::detail::NoiseDetail;
+use crate::production::hypertexture::{Ball, SdfShape};
 use crate::production::menger::Menger;
 use crate::production::noise::NoiseCloud;
 use crate::production::shapes::{Geometry, Shape};
 use crate::reference::camera::Camera;
 
 /// Names of the built-in scenes.
-pub const NAMES: &[&str] = &["default", "sphere", "slab", "menger", "cloud", "brain"];
+pub const NAMES: &[&str] = &["default", "sphere", "slab", "menger", "cloud", "brain", "scan", "bunny", "cumulus"];
 
 fn camera(position: [f32; 3]) -> Camera {
     Camera { position, ..Camera::default() }
@@ -64,6 +69,42 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
             s.camera = camera([1.2, 0.6, 1.6]);
             let file = FileVolumeDesc { path: "assets/volumes/mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz".into(), ..FileVolumeDesc::default() };
             s.volumes = one(ProducerDesc::File(file));
+        }
+        "scan" => {
+            // Paper §7 Example 1: the scan tiled (here 2×2×2, 512^3 virtual; `tiling: 8` is
+            // the paper's 8×8×8), two scales of Perlin noise on top.
+            s.camera = camera([1.1, 0.7, 1.5]);
+            let file = FileVolumeDesc {
+                path: "assets/volumes/mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz".into(),
+                tiling: 2,
+                detail: Some(NoiseDetail::default()),
+                ..FileVolumeDesc::default()
+            };
+            s.volumes = one(ProducerDesc::File(file));
+        }
+        "bunny" => {
+            s.camera = camera([0.0, 0.15, 1.35]);
+            s.volumes = one(ProducerDesc::Hypertexture(HypertextureDesc::default()));
+        }
+        "cumulus" => {
+            s.camera = camera([0.0, 0.1, 2.2]);
+            let b = |x: f64, y: f64, z: f64, radius: f64| Ball { centre: [x, y, z], radius };
+            let cumulus = HypertextureDesc {
+                shape: SdfShape::Balls(vec![
+                    b(0.5, 0.4, 0.5, 0.2),
+                    b(0.32, 0.4, 0.5, 0.15),
+                    b(0.68, 0.4, 0.48, 0.16),
+                    b(0.44, 0.56, 0.46, 0.16),
+                    b(0.6, 0.58, 0.54, 0.13),
+                    b(0.5, 0.45, 0.66, 0.13),
+                    b(0.52, 0.7, 0.5, 0.1),
+                ]),
+                material: MaterialRef::File("materials/cumulus.hypertexture.ron".into()),
+                n: 2,
+                m: 32,
+                max_level: 6,
+            };
+            s.volumes = vec![VolumeDesc { producer: ProducerDesc::Hypertexture(cumulus), scale: [1.4; 3], ..VolumeDesc::default() }];
         }
         _ => return None,
     }

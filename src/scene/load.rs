@@ -5,15 +5,18 @@ use std::sync::Arc;
 
 use bevy::math::Vec3;
 
-use super::{FileVolumeDesc, ProducerDesc, SceneDesc, builtin};
+use super::{FileVolumeDesc, HypertextureDesc, MaterialRef, ProducerDesc, SceneDesc, builtin};
 use crate::production::BrickProducer;
+use crate::production::detail::Detailed;
 use crate::production::explicit::ExplicitVolume;
+use crate::production::hypertexture::{Hypertexture, HypertextureMaterial, SdfField, SdfShape, mesh_grid};
 use crate::production::volume_file::{VolumeError, load_volume};
 use crate::reference::camera::CameraError;
 use crate::reference::instance::{TransformError, VolumeInstance, world_from_volume};
 use crate::reference::preload::CameraLod;
 use crate::reference::settings::SettingsError;
 use crate::reference::transfer::TransferFunction;
+use crate::structure::addressing::cells_per_axis;
 use crate::structure::{TreeError, VolumeTree, VoxelKind};
 
 /// Why a scene could not be loaded or built.
@@ -74,12 +77,14 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
     }
 }
 
-/// Resolves a relative data path: the scene's folder, the current folder, then the crate.
+/// Resolves a relative data path: the scene's folder, the current folder, `assets/` (Bevy's
+/// asset folder, so asset paths work too), then the crate and its `assets/`.
 pub fn resolve(path: &Path, scene_dir: &Path) -> PathBuf {
     if path.is_absolute() {
         return path.to_path_buf();
     }
-    [scene_dir.join(path), path.to_path_buf(), Path::new(env!("CARGO_MANIFEST_DIR")).join(path)]
+    let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+    [scene_dir.join(path), path.to_path_buf(), Path::new("assets").join(path), crate_dir.join(path), crate_dir.join("assets").join(path)]
         .into_iter()
         .find(|p| p.exists())
         .unwrap_or_else(|| path.to_path_buf())
@@ -91,16 +96,55 @@ pub fn make_producer(desc: &ProducerDesc, scene_dir: &Path) -> Result<(Arc<dyn B
         ProducerDesc::Shape(s) => (Arc::new(s.clone()), None),
         ProducerDesc::Menger(s) => (Arc::new(s.clone()), None),
         ProducerDesc::Noise(s) => (Arc::new(s.clone()), None),
-        ProducerDesc::File(FileVolumeDesc { path, raw, n, m, tiling, transfer }) => {
+        ProducerDesc::File(FileVolumeDesc { path, raw, n, m, tiling, transfer, detail }) => {
             let grid = load_volume(&resolve(path, scene_dir), raw.as_ref())?;
-            let volume = ExplicitVolume::new(&grid, *n, *m, *tiling)?;
-            (Arc::new(volume), Some(transfer.clone().unwrap_or_else(TransferFunction::default_scan)))
+            let volume: Arc<dyn BrickProducer> = Arc::new(ExplicitVolume::new(&grid, *n, *m, *tiling)?);
+            let volume = match detail {
+                Some(d) => Arc::new(Detailed::new(volume, d).map_err(VolumeError::Detail)?),
+                None => volume,
+            };
+            (volume, Some(transfer.clone().unwrap_or_else(TransferFunction::default_scan)))
         }
+        ProducerDesc::Hypertexture(h) => (Arc::new(make_hypertexture(h, scene_dir).map_err(VolumeError::Hypertexture)?), None),
         ProducerDesc::Dense(d) => {
             let (inner, tf) = make_producer(&d.of, scene_dir)?;
             (Arc::new(crate::production::dense::Dense::new(inner, d.level)?), tf)
         }
     })
+}
+
+/// Reads a hypertexture material file (RON), naming the file in errors.
+pub fn read_material(path: &Path) -> Result<HypertextureMaterial, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("material {}: {e}", path.display()))?;
+    HypertextureMaterial::from_ron(&text).map_err(|e| format!("material {}: {e}", path.display()))
+}
+
+/// The hypertexture producer of a description (the mesh's distance grid is built once per
+/// file and shared).
+pub fn make_hypertexture(h: &HypertextureDesc, scene_dir: &Path) -> Result<Hypertexture, String> {
+    if !(2..=4).contains(&h.n) || !(2..=64).contains(&h.m) {
+        return Err(format!("n = {} must be in 2..=4 and m = {} in 2..=64", h.n, h.m));
+    }
+    if cells_per_axis(h.n, h.max_level).checked_mul(h.m as u64).is_none_or(|r| r > 1 << 40) {
+        return Err(format!("max_level = {} is deeper than 2^40 voxels per axis", h.max_level));
+    }
+    let material = match &h.material {
+        MaterialRef::File(p) => read_material(&resolve(p, scene_dir))?,
+        MaterialRef::Inline(m) => {
+            m.validate().map_err(|e| format!("material: {e}"))?;
+            m.clone()
+        }
+    };
+    let field = match &h.shape {
+        SdfShape::Mesh(mesh) => SdfField::Grid(mesh_grid(&resolve(&mesh.path, scene_dir), mesh.resolution, mesh.margin)?),
+        SdfShape::Balls(balls) => {
+            if balls.is_empty() || balls.iter().any(|b| !(b.radius.is_finite() && b.radius > 0.0 && b.centre.iter().all(|c| c.is_finite()))) {
+                return Err("balls: need at least one, each with a finite centre and a positive radius".into());
+            }
+            SdfField::Balls(balls.clone())
+        }
+    };
+    Ok(Hypertexture { field, material, n: h.n, m: h.m, max_level: h.max_level })
 }
 
 /// Builds every volume's tree down to the LOD the scene's camera needs (preload).

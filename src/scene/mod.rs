@@ -22,6 +22,8 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use crate::production::detail::NoiseDetail;
+use crate::production::hypertexture::{HypertextureMaterial, MeshShape, SdfShape};
 use crate::production::menger::Menger;
 use crate::production::noise::NoiseCloud;
 use crate::production::shapes::Shape;
@@ -96,9 +98,51 @@ pub enum ProducerDesc {
     Menger(Menger),
     Noise(NoiseCloud),
     File(FileVolumeDesc),
+    /// Perlin noise in a shell around a mesh or a union of balls
+    /// ([`crate::production::hypertexture`]).
+    Hypertexture(HypertextureDesc),
     /// The bench's dense baseline: another producer's level-`level` lattice as one 3D
     /// texture, marched without a tree ([`crate::production::dense`]).
     Dense(DenseDesc),
+}
+
+/// A hypertexture: the surface it amplifies, its material, and the tree.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HypertextureDesc {
+    /// Default: the Stanford bunny (`meshes/bunny.obj`).
+    pub shape: SdfShape,
+    /// Default: `file("materials/bunny.hypertexture.ron")`.
+    pub material: MaterialRef,
+    /// Tree arity. Default 2.
+    pub n: u32,
+    /// Brick size. Default 16.
+    pub m: u32,
+    /// Deepest level. Default 6 (1024^3 with M = 16, the paper's bunny).
+    pub max_level: u32,
+}
+
+impl Default for HypertextureDesc {
+    fn default() -> Self {
+        HypertextureDesc {
+            shape: SdfShape::Mesh(MeshShape { path: "meshes/bunny.obj".into(), ..MeshShape::default() }),
+            material: MaterialRef::File("materials/bunny.hypertexture.ron".into()),
+            n: 2,
+            m: 16,
+            max_level: 6,
+        }
+    }
+}
+
+/// Where a hypertexture's material comes from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaterialRef {
+    /// A RON material file (resolved against the scene's folder, then `assets/`; in a Bevy
+    /// app an asset path, watched for changes).
+    File(PathBuf),
+    /// The material itself.
+    Inline(HypertextureMaterial),
 }
 
 /// A dense resampling of another producer.
@@ -127,10 +171,12 @@ pub struct FileVolumeDesc {
     pub tiling: u32,
     /// Transfer function. Default [`TransferFunction::default_scan`].
     pub transfer: Option<TransferFunction>,
+    /// Perlin-noise detail added on top (paper §7 Example 1). Default none.
+    pub detail: Option<NoiseDetail>,
 }
 
 impl Default for FileVolumeDesc {
     fn default() -> Self {
-        FileVolumeDesc { path: PathBuf::new(), raw: None, n: 2, m: 16, tiling: 1, transfer: None }
+        FileVolumeDesc { path: PathBuf::new(), raw: None, n: 2, m: 16, tiling: 1, transfer: None, detail: None }
     }
 }
