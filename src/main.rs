@@ -194,6 +194,10 @@ struct RenderArgs {
     /// frame; CPU: the twin, uncapped production between passes).
     #[arg(long)]
     exact: bool,
+    /// Streaming on the GPU: the noise cloud's bricks are produced by a compute shader
+    /// writing the brick atlas (the same bits as the CPU producer's) instead of uploaded.
+    #[arg(long)]
+    gpu_producers: bool,
     /// Most frames a streaming render runs before it captures.
     #[arg(long, default_value_t = 200)]
     max_frames: u32,
@@ -362,9 +366,11 @@ fn render(args: &RenderArgs) -> Result<(), String> {
 
 fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavoxels::render::headless::GpuOptions {
     let residency = match args.residency {
-        ResidencyArg::Streaming => {
-            gigavoxels::plugin::Residency::Streaming(gigavoxels::cache::StreamingConfig { exact: args.exact || desc.streaming.exact, ..desc.streaming })
-        }
+        ResidencyArg::Streaming => gigavoxels::plugin::Residency::Streaming(gigavoxels::cache::StreamingConfig {
+            exact: args.exact || desc.streaming.exact,
+            gpu_producers: args.gpu_producers || desc.streaming.gpu_producers,
+            ..desc.streaming
+        }),
         ResidencyArg::Preload => gigavoxels::plugin::Residency::Preload,
     };
     let feedback = match args.feedback {

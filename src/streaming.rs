@@ -27,7 +27,7 @@ use bevy::render::storage::ShaderBuffer;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
-use crate::cache::{Insert, ProducedTile, StreamedVolume, StreamingConfig, produce_children};
+use crate::cache::{Insert, ProducedTile, StreamedVolume, StreamingConfig, produce_children_on};
 use crate::plugin::{GigaVoxelsSystems, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
 use crate::reference::instance::VolumeInstance;
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
@@ -317,9 +317,10 @@ fn request_production(
         let room = config.max_requests.saturating_sub(s.tasks.len() + s.ready.len());
         let taken = s.volume.cache.take_requests(room, |k| frame.as_ref().map_or(0.0, |f| screen_score(f, &wfv, n, k)));
         stats.0.requests += taken.len() as u64;
+        let gpu = config.gpu_producers;
         for (node, key) in taken {
             let producer = s.volume.producer.clone();
-            s.tasks.push(pool.spawn(async move { produce_children(producer.as_ref(), node, key) }));
+            s.tasks.push(pool.spawn(async move { produce_children_on(producer.as_ref(), node, key, gpu) }));
         }
     }
 }
@@ -419,6 +420,7 @@ fn upload(
     uploads.0.clear();
     for (i, (e, _)) in layout.key.iter().enumerate() {
         let Ok((_, mut s, _)) = streams.get_mut(*e) else { continue };
+        let gpu_cloud = s.volume.producer.gpu_noise().cloned();
         let cache = &mut s.volume.cache;
         let (tiles, slots) = cache.take_dirty();
         let tl = cache.info().n.pow(3);
@@ -428,10 +430,17 @@ fn upload(
             up.tiles.push((t, tree.nodes.nodes()[(t * tl) as usize..((t + 1) * tl) as usize].iter().map(|n| [n.child, n.data]).collect()));
         }
         for slot in slots {
+            if let Some(key) = cache.gpu_slot_key(slot) {
+                up.gpu_jobs.push((slot, key));
+                continue;
+            }
             match brick_texels(tree.bricks.slot(slot), i) {
                 Ok(texels) => up.slots.push((slot, texels)),
                 Err(err) => error!("gigavoxels: volume {e}: {err}"),
             }
+        }
+        if !up.gpu_jobs.is_empty() {
+            up.gpu_cloud = gpu_cloud;
         }
         stats.0.upload_bytes += up.bytes();
         stats.0.resident_nodes += cache.resident_tiles() as u64 * tl as u64;

@@ -238,3 +238,34 @@ fn exact_mode_gives_the_preloaded_image() {
     println!("exact mode after 3 frames: {changed} pixels differ from the finished picture");
     assert!(changed > 100, "after 3 frames most rays must still be stopped");
 }
+
+/// `StreamingConfig::gpu_producers`: the noise cloud's bricks are written into the atlas by
+/// the compute shader instead of being filled on the CPU and uploaded. The kernel's bricks
+/// are the CPU's bits, so the streamed picture is the same picture, pixel for pixel, while
+/// the bytes sent per frame drop to the nodes and the 48-byte jobs.
+#[test]
+fn gpu_produced_bricks_give_the_same_picture() {
+    for name in ["cloud", "default"] {
+        let cpu_desc = small(name, SIZE);
+        let gpu_desc = SceneDesc { streaming: StreamingConfig { gpu_producers: true, ..cpu_desc.streaming }, ..cpu_desc.clone() };
+        let cpu = stream_with(&cpu_desc, FeedbackMode::UsageStamps, |_| {});
+        let gpu = stream_with(&gpu_desc, FeedbackMode::UsageStamps, |_| {});
+        let bytes = |f: &GpuFrame| f.stream.iter().map(|s| s.upload_bytes).sum::<u64>();
+        let produced = |f: &GpuFrame| f.stream.iter().map(|s| s.produced).sum::<u64>();
+        let differing = cpu.image.pixels.iter().zip(&gpu.image.pixels).filter(|(a, b)| a != b).count();
+        println!(
+            "{name} ({}): CPU-produced {} bricks, {} B uploaded; GPU-produced {} bricks, {} B uploaded ({:.1} %); converged at {:?} / {:?}; {differing} pixels differ",
+            gpu.adapter,
+            produced(&cpu),
+            bytes(&cpu),
+            produced(&gpu),
+            bytes(&gpu),
+            100.0 * bytes(&gpu) as f64 / bytes(&cpu) as f64,
+            cpu.converged_at,
+            gpu.converged_at
+        );
+        assert!(cpu.converged_at.is_some() && gpu.converged_at.is_some(), "{name}: both must converge");
+        assert_eq!(differing, 0, "{name}: GPU-produced bricks changed the picture");
+        assert!(bytes(&gpu) * 2 < bytes(&cpu), "{name}: the GPU producer should cut the upload bytes");
+    }
+}

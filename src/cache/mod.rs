@@ -12,4 +12,4 @@ pub mod volume_cache;
 
 pub use lru::Lru;
 pub use stream::{FeedbackMode, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
-pub use volume_cache::{Insert, ProducedTile, VolumeCache, produce_children};
+pub use volume_cache::{Insert, ProducedTile, VolumeCache, produce_children, produce_children_on};

@@ -47,6 +47,10 @@ pub struct StreamingConfig {
     /// shows coarser data; the picture is complete when the rays stop asking. The stopped
     /// rays are kept per pixel, so the camera must not move meanwhile. Default false.
     pub exact: bool,
+    /// Bricks of producers with a GPU twin (the noise cloud) are written into the atlas by
+    /// a compute shader (`shaders/produce_noise.wgsl`, the same bits as the CPU's) instead
+    /// of being filled on the CPU and uploaded. Bevy stages only. Default false.
+    pub gpu_producers: bool,
 }
 
 impl StreamingConfig {
@@ -70,6 +74,7 @@ impl Default for StreamingConfig {
             max_upload_bytes: 8 << 20,
             produce_budget_ms: 8.0,
             exact: false,
+            gpu_producers: false,
         }
     }
 }

@@ -47,6 +47,18 @@ pub struct ProducedTile {
     pub children: Vec<(Produced, Vec<Voxel>)>,
 }
 
+/// [`produce_children`], except that with `gpu` the bricks of a producer with a GPU twin
+/// whose kernel reproduces this level are only classified, their voxels left to the GPU
+/// (an empty voxel vector marks them; the upload stage sends a job instead of texels).
+pub fn produce_children_on(producer: &dyn BrickProducer, parent: u32, parent_key: NodeKey, gpu: bool) -> ProducedTile {
+    let info = producer.info();
+    let child_level = parent_key.level + 1;
+    let twin = producer.gpu_noise().filter(|c| gpu && crate::production::gpu_noise::level_params(c, child_level, 1).is_some());
+    let Some(cloud) = twin else { return produce_children(producer, parent, parent_key) };
+    let children = (0..info.n.pow(3)).map(|c| (cloud.classify(parent_key.child(info.n, child_offset(info.n, c))), Vec::new())).collect();
+    ProducedTile { parent, parent_key, children }
+}
+
 /// Produces the `N^3` children of `key` on the calling thread.
 pub fn produce_children(producer: &dyn BrickProducer, parent: u32, parent_key: NodeKey) -> ProducedTile {
     let info = producer.info();
@@ -98,6 +110,8 @@ pub struct VolumeCache {
     tile_parent: Vec<u32>,
     /// Node index owning each brick slot (`NONE` when free or shared by an instance).
     brick_owner: Vec<u32>,
+    /// Slots whose voxels the GPU producer writes (the CPU mirror does not hold them).
+    gpu_slots: Vec<bool>,
     brick_refs: Vec<u32>,
     instance_slot: HashMap<u64, u32>,
     slot_instance: HashMap<u32, u64>,
@@ -137,6 +151,7 @@ impl VolumeCache {
             bricks: Lru::new(bricks_cap),
             tile_parent: vec![NONE; tiles_cap as usize],
             brick_owner: vec![NONE; bricks_cap as usize],
+            gpu_slots: vec![false; bricks_cap as usize],
             brick_refs: vec![0; bricks_cap as usize],
             instance_slot: HashMap::new(),
             slot_instance: HashMap::new(),
@@ -436,7 +451,11 @@ impl VolumeCache {
                     Some(s) => s,
                     None => {
                         let s = self.bricks.alloc(self.new_stamp())?;
-                        std::sync::Arc::make_mut(&mut self.tree).bricks.write_slot(s, brick);
+                        // An empty brick is filled on the GPU (`produce_children_on`).
+                        self.gpu_slots[s as usize] = brick.is_empty();
+                        if !brick.is_empty() {
+                            std::sync::Arc::make_mut(&mut self.tree).bricks.write_slot(s, brick);
+                        }
                         self.dirty_slots.insert(s);
                         if let Some(id) = instance {
                             self.instance_slot.insert(id, s);
@@ -451,6 +470,12 @@ impl VolumeCache {
                 GpuNode::brick(slot + 1, p.terminal || key.level >= info.max_level)
             }
         })
+    }
+
+    /// The node whose brick the GPU producer writes into `slot`, if it does.
+    pub fn gpu_slot_key(&self, slot: u32) -> Option<NodeKey> {
+        let owner = self.brick_owner[slot as usize];
+        (self.gpu_slots[slot as usize] && owner != NONE).then(|| self.tree.keys[owner as usize])
     }
 
     /// Drops one reference to a brick slot; true when the slot was freed.

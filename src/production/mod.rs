@@ -93,6 +93,12 @@ pub trait BrickProducer: Send + Sync {
 
     /// A short human-readable name for stats and errors.
     fn name(&self) -> String;
+
+    /// The producer's GPU twin (`shaders/produce_noise.wgsl`), if it has one: the cloud whose
+    /// bricks the kernel reproduces bit for bit where [`gpu_noise::level_params`] allows.
+    fn gpu_noise(&self) -> Option<&noise::NoiseCloud> {
+        None
+    }
 }
 
 /// Fills `brick` by evaluating `f(global voxel index)` for every stored voxel of `key`

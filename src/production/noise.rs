@@ -91,6 +91,28 @@ impl NoiseCloud {
         material(self.colour, self.density(self.falloff_f32(p), self.fbm().at_voxel(g, r)))
     }
 
+    /// What [`BrickProducer::produce`] answers for `key`, without filling the brick:
+    /// empty when the node's region (grown by one voxel for the apron) cannot reach positive
+    /// density, else a brick (the GPU producer fills it).
+    pub fn classify(&self, key: NodeKey) -> Produced {
+        let r = self.info().voxels_per_axis(key.level);
+        let lo = key.min_corner(self.n);
+        let size = key.size(self.n);
+        let grow = 1.0 / r as f64;
+        let d2_min: f64 = (0..3)
+            .map(|a| {
+                let (a0, a1) = (lo[a] - grow, lo[a] + size + grow);
+                (self.centre[a] - self.centre[a].clamp(a0, a1)).powi(2)
+            })
+            .sum();
+        // f32 rounding of the voxels' falloff is far below this margin.
+        let max_falloff = 1.0 - d2_min / (self.radius * self.radius) + 1e-5;
+        if max_falloff as f32 + self.fbm().bound() <= 0.0 {
+            return Produced { content: NodeContent::Empty, terminal: true };
+        }
+        Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
+    }
+
     /// `1 − |p − c|² / radius²` (a smooth ball), f32 in a fixed order.
     pub fn falloff_f32(&self, p: [f32; 3]) -> f32 {
         let c = self.centre.map(|x| x as f32);
@@ -116,25 +138,17 @@ impl BrickProducer for NoiseCloud {
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
-        let info = self.info();
-        let r = info.voxels_per_axis(key.level);
-        // Region of the node grown by one voxel (its apron), distance to the ball centre.
-        let lo = key.min_corner(self.n);
-        let size = key.size(self.n);
-        let grow = 1.0 / r as f64;
-        let d2_min: f64 = (0..3)
-            .map(|a| {
-                let (a0, a1) = (lo[a] - grow, lo[a] + size + grow);
-                (self.centre[a] - self.centre[a].clamp(a0, a1)).powi(2)
-            })
-            .sum();
-        // f32 rounding of the voxels' falloff is far below this margin.
-        let max_falloff = 1.0 - d2_min / (self.radius * self.radius) + 1e-5;
-        if max_falloff as f32 + self.fbm().bound() <= 0.0 {
-            return Produced { content: NodeContent::Empty, terminal: true };
+        let produced = self.classify(key);
+        if produced.content == NodeContent::Brick {
+            let info = self.info();
+            let r = info.voxels_per_axis(key.level);
+            fill_brick(&info, key, brick, |g| self.voxel(g, r));
         }
-        fill_brick(&info, key, brick, |g| self.voxel(g, r));
-        Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
+        produced
+    }
+
+    fn gpu_noise(&self) -> Option<&NoiseCloud> {
+        Some(self)
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {

@@ -149,10 +149,15 @@ pub struct VolumeUpload {
     pub tiles: Vec<(u32, Vec<[u32; 2]>)>,
     /// (slot, its `(M+2)^3` texels as f16 bits, x fastest).
     pub slots: Vec<(u32, Vec<[u16; 4]>)>,
+    /// (slot, node) whose brick the GPU producer writes (`StreamingConfig::gpu_producers`).
+    pub gpu_jobs: Vec<(u32, crate::structure::NodeKey)>,
+    /// The producer those jobs run (the volume's noise cloud).
+    pub gpu_cloud: Option<crate::production::noise::NoiseCloud>,
 }
 
 impl VolumeUpload {
     pub fn bytes(&self) -> u64 {
-        self.tiles.iter().map(|(_, n)| n.len() as u64 * 8).sum::<u64>() + self.slots.iter().map(|(_, t)| t.len() as u64 * 8).sum::<u64>()
+        let jobs = self.gpu_jobs.len() as u64 * std::mem::size_of::<crate::production::gpu_noise::GpuNoiseJob>() as u64;
+        self.tiles.iter().map(|(_, n)| n.len() as u64 * 8).sum::<u64>() + self.slots.iter().map(|(_, t)| t.len() as u64 * 8).sum::<u64>() + jobs
     }
 }

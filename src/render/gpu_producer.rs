@@ -219,3 +219,71 @@ impl GpuProducer {
             .collect())
     }
 }
+
+/// The atlas entry as the streaming stages run it on the render device: the bricks the
+/// main world left to the GPU (`StreamingConfig::gpu_producers`) are written straight into
+/// the brick atlas, one dispatch per volume and level, before the frame's passes.
+pub struct AtlasProducer {
+    pipeline: wgpu::ComputePipeline,
+}
+
+impl AtlasProducer {
+    pub fn new(device: &wgpu::Device) -> AtlasProducer {
+        let module = device
+            .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("produce_noise"), source: wgpu::ShaderSource::Wgsl(gpu_noise::SHADER.into()) });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("produce_noise_atlas"),
+            layout: None,
+            module: &module,
+            entry_point: Some("produce_noise_atlas"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        AtlasProducer { pipeline }
+    }
+
+    /// Encodes the dispatches that fill `jobs` — (node, texel origin of its slot) — of
+    /// `cloud` into `atlas`. Returns how many bricks were encoded; levels the kernel cannot
+    /// reproduce are skipped (the main world never leaves those to the GPU).
+    pub fn encode(
+        &self,
+        device: &wgpu::Device,
+        encoder: &mut wgpu::CommandEncoder,
+        atlas: &wgpu::Texture,
+        cloud: &NoiseCloud,
+        jobs: &[(NodeKey, [u32; 3])],
+    ) -> usize {
+        let mut levels: Vec<u32> = jobs.iter().map(|(k, _)| k.level).collect();
+        levels.sort_unstable();
+        levels.dedup();
+        let view = atlas.create_view(&Default::default());
+        let side = gpu_noise::brick_side(cloud.m);
+        let per_dispatch = (device.limits().max_compute_workgroups_per_dimension / side.div_ceil(gpu_noise::WORKGROUP)).max(1) as usize;
+        let mut encoded = 0;
+        for level in levels {
+            let level_jobs: Vec<GpuNoiseJob> = jobs.iter().filter(|(k, _)| k.level == level).map(|(k, o)| gpu_noise::job(cloud, *k, *o)).collect();
+            for chunk in level_jobs.chunks(per_dispatch) {
+                let Some(params) = gpu_noise::level_params(cloud, level, chunk.len() as u32) else { continue };
+                let init = |bytes: &[u8], usage| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytes, usage });
+                let params = init(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+                let jobs = init(bytemuck::cast_slice(chunk), wgpu::BufferUsages::STORAGE);
+                let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("produce_noise_atlas"),
+                    layout: &self.pipeline.get_bind_group_layout(0),
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: jobs.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
+                    ],
+                });
+                let [x, y, z] = gpu_noise::workgroups(side, chunk.len() as u32);
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("gigavoxels produce"), timestamp_writes: None });
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &group, &[]);
+                pass.dispatch_workgroups(x, y, z);
+                encoded += chunk.len();
+            }
+        }
+        encoded
+    }
+}

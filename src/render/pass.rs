@@ -260,7 +260,8 @@ fn atlas_descriptor([w, h, d]: [u32; 3]) -> TextureDescriptor<'static> {
         sample_count: 1,
         dimension: TextureDimension::D3,
         format: TextureFormat::Rgba16Float,
-        usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
+        // Storage: the GPU producer writes bricks straight into it.
+        usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST | TextureUsages::STORAGE_BINDING,
         view_formats: &[],
     }
 }
@@ -286,6 +287,7 @@ fn prepare_stream_pools(
     queue: Res<RenderQueue>,
     mut streams: ResMut<ExtractedStreams>,
     pools: Option<ResMut<GpuPools>>,
+    mut producer: Local<Option<super::gpu_producer::AtlasProducer>>,
 ) {
     let Some(layout) = streams.layout.clone() else {
         if pools.as_ref().is_some_and(|p| p.generation != 0) {
@@ -294,7 +296,10 @@ fn prepare_stream_pools(
         return;
     };
     match pools {
-        Some(mut p) if p.generation == streams.generation => write_stream_frame(&mut p, &queue, &mut streams, &layout),
+        Some(mut p) if p.generation == streams.generation => {
+            produce_on_gpu(&p, &device, &queue, &streams, &layout, &mut producer);
+            write_stream_frame(&mut p, &queue, &mut streams, &layout);
+        }
         _ => {
             let zeroed = |label: &str, bytes: u64, usage: BufferUsages| {
                 device.create_buffer(&BufferDescriptor {
@@ -331,10 +336,36 @@ fn prepare_stream_pools(
                 tf,
             };
             // The main world re-sent every tile and brick with the new layout.
+            produce_on_gpu(&fresh, &device, &queue, &streams, &layout, &mut producer);
             write_stream_frame(&mut fresh, &queue, &mut streams, &layout);
             commands.insert_resource(fresh);
         }
     }
+}
+
+/// Runs the GPU producer for the bricks the main world left to it, before the frame's
+/// passes read the atlas (one submission, ahead of the render graph's; its slots are not
+/// among the texel writes that follow).
+fn produce_on_gpu(
+    pools: &GpuPools,
+    device: &RenderDevice,
+    queue: &RenderQueue,
+    streams: &ExtractedStreams,
+    layout: &PoolLayout,
+    producer: &mut Option<super::gpu_producer::AtlasProducer>,
+) {
+    if streams.uploads.iter().all(|u| u.gpu_jobs.is_empty()) {
+        return;
+    }
+    let device = device.wgpu_device();
+    let producer = producer.get_or_insert_with(|| super::gpu_producer::AtlasProducer::new(device));
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gigavoxels produce") });
+    for up in &streams.uploads {
+        let (Some(cloud), Some(gpu)) = (&up.gpu_cloud, layout.volumes.get(up.volume)) else { continue };
+        let jobs: Vec<_> = up.gpu_jobs.iter().map(|(slot, key)| (*key, gpu.packing.slot_origin(*slot))).collect();
+        producer.encode(device, &mut encoder, &pools.atlas, cloud, &jobs);
+    }
+    queue.submit([encoder.finish()]);
 }
 
 fn write_stream_frame(pools: &mut GpuPools, queue: &RenderQueue, streams: &mut ExtractedStreams, layout: &PoolLayout) {

@@ -85,6 +85,8 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
         "bunny" => {
             s.camera = camera([0.0, 0.15, 1.35]);
             s.volumes = one(ProducerDesc::Hypertexture(HypertextureDesc::default()));
+            // The shell at 256² needs more than the default 2048 brick slots (190 MB at M = 16).
+            s.streaming.pool.brick_slots = 4096;
         }
         "cumulus" => {
             s.camera = camera([0.0, 0.1, 2.2]);
