@@ -14,5 +14,8 @@ fi
 export WGPU_BACKEND="${WGPU_BACKEND:-vulkan}"
 # Compiled dependencies are reused across clones (CI builds in a fresh clone).
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gigavoxels/target}"
+# The examples as real binaries (tests/examples.rs runs them headless); `cargo test`'s own
+# example targets would be test harnesses.
+cargo build --examples
 # GPU tests share one software device: run test binaries' tests one at a time.
-cargo test --all-targets --no-fail-fast "$@" -- --test-threads=1
+cargo test --lib --bins --tests --no-fail-fast "$@" -- --test-threads=1

@@ -308,3 +308,427 @@ fn probe_driver_contraction() {
     println!("WGSL fma() is {} on this adapter", if got[1] == fused { "fused" } else { "NOT fused (split into mul + add)" });
     assert_eq!(got[2], unfused, "the fence must keep the product rounded");
 }
+
+// ---------------------------------------------------------------- hypertexture and Menger
+//
+// The hypertexture kernel (`shaders/produce_hypertexture.wgsl`) against the brick path of
+// `Hypertexture::produce`: the cumulus (7 balls, M = 32) and the bunny (mesh SDF grid 64³ and
+// 37³, M = 16), near-surface bricks at levels 0..6 and 20..23, f32 from the buffer entry as
+// shipped (FMA fence, `sqrt_rn`), with the driver's plain `sqrt` and with the fence removed
+// (both reported), and the atlas entry against the engine's f16 packing; WGSL `sqrt` and
+// `sqrt_rn` against Rust's; the layouts; the helpers repeated from produce_noise.wgsl. And
+// the Menger kernel (`shaders/produce_menger.wgsl`) on every brick of levels 0..4 (M = 3),
+// 0..3 (M = 9), 0..2 and a sample of 3 (M = 27).
+
+use gigavoxels::production::gpu_hypertexture::{self as ght, GpuHypertextureJob, GpuHypertextureParams};
+use gigavoxels::production::gpu_menger;
+use gigavoxels::production::hypertexture::{Hypertexture, SdfField};
+use gigavoxels::production::menger::Menger;
+use gigavoxels::production::noise::centre_f32;
+use gigavoxels::production::{BrickProducer, NodeContent};
+use gigavoxels::structure::Voxel;
+use producer_gpu::scenes::{bunny, cumulus, main_path, surface_bricks, surface_points};
+use producer_gpu::{Job, run_atlas_entry, run_buffer_entry, slots, wgsl_function};
+
+/// The shader with the driver's `sqrt` in place of `sqrt_rn`.
+fn plain_sqrt_source() -> String {
+    let head = "fn sqrt_rn(x: f32) -> f32 {";
+    assert!(ght::SHADER.contains(head));
+    ght::SHADER.replace(head, "fn sqrt_rn(x: f32) -> f32 {\n    return sqrt(x);\n}\nfn sqrt_rn_unused(x: f32) -> f32 {")
+}
+
+/// The shader without the FMA fence (`rounded` is the identity).
+fn unfenced_source() -> String {
+    let fenced = "return bitcast<f32>(bitcast<u32>(x) ^ fence_bits);";
+    assert!(ght::SHADER.contains(fenced));
+    ght::SHADER.replace(fenced, "return x;")
+}
+
+#[derive(Default)]
+struct HyperTotals {
+    shipped: Agreement,
+    plain_sqrt: Agreement,
+    unfenced: Agreement,
+    atlas: Agreement,
+}
+
+struct Pipelines {
+    shipped: wgpu::ComputePipeline,
+    plain_sqrt: wgpu::ComputePipeline,
+    unfenced: wgpu::ComputePipeline,
+    atlas: wgpu::ComputePipeline,
+}
+
+fn check_hyper(
+    gpu: &Gpu,
+    p: &Pipelines,
+    grid: &wgpu::Buffer,
+    ht: &Hypertexture,
+    level: u32,
+    bricks: &[(NodeKey, Vec<Voxel>)],
+    t: &mut HyperTotals,
+    name: &str,
+) {
+    if bricks.is_empty() {
+        println!("{name} L={level:>2}: no brick nodes found");
+        return;
+    }
+    let side = ht.info().brick_side();
+    let params: GpuHypertextureParams = ght::level_params(ht, level, bricks.len() as u32).unwrap_or_else(|| panic!("{name}: level {level} not reproducible"));
+    let (slot, size) = slots(bricks.len(), side);
+    let jobs: Vec<GpuHypertextureJob> = bricks.iter().zip(&slot).map(|((k, _), s)| ght::job(ht, *k, *s)).collect();
+    let extra = [(4, grid)];
+    let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&jobs), extra: &extra, bricks: bricks.len(), side };
+    let shipped = run_buffer_entry(gpu, &p.shipped, &job);
+    let plain = run_buffer_entry(gpu, &p.plain_sqrt, &job);
+    let unfenced = run_buffer_entry(gpu, &p.unfenced, &job);
+    let atlas = run_atlas_entry(gpu, &p.atlas, &job, &slot, size);
+    let (mut a, mut b, mut c, mut d) = (Agreement::default(), Agreement::default(), Agreement::default(), Agreement::default());
+    let mut first = None;
+    let mut first_plain = None;
+    for (j, (key, cpu)) in bricks.iter().enumerate() {
+        for (i, v) in cpu.iter().enumerate() {
+            for ch in 0..4 {
+                let u = ulps_f32(shipped[j][i][ch], v[ch]);
+                if u > 0 && first.is_none() {
+                    first = Some((*key, i, ch, shipped[j][i][ch], v[ch]));
+                }
+                a.add(u);
+                let u = ulps_f32(plain[j][i][ch], v[ch]);
+                if u > 0 && first_plain.is_none() {
+                    first_plain = Some((*key, i, ch, plain[j][i][ch], v[ch]));
+                }
+                b.add(u);
+                c.add(ulps_f32(unfenced[j][i][ch], v[ch]));
+                d.add(ulps_f16(atlas[j][i][ch], f32_to_f16_bits(v[ch])));
+            }
+        }
+    }
+    println!(
+        "{name} M={} L={level:>2} k={} octaves={} bricks={}: shipped f32 {a} | plain sqrt f32 {b} | unfenced f32 {c} | atlas f16 {d}",
+        ht.m,
+        params.dims[2],
+        params.dims[3],
+        bricks.len()
+    );
+    if let Some((key, i, ch, g, c)) = first {
+        println!("  first shipped difference: {key:?} voxel {i} channel {ch}: gpu {g:e} cpu {c:e}");
+    }
+    if let Some((key, i, ch, g, c)) = first_plain {
+        println!("  first plain-sqrt difference: {key:?} voxel {i} channel {ch}: gpu {g:e} cpu {c:e}");
+    }
+    t.shipped.merge(a);
+    t.plain_sqrt.merge(b);
+    t.unfenced.merge(c);
+    t.atlas.merge(d);
+}
+
+fn run_scene(gpu: &Gpu, p: &Pipelines, ht: &Hypertexture, name: &str, per_level: usize) -> HyperTotals {
+    let grid = gpu.buffer(bytemuck::cast_slice(ght::grid_values(ht)), wgpu::BufferUsages::STORAGE);
+    let points = surface_points(ht);
+    let mut t = HyperTotals::default();
+    for level in (0..=6).chain(20..=23) {
+        let bricks = surface_bricks(ht, level, &points, per_level);
+        check_hyper(gpu, p, &grid, ht, level, &bricks, &mut t, name);
+    }
+    println!("{name} TOTAL shipped buffer (f32): {}", t.shipped);
+    println!("{name} TOTAL plain-sqrt buffer (f32): {}", t.plain_sqrt);
+    println!("{name} TOTAL unfenced buffer (f32): {}", t.unfenced);
+    println!("{name} TOTAL atlas (f16 vs the engine's packing): {}", t.atlas);
+    t
+}
+
+fn pipelines(gpu: &Gpu) -> Pipelines {
+    Pipelines {
+        shipped: gpu.pipeline(ght::SHADER, "produce_hypertexture_buffer"),
+        plain_sqrt: gpu.pipeline(&plain_sqrt_source(), "produce_hypertexture_buffer"),
+        unfenced: gpu.pipeline(&unfenced_source(), "produce_hypertexture_buffer"),
+        atlas: gpu.pipeline(ght::SHADER, "produce_hypertexture_atlas"),
+    }
+}
+
+#[test]
+fn cumulus_gpu_equals_cpu_twin() {
+    let gpu = Gpu::new();
+    let t = run_scene(&gpu, &pipelines(&gpu), &cumulus(), "cumulus", 6);
+    println!("adapter: {}", gpu.adapter_name());
+    assert!(t.shipped.values > 0);
+    assert_eq!(t.atlas.equal, t.atlas.values, "atlas differs from the engine's f16 packing of the CPU voxels");
+    assert_eq!(t.shipped.equal, t.shipped.values, "GPU voxels differ from the CPU twin");
+}
+
+#[test]
+fn bunny_gpu_equals_cpu_twin() {
+    let gpu = Gpu::new();
+    let ht = bunny();
+    let t = run_scene(&gpu, &pipelines(&gpu), &ht, "bunny", 8);
+    println!("adapter: {}", gpu.adapter_name());
+    assert!(t.shipped.values > 0);
+    assert_eq!(t.atlas.equal, t.atlas.values, "atlas differs from the engine's f16 packing of the CPU voxels");
+    assert_eq!(t.shipped.equal, t.shipped.values, "GPU voxels differ from the CPU twin");
+}
+
+/// A grid whose resolution is not a power of two (37³): `x·res` is rounded there, so the
+/// fenced product and the floor/clamp of `lattice_coordinate` are exercised off the lattice.
+#[test]
+fn odd_resolution_grid_gpu_equals_cpu_twin() {
+    let gpu = Gpu::new();
+    let mut ht = bunny();
+    ht.field = SdfField::Grid(gigavoxels::production::hypertexture::mesh_grid(&main_path("assets/meshes/bunny.obj"), 37, 0.12).unwrap());
+    let p = pipelines(&gpu);
+    let grid = gpu.buffer(bytemuck::cast_slice(ght::grid_values(&ht)), wgpu::BufferUsages::STORAGE);
+    let points = surface_points(&ht);
+    let mut t = HyperTotals::default();
+    for level in [0, 2, 5, 21] {
+        let bricks = surface_bricks(&ht, level, &points, 4);
+        check_hyper(&gpu, &p, &grid, &ht, level, &bricks, &mut t, "bunny-37");
+    }
+    println!("bunny-37 TOTAL shipped buffer (f32): {}; atlas {}", t.shipped, t.atlas);
+    assert!(t.shipped.values > 0);
+    assert_eq!(t.atlas.equal, t.atlas.values);
+    assert_eq!(t.shipped.equal, t.shipped.values);
+}
+
+struct HRng(u64);
+impl HRng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+}
+
+/// WGSL `sqrt` and the shader's `sqrt_rn` against Rust's `f32::sqrt` (IEEE, correctly rounded):
+/// (a) the cumulus's own radicands (dx² + dy² + dz² of every voxel of its level-3 and level-21
+/// surface bricks, every ball), (b) random normal f32 over every exponent, (c) values next to
+/// the squares of midpoints (the hardest cases), (d) subnormals (reported only: the producer
+/// never takes their root, and a driver may flush them).
+#[test]
+fn sqrt_against_rust() {
+    let ht = cumulus();
+    let SdfField::Balls(balls) = &ht.field else { unreachable!() };
+    let points = surface_points(&ht);
+    let mut workload = Vec::new();
+    for level in [3, 21] {
+        let r = ht.info().voxels_per_axis(level);
+        for (key, _) in surface_bricks(&ht, level, &points, 2) {
+            let side = ht.info().brick_side() as u64;
+            for z in 0..side {
+                for y in 0..side {
+                    for x in 0..side {
+                        // fill_brick's clamped global index (APRON = 1), its centre.
+                        let v = [x, y, z];
+                        let p: [f32; 3] = [0, 1, 2].map(|a| centre_f32((key.coord[a] * ht.m as u64 + v[a]).saturating_sub(1).min(r - 1), r));
+                        for b in balls {
+                            let c = b.centre.map(|x| x as f32);
+                            let (dx, dy, dz) = (p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+                            workload.push(dx * dx + dy * dy + dz * dz);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut rng = HRng(11);
+    let random: Vec<f32> = (0..200_000).map(|_| f32::from_bits(((rng.next() % 253 + 1) as u32) << 23 | (rng.next() as u32 & 0x7f_ffff))).collect();
+    // x = m² ± 1 ulp around the square of a midpoint m = (2s+1)/2 of consecutive f32 roots.
+    let mut hard = Vec::new();
+    for _ in 0..50_000 {
+        let s = f32::from_bits((((rng.next() % 120) as u32 + 67) << 23) | (rng.next() as u32 & 0x7f_ffff));
+        let mid = (s as f64 + f32::from_bits(s.to_bits() + 1) as f64) / 2.0;
+        let x = (mid * mid) as f32;
+        hard.extend([f32::from_bits(x.to_bits() - 1), x, f32::from_bits(x.to_bits() + 1)]);
+    }
+    let subnormal: Vec<f32> = (0..20_000).map(|_| f32::from_bits((rng.next() as u32 & 0x7f_ffff).max(1))).collect();
+
+    let gpu = Gpu::new();
+    let pipeline = gpu.pipeline(&format!("{}\n{}", ght::SHADER, include_str!("producer_gpu/hyper_helpers.wgsl")), "test_sqrt");
+    let run = |xs: &[f32]| -> Vec<[u32; 2]> {
+        let input = gpu.buffer(bytemuck::cast_slice(xs), wgpu::BufferUsages::STORAGE);
+        let out = gpu.zeroed(xs.len() as u64 * 8, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+        let group = gpu.bind(&pipeline, &[(20, input.as_entire_binding()), (21, out.as_entire_binding())]);
+        gpu.dispatch(&pipeline, &group, [(xs.len() as u32).div_ceil(64), 1, 1]);
+        bytemuck::cast_slice(&gpu.read_buffer(&out)).to_vec()
+    };
+    let mut failures = Vec::new();
+    for (what, xs, assert_rn) in
+        [("cumulus radicands", &workload, true), ("random normal", &random, true), ("near midpoint squares", &hard, true), ("subnormal", &subnormal, false)]
+    {
+        let got = run(xs);
+        let (mut plain, mut rn) = (Agreement::default(), Agreement::default());
+        for (x, g) in xs.iter().zip(&got) {
+            let want = x.sqrt();
+            plain.add(ulps_f32(f32::from_bits(g[0]), want));
+            rn.add(ulps_f32(f32::from_bits(g[1]), want));
+        }
+        println!("sqrt, {what} ({} values): WGSL sqrt {plain} | sqrt_rn {rn}", xs.len());
+        if assert_rn && rn.equal != rn.values {
+            failures.push(what);
+        }
+    }
+    // The correction itself, which a correctly rounding driver never exercises: the estimate
+    // moved by −7..=7 ulp (and across binades: roots next to powers of two), then corrected.
+    let mut edge: Vec<f32> = Vec::new();
+    for e in [-100i32, -40, -2, 0, 1, 2, 3, 30, 100] {
+        let p = 2f32.powi(e);
+        for d in -8i32..=8 {
+            let x = f32::from_bits((p.to_bits() as i32 + d) as u32);
+            edge.push(x);
+            edge.push(f32::from_bits((x.to_bits() as i32 - 0x0040_0000 * d.signum()) as u32));
+        }
+    }
+    let mixed: Vec<f32> = workload.iter().step_by(7).chain(&random).chain(&hard).chain(&edge).copied().collect();
+    for offset in (-7i32..=7).filter(|&o| o != 0) {
+        let source = format!("{}\n{}", ght::SHADER, include_str!("producer_gpu/hyper_helpers.wgsl"))
+            .replace("    var s = sqrt(x);\n", &format!("    var s = bitcast<f32>(u32(i32(bitcast<u32>(sqrt(x))) + ({offset})));\n"));
+        assert!(source.contains(&format!("+ ({offset})")));
+        let pipeline = gpu.pipeline(&source, "test_sqrt");
+        let input = gpu.buffer(bytemuck::cast_slice(&mixed), wgpu::BufferUsages::STORAGE);
+        let out = gpu.zeroed(mixed.len() as u64 * 8, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+        let group = gpu.bind(&pipeline, &[(20, input.as_entire_binding()), (21, out.as_entire_binding())]);
+        gpu.dispatch(&pipeline, &group, [(mixed.len() as u32).div_ceil(64), 1, 1]);
+        let got: Vec<[u32; 2]> = bytemuck::cast_slice(&gpu.read_buffer(&out)).to_vec();
+        let mut rn = Agreement::default();
+        for (x, g) in mixed.iter().zip(&got) {
+            rn.add(ulps_f32(f32::from_bits(g[1]), x.sqrt()));
+        }
+        if rn.equal != rn.values {
+            failures.push("perturbed estimate");
+            println!("sqrt_rn from an estimate {offset:+} ulp off: {rn}");
+        }
+    }
+    println!("sqrt_rn from estimates −7..=7 ulp off ({} values each): checked", mixed.len());
+    println!("adapter: {}", gpu.adapter_name());
+    assert!(failures.is_empty(), "sqrt_rn differs from f32::sqrt on {failures:?}");
+}
+
+#[test]
+fn gpu_reads_the_hypertexture_layouts() {
+    let gpu = Gpu::new();
+    let pipeline = gpu.pipeline(&format!("{}\n{}", ght::SHADER, include_str!("producer_gpu/hyper_helpers.wgsl")), "echo_layout");
+    let mut params: GpuHypertextureParams = bytemuck::Zeroable::zeroed();
+    for (i, w) in bytemuck::cast_slice_mut::<GpuHypertextureParams, u32>(std::slice::from_mut(&mut params)).iter_mut().enumerate() {
+        *w = 0x3f80_0000 + i as u32 * 7;
+    }
+    let mut jobs: [GpuHypertextureJob; 2] = bytemuck::Zeroable::zeroed();
+    for (i, w) in bytemuck::cast_slice_mut::<GpuHypertextureJob, u32>(&mut jobs).iter_mut().enumerate() {
+        *w = 0x4000_0000 + i as u32 * 13;
+    }
+    let p = gpu.buffer(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+    let j = gpu.buffer(bytemuck::cast_slice(&jobs), wgpu::BufferUsages::STORAGE);
+    let g = gpu.buffer(bytemuck::cast_slice(&[0f32]), wgpu::BufferUsages::STORAGE);
+    let echo = gpu.zeroed(52 * 16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+    let group = gpu.bind(&pipeline, &[(0, p.as_entire_binding()), (1, j.as_entire_binding()), (4, g.as_entire_binding()), (22, echo.as_entire_binding())]);
+    gpu.dispatch(&pipeline, &group, [1, 1, 1]);
+    let got: Vec<u32> = bytemuck::cast_slice(&gpu.read_buffer(&echo)).to_vec();
+    let mut want: Vec<u32> = bytemuck::cast_slice(bytemuck::bytes_of(&params)).to_vec();
+    want.extend_from_slice(bytemuck::cast_slice(&jobs));
+    assert_eq!(&got[..want.len()], &want[..], "WGSL HyperParams/HyperJob field offsets differ from the Rust structs");
+}
+
+/// The helpers repeated from produce_noise.wgsl are the same text there and here.
+#[test]
+fn copied_helpers_equal_noise_shader() {
+    let names = [
+        "mul_wide",
+        "mul_lo",
+        "add_wide",
+        "dec_wide",
+        "less_wide",
+        "shr_wide",
+        "shl_wide",
+        "low_bits",
+        "to_f32_scaled",
+        "rounded",
+        "pcg",
+        "hash_cell",
+        "fade",
+        "grad",
+        "lerp",
+        "corner",
+        "perlin_noise",
+        "global_index",
+        "f16_rounded",
+        "thread_voxel",
+    ];
+    for name in names {
+        assert_eq!(wgsl_function(ght::SHADER, name), wgsl_function(gpu_noise::SHADER, name), "fn {name} differs from produce_noise.wgsl");
+    }
+    assert_eq!(wgsl_function(gigavoxels::production::gpu_menger::SHADER, "f16_rounded"), wgsl_function(gpu_noise::SHADER, "f16_rounded"));
+    // The fields' and the fBm's shared constants.
+    assert!(ght::SHADER.contains("const MAX_OCTAVES: u32 = 24u;"));
+    assert_eq!(ght::MAX_BALLS, 16);
+    assert!(ght::SHADER.contains("const MAX_BALLS: u32 = 16u;"));
+}
+
+fn menger_level(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level: u32, stride: usize, chunk: usize) -> (Agreement, Agreement, usize, usize) {
+    let cells = cells_per_axis(3, level);
+    let info = menger.info();
+    let side = info.brick_side();
+    let mut keys = Vec::new();
+    let mut nodes = 0;
+    for z in 0..cells {
+        for y in 0..cells {
+            for x in 0..cells {
+                let key = NodeKey { level, coord: [x, y, z] };
+                nodes += 1;
+                if gigavoxels::production::menger::in_sponge(key.coord, level) {
+                    keys.push(key);
+                }
+            }
+        }
+    }
+    let bricks = keys.len();
+    let keys: Vec<NodeKey> = keys.into_iter().step_by(stride).collect();
+    let (mut f32s, mut f16s) = (Agreement::default(), Agreement::default());
+    for part in keys.chunks(chunk) {
+        let cpu: Vec<Vec<[f32; 4]>> = part
+            .iter()
+            .map(|&k| {
+                let mut b = vec![[f32::NAN; 4]; info.brick_len()];
+                assert_eq!(menger.produce(k, &mut b).content, NodeContent::Brick);
+                b
+            })
+            .collect();
+        let params = gpu_menger::params(menger, part.len() as u32).unwrap();
+        let (slot, size) = slots(part.len(), side);
+        let jobs: Vec<_> = slot.iter().map(|&s| gpu_menger::job(s)).collect();
+        let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&jobs), extra: &[], bricks: part.len(), side };
+        let buffer = run_buffer_entry(gpu, &p[0], &job);
+        let atlas = run_atlas_entry(gpu, &p[1], &job, &slot, size);
+        for j in 0..part.len() {
+            for (i, v) in cpu[j].iter().enumerate() {
+                for ch in 0..4 {
+                    f32s.add(ulps_f32(buffer[j][i][ch], v[ch]));
+                    f16s.add(ulps_f16(atlas[j][i][ch], f32_to_f16_bits(v[ch])));
+                }
+            }
+        }
+    }
+    (f32s, f16s, nodes, bricks)
+}
+
+#[test]
+fn gpu_menger_equals_cpu_twin() {
+    let gpu = Gpu::new();
+    let p = [gpu.pipeline(gpu_menger::SHADER, "produce_menger_buffer"), gpu.pipeline(gpu_menger::SHADER, "produce_menger_atlas")];
+    let (mut all32, mut all16) = (Agreement::default(), Agreement::default());
+    for (brick_levels, levels, chunk) in [(1u32, 0..=4u32, 8192usize), (2, 0..=3, 2048), (3, 0..=3, 64)] {
+        let menger = Menger { brick_levels, max_level: 6, ..Menger::default() };
+        for l in levels {
+            // M = 27: every brick up to level 2, then about 200 of level 3.
+            let stride = if brick_levels == 3 && l >= 3 { 41 } else { 1 };
+            let (a, b, nodes, bricks) = menger_level(&gpu, &p, &menger, l, stride, chunk);
+            println!("menger M={:>2} L={l}: {nodes} nodes, {bricks} bricks, {} compared: buffer f32 {a} | atlas f16 {b}", menger.m(), bricks.div_ceil(stride));
+            all32.merge(a);
+            all16.merge(b);
+        }
+    }
+    println!("TOTAL buffer (f32): {all32}");
+    println!("TOTAL atlas (f16 vs the engine's packing): {all16}");
+    println!("adapter: {}", gpu.adapter_name());
+    assert_eq!(all32.equal, all32.values, "GPU Menger bricks differ from the CPU twin");
+    assert_eq!(all16.equal, all16.values, "GPU Menger atlas differs from the engine's f16 packing");
+}

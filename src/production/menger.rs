@@ -46,7 +46,8 @@ pub fn in_sponge(c: [u64; 3], level: u32) -> bool {
 }
 
 impl Menger {
-    fn m(&self) -> u32 {
+    /// Brick size, `3^brick_levels`.
+    pub fn m(&self) -> u32 {
         3u32.pow(self.brick_levels)
     }
 

@@ -13,6 +13,8 @@
 pub mod dense;
 pub mod detail;
 pub mod explicit;
+pub mod gpu_hypertexture;
+pub mod gpu_menger;
 pub mod gpu_noise;
 pub mod hypertexture;
 pub mod menger;

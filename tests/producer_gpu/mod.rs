@@ -3,6 +3,8 @@
 //! distances and agreement counts, and nodes on a cloud's surface.
 #![allow(dead_code)]
 
+pub mod scenes;
+
 use std::time::{Duration, Instant};
 
 use bevy::tasks::block_on;
@@ -27,7 +29,7 @@ impl Gpu {
             block_on(instance.request_adapter(&wgpu::RequestAdapterOptions { power_preference: wgpu::PowerPreference::HighPerformance, ..Default::default() }))
                 .unwrap_or_else(|e| panic!("no Vulkan adapter ({e}); set WGPU_BACKEND=vulkan with lavapipe installed"));
         let (device, queue) =
-            block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("gpunoise-test"), required_limits: adapter.limits(), ..Default::default() }))
+            block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("producer-test"), required_limits: adapter.limits(), ..Default::default() }))
                 .expect("device");
         Gpu { adapter, device, queue }
     }
@@ -87,6 +89,35 @@ impl Gpu {
         self.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
         let bytes = staging.slice(..).get_mapped_range().to_vec();
         bytes
+    }
+
+    /// Reads an Rgba16Float 3D texture back as texels (x fastest, then y, then z).
+    pub fn read_texture(&self, texture: &wgpu::Texture) -> Vec<[u16; 4]> {
+        let s = texture.size();
+        let row = (s.width * 8).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let staging = self.zeroed((row * s.height * s.depth_or_array_layers) as u64, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &staging,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(s.height) },
+            },
+            s,
+        );
+        self.queue.submit([encoder.finish()]);
+        staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
+        self.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+        let bytes = staging.slice(..).get_mapped_range().to_vec();
+        let mut texels = Vec::with_capacity((s.width * s.height * s.depth_or_array_layers) as usize);
+        for z in 0..s.depth_or_array_layers {
+            for y in 0..s.height {
+                let start = ((z * s.height + y) * row) as usize;
+                let line: &[[u16; 4]] = bytemuck::cast_slice(&bytes[start..start + (s.width * 8) as usize]);
+                texels.extend_from_slice(line);
+            }
+        }
+        texels
     }
 }
 
@@ -181,4 +212,111 @@ pub fn cpu_brick(cloud: &NoiseCloud, key: NodeKey) -> Vec<[f32; 4]> {
     let mut b = vec![[0.0; 4]; cloud.info().brick_len()];
     cloud.produce(key, &mut b);
     b
+}
+
+fn grid(jobs: usize) -> u32 {
+    (1..).find(|g: &u32| (g * g * g) as usize >= jobs).unwrap()
+}
+
+pub struct Prepared {
+    pub group: wgpu::BindGroup,
+    pub workgroups: [u32; 3],
+    pub out: Option<wgpu::Buffer>,
+    pub atlas: Option<wgpu::Texture>,
+}
+
+// ---------------------------------------------------------------- any producer's entries
+
+/// One dispatch of a producer entry: uniform, jobs, extra storage bindings, bricks of `side`.
+pub struct Job<'a> {
+    pub uniform: &'a [u8],
+    pub jobs: &'a [u8],
+    pub extra: &'a [(u32, &'a wgpu::Buffer)],
+    pub bricks: usize,
+    pub side: u32,
+}
+
+/// Atlas slots for `bricks` bricks of `side` on a cubic grid, and the atlas size.
+pub fn slots(bricks: usize, side: u32) -> (Vec<[u32; 3]>, [u32; 3]) {
+    let g = grid(bricks);
+    let s = (0..bricks as u32).map(|i| [i % g * side, i / g % g * side, i / (g * g) * side]).collect();
+    (s, [g * side, g * side, (bricks as u32).div_ceil(g * g) * side])
+}
+
+pub fn prepare_buffer_entry(gpu: &Gpu, pipeline: &wgpu::ComputePipeline, j: &Job) -> Prepared {
+    let params = gpu.buffer(j.uniform, wgpu::BufferUsages::UNIFORM);
+    let jobs = gpu.buffer(j.jobs, wgpu::BufferUsages::STORAGE);
+    let out = gpu.zeroed(j.bricks as u64 * (j.side as u64).pow(3) * 16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+    let mut res = vec![(0, params.as_entire_binding()), (1, jobs.as_entire_binding()), (2, out.as_entire_binding())];
+    res.extend(j.extra.iter().map(|(b, buf)| (*b, buf.as_entire_binding())));
+    let group = gpu.bind(pipeline, &res);
+    Prepared { group, workgroups: gigavoxels::production::gpu_noise::workgroups(j.side, j.bricks as u32), out: Some(out), atlas: None }
+}
+
+pub fn prepare_atlas_entry(gpu: &Gpu, pipeline: &wgpu::ComputePipeline, j: &Job, size: [u32; 3]) -> Prepared {
+    let params = gpu.buffer(j.uniform, wgpu::BufferUsages::UNIFORM);
+    let jobs = gpu.buffer(j.jobs, wgpu::BufferUsages::STORAGE);
+    let atlas = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("atlas"),
+        size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: size[2] },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D3,
+        format: wgpu::TextureFormat::Rgba16Float,
+        usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let view = atlas.create_view(&Default::default());
+    let mut res = vec![(0, params.as_entire_binding()), (1, jobs.as_entire_binding()), (3, wgpu::BindingResource::TextureView(&view))];
+    res.extend(j.extra.iter().map(|(b, buf)| (*b, buf.as_entire_binding())));
+    let group = gpu.bind(pipeline, &res);
+    Prepared { group, workgroups: gigavoxels::production::gpu_noise::workgroups(j.side, j.bricks as u32), out: None, atlas: Some(atlas) }
+}
+
+/// Runs a buffer entry once: per job, its stored voxels (x fastest).
+pub fn run_buffer_entry(gpu: &Gpu, pipeline: &wgpu::ComputePipeline, j: &Job) -> Vec<Vec<[f32; 4]>> {
+    let p = prepare_buffer_entry(gpu, pipeline, j);
+    gpu.dispatch(pipeline, &p.group, p.workgroups);
+    let bytes = gpu.read_buffer(p.out.as_ref().unwrap());
+    let all: &[[f32; 4]] = bytemuck::cast_slice(&bytes);
+    all.chunks((j.side as usize).pow(3)).map(|c| c.to_vec()).collect()
+}
+
+/// Runs an atlas entry once (jobs' slots from [`slots`]): per job, its voxels as f16 bits.
+pub fn run_atlas_entry(gpu: &Gpu, pipeline: &wgpu::ComputePipeline, j: &Job, slots: &[[u32; 3]], size: [u32; 3]) -> Vec<Vec<[u16; 4]>> {
+    let p = prepare_atlas_entry(gpu, pipeline, j, size);
+    gpu.dispatch(pipeline, &p.group, p.workgroups);
+    let texels = gpu.read_texture(p.atlas.as_ref().unwrap());
+    let [w, h, _] = size;
+    let s = j.side;
+    slots
+        .iter()
+        .map(|slot| {
+            let mut v = Vec::with_capacity((s * s * s) as usize);
+            for z in 0..s {
+                for y in 0..s {
+                    for x in 0..s {
+                        v.push(texels[(((slot[2] + z) * h + slot[1] + y) * w + slot[0] + x) as usize]);
+                    }
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+/// The text of WGSL function `name` in `source`, with the comment lines right above it.
+pub fn wgsl_function<'a>(source: &'a str, name: &str) -> &'a str {
+    let head = format!("\nfn {name}(");
+    let at = source.find(&head).unwrap_or_else(|| panic!("no fn {name}")) + 1;
+    let mut start = at;
+    while let Some(prev) = source[..start - 1].rfind('\n') {
+        if source[prev + 1..start].starts_with("//") {
+            start = prev + 1;
+        } else {
+            break;
+        }
+    }
+    let end = at + source[at..].find("\n}\n").unwrap() + 3;
+    &source[start..end]
 }

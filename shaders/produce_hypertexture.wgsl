@@ -1,0 +1,549 @@
+// GPU brick producer of the hypertexture (src/production/hypertexture.rs), bit-compatible
+// with its CPU twin: for stored voxel g (clamped like `fill_brick`) with centre
+// p = centre_f32(g, r), distance d = field.distance_f32(p) (a union of balls or a mesh's
+// trilinear `SdfGrid`), noise n = Fbm::at_voxel(g, r),
+//   α = clamp(0.5 − d·inv_shell + n, 0, 1),
+//   voxel = material(s + α·(c − s), σ·α)   (s: surface colour, c: core colour).
+//
+// Exactness (testing.md H14), as in produce_noise.wgsl, whose helpers this file repeats
+// verbatim (the section between the COPIED markers; a test checks the text is identical):
+// * lattice arithmetic in 64-bit integers held as vec2<u32>; fractions and voxel centres
+//   rounded to f32 by hand (RNE); the host builds a job only when r is a power of two and
+//   2r·f_o < 2^64 for every kept octave (src/gpu_hypertexture.rs);
+// * f32 arithmetic in the CPU's order, every product that feeds an addition through
+//   `rounded` (the FMA fence);
+// * square roots through `sqrt_rn`: the driver's sqrt (WGSL and Vulkan only promise the
+//   accuracy of 1/inverseSqrt, a few ulp) corrected to the correctly rounded value with an
+//   exact integer test, so the result is Rust's `f32::sqrt` whatever the driver does, as long
+//   as its estimate is within 7 ulp.
+//
+// Bindings (group 0):
+//   0: uniform HyperParams                              (both entries)
+//   1: storage, read  array<HyperJob>                   (both entries)
+//   2: storage, read_write array<vec4<f32>>             (produce_hypertexture_buffer only)
+//   3: texture_storage_3d<rgba16float, write>           (produce_hypertexture_atlas only)
+//   4: storage, read  array<f32>: the SdfGrid's res³ values, x fastest, index (k·res + j)·res + i
+//      (both entries; for a ball union bind any buffer of ≥ 4 bytes, it is not read)
+// Dispatch: workgroups (ceil(side/4), ceil(side/4), jobs·ceil(side/4)), workgroup size 4³.
+
+const MAX_OCTAVES: u32 = 24u;
+const MAX_BALLS: u32 = 16u;
+const FIELD_BALLS: u32 = 0u;
+const FIELD_GRID: u32 = 1u;
+
+// Per dispatch (one hypertexture, one level). 720 bytes, Rust `GpuHypertextureParams`.
+struct HyperParams {
+    // rgb: surface colour s, w: sigma (peak extinction).                   offset 0
+    surface_sigma: vec4<f32>,
+    // rgb: core colour c, w: inv_shell = (1/shell) as f32.                 offset 16
+    core_inv_shell: vec4<f32>,
+    // x: m, y: side = m + 2·apron, z: k (2r = 2^k), w: kept octaves.       offset 32
+    dims: vec4<u32>,
+    // x, y: r − 1 (low, high word), z: jobs in this dispatch, w: 0.         offset 48
+    last: vec4<u32>,
+    // x: FIELD_BALLS or FIELD_GRID, y: balls (1..=16), z: grid res, w: 0.   offset 64
+    field: vec4<u32>,
+    // Kept octaves (weight > 0), in order: x: bits of (w_o·amplitude_o) as f32, y: seed + o,
+    // z, w: frequency base_frequency << o (low, high word).                 offset 80
+    octave: array<vec4<u32>, MAX_OCTAVES>,
+    // Balls of the union: xyz: centre as f32 (`c as f32`), w: radius as f32. offset 464
+    balls: array<vec4<f32>, MAX_BALLS>,
+}
+
+// Per brick. 48 bytes, Rust `GpuHypertextureJob` (the layout of produce_noise's NoiseJob).
+struct HyperJob {
+    // coord·M per axis (first interior voxel's global index), low words.  offset 0
+    base_lo: vec3<u32>,
+    // Must be 0: the FMA fence (see `rounded`).                           offset 12
+    fence: u32,
+    // coord·M, high words.                                                 offset 16
+    base_hi: vec3<u32>,
+    pad_a: u32,
+    // Atlas texel of the brick's first stored voxel (apron included).      offset 32
+    slot: vec3<u32>,
+    pad_b: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: HyperParams;
+@group(0) @binding(1) var<storage, read> jobs: array<HyperJob>;
+@group(0) @binding(2) var<storage, read_write> voxels: array<vec4<f32>>;
+@group(0) @binding(3) var atlas: texture_storage_3d<rgba16float, write>;
+@group(0) @binding(4) var<storage, read> grid: array<f32>;
+
+var<private> fence_bits: u32;
+
+// ---------------------------------------------------------------- COPIED from produce_noise.wgsl
+
+// ---- 64-bit integers
+
+// Full 32×32 → 64-bit product.
+fn mul_wide(a: u32, b: u32) -> vec2<u32> {
+    let al = a & 0xffffu;
+    let ah = a >> 16u;
+    let bl = b & 0xffffu;
+    let bh = b >> 16u;
+    let ll = al * bl;
+    let lh = al * bh;
+    let hl = ah * bl;
+    let hh = ah * bh;
+    let mid = (ll >> 16u) + (lh & 0xffffu) + (hl & 0xffffu);
+    let lo = (ll & 0xffffu) | (mid << 16u);
+    let hi = hh + (lh >> 16u) + (hl >> 16u) + (mid >> 16u);
+    return vec2<u32>(lo, hi);
+}
+
+// Low 64 bits of a 64×64-bit product (wrapping, like u64::wrapping_mul).
+fn mul_lo(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
+    let p = mul_wide(a.x, b.x);
+    return vec2<u32>(p.x, p.y + a.x * b.y + a.y * b.x);
+}
+
+fn add_wide(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
+    let lo = a.x + b.x;
+    return vec2<u32>(lo, a.y + b.y + select(0u, 1u, lo < a.x));
+}
+
+// a − 1 for a ≠ 0.
+fn dec_wide(a: vec2<u32>) -> vec2<u32> {
+    return vec2<u32>(a.x - 1u, a.y - select(0u, 1u, a.x == 0u));
+}
+
+fn less_wide(a: vec2<u32>, b: vec2<u32>) -> bool {
+    return a.y < b.y || (a.y == b.y && a.x < b.x);
+}
+
+// a >> k, k in [0, 63].
+fn shr_wide(a: vec2<u32>, k: u32) -> vec2<u32> {
+    if (k == 0u) {
+        return a;
+    }
+    if (k >= 32u) {
+        return vec2<u32>(a.y >> (k - 32u), 0u);
+    }
+    return vec2<u32>((a.x >> k) | (a.y << (32u - k)), a.y >> k);
+}
+
+// a << k, k in [0, 63].
+fn shl_wide(a: vec2<u32>, k: u32) -> vec2<u32> {
+    if (k == 0u) {
+        return a;
+    }
+    if (k >= 32u) {
+        return vec2<u32>(0u, a.x << (k - 32u));
+    }
+    return vec2<u32>(a.x << k, (a.y << k) | (a.x >> (32u - k)));
+}
+
+// a mod 2^k, k in [0, 63].
+fn low_bits(a: vec2<u32>, k: u32) -> vec2<u32> {
+    if (k >= 32u) {
+        return vec2<u32>(a.x, a.y & ((1u << (k - 32u)) - 1u));
+    }
+    return vec2<u32>(a.x & ((1u << k) - 1u), 0u);
+}
+
+// RNE(a)·2^-k as f32, k in [0, 63], a < 2^64. With `via_double`, a is first rounded to 53
+// significant bits (RNE), as `(a as f64 / 2^k as f64) as f32` does; without, one rounding,
+// as `(a as f32) * 2^-k`. The result is built from its fields: no float op, no driver
+// rounding mode involved.
+fn to_f32_scaled(a: vec2<u32>, k: u32, via_double: bool) -> f32 {
+    if (a.x == 0u && a.y == 0u) {
+        return 0.0;
+    }
+    let lz = select(countLeadingZeros(a.y), 32u + countLeadingZeros(a.x), a.y == 0u);
+    var msb = 63u - lz;
+    // Normalised: bit 63 set.
+    var n = shl_wide(a, lz);
+    if (via_double) {
+        // Keep bits 63..11: lsb bit 11, halfway bit 10, sticky bits 9..0.
+        let lsb = (n.x >> 11u) & 1u;
+        let halfway = (n.x >> 10u) & 1u;
+        let sticky = n.x & 0x3ffu;
+        let up = halfway == 1u && (sticky != 0u || lsb == 1u);
+        n = vec2<u32>(n.x & 0xfffff800u, n.y);
+        if (up) {
+            n = add_wide(n, vec2<u32>(0x800u, 0u));
+            if (n.y == 0u) {
+                // Carried out of bit 63: 2^64 = 2^63 · 2.
+                n = vec2<u32>(0u, 0x80000000u);
+                msb = msb + 1u;
+            }
+        }
+    }
+    // Keep bits 63..40 (hi bits 31..8): lsb hi bit 8, halfway hi bit 7, sticky the rest.
+    var m = n.y >> 8u;
+    let lsb = m & 1u;
+    let halfway = (n.y >> 7u) & 1u;
+    let sticky = (n.y & 0x7fu) | n.x;
+    if (halfway == 1u && (sticky != 0u || lsb == 1u)) {
+        m = m + 1u;
+        if (m == 0x1000000u) {
+            m = 0x800000u;
+            msb = msb + 1u;
+        }
+    }
+    // value = m · 2^(msb − 23 − k); exponent field msb − k + 127 ∈ [64, 191].
+    return bitcast<f32>(((msb + 127u - k) << 23u) | (m & 0x7fffffu));
+}
+
+// ---- f32, in the CPU order
+
+// x rounded to f32 as a separate operation: stops a driver fusing the product x into the
+// addition it feeds (the fence is 0, unknown to the compiler).
+fn rounded(x: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(x) ^ fence_bits);
+}
+
+fn pcg(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+// perlin.rs `hash3`.
+fn hash_cell(x: u32, y: u32, z: u32, seed: u32) -> u32 {
+    return pcg(pcg(pcg(seed ^ x) + y) + z);
+}
+
+// t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+fn fade(t: f32) -> f32 {
+    return t * t * t * (rounded(t * (rounded(t * 6.0) - 15.0)) + 10.0);
+}
+
+fn grad(hash: u32, x: f32, y: f32, z: f32) -> f32 {
+    let h = hash & 15u;
+    var u = y;
+    if (h < 8u) {
+        u = x;
+    }
+    var v = z;
+    if (h < 4u) {
+        v = y;
+    } else if (h == 12u || h == 14u) {
+        v = x;
+    }
+    var su = -u;
+    if ((h & 1u) == 0u) {
+        su = u;
+    }
+    var sv = -v;
+    if ((h & 2u) == 0u) {
+        sv = v;
+    }
+    return su + sv;
+}
+
+// a + t * (b - a)
+fn lerp(a: f32, b: f32, t: f32) -> f32 {
+    return a + rounded(t * (b - a));
+}
+
+// Gradient term of corner c + d: grad(hash3(c + d), f − d).
+fn corner(c: vec3<u32>, f: vec3<f32>, d: vec3<u32>, seed: u32) -> f32 {
+    let h = hash_cell(c.x + d.x, c.y + d.y, c.z + d.z, seed);
+    return grad(h, f.x - f32(d.x), f.y - f32(d.y), f.z - f32(d.z));
+}
+
+// perlin.rs `perlin3`.
+fn perlin_noise(c: vec3<u32>, f: vec3<f32>, seed: u32) -> f32 {
+    let u = fade(f.x);
+    let v = fade(f.y);
+    let w = fade(f.z);
+    let glll = corner(c, f, vec3<u32>(0u, 0u, 0u), seed);
+    let ghll = corner(c, f, vec3<u32>(1u, 0u, 0u), seed);
+    let glhl = corner(c, f, vec3<u32>(0u, 1u, 0u), seed);
+    let ghhl = corner(c, f, vec3<u32>(1u, 1u, 0u), seed);
+    let gllh = corner(c, f, vec3<u32>(0u, 0u, 1u), seed);
+    let ghlh = corner(c, f, vec3<u32>(1u, 0u, 1u), seed);
+    let glhh = corner(c, f, vec3<u32>(0u, 1u, 1u), seed);
+    let ghhh = corner(c, f, vec3<u32>(1u, 1u, 1u), seed);
+    return lerp(
+        lerp(lerp(glll, ghll, u), lerp(glhl, ghhl, u), v),
+        lerp(lerp(gllh, ghlh, u), lerp(glhh, ghhh, u), v),
+        w,
+    );
+}
+
+// Global index of stored voxel `local` along one axis: clamp(base + local − apron, 0, r − 1).
+fn global_index(base: vec2<u32>, local: u32, last: vec2<u32>) -> vec2<u32> {
+    let s = add_wide(base, vec2<u32>(local, 0u));
+    if (s.x == 0u && s.y == 0u) {
+        return s;
+    }
+    let g = dec_wide(s);
+    if (less_wide(last, g)) {
+        return last;
+    }
+    return g;
+}
+
+// ---- f16 rounding, thread to voxel
+
+// x rounded to the nearest binary16 value (ties to even, f16 subnormals kept), as f32, so
+// the rgba16float store converts exactly whatever rounding the driver's f32 → f16 uses
+// (lavapipe's is not round-to-nearest-even). Equals the engine's `pack::f32_to_f16_bits`
+// and `half::f16::from_f32`; |x| ≥ 65520 gives ±inf (the CPU packer refuses > 65504).
+fn f16_rounded(x: f32) -> f32 {
+    let b = bitcast<u32>(x);
+    let sign = b & 0x80000000u;
+    let a = b & 0x7fffffffu;
+    let e = a >> 23u;
+    if (e == 255u) {
+        return x;
+    }
+    if (e < 102u) {
+        // Below 2^-25: ±0.
+        return bitcast<f32>(sign);
+    }
+    if (e == 102u) {
+        // [2^-25, 2^-24): the tie 2^-25 goes to 0 (even), the rest to 2^-24.
+        if ((a & 0x7fffffu) == 0u) {
+            return bitcast<f32>(sign);
+        }
+        return bitcast<f32>(sign | 0x33800000u);
+    }
+    // Bits of the f32 pattern below the f16 quantum: 13 for f16 normals (e ≥ 113), up to
+    // 23 for f16 subnormals (quantum 2^-24). Rounding the pattern carries into the exponent.
+    let drop = 13u + select(0u, 113u - e, e < 113u);
+    let unit = 1u << drop;
+    let rest = a & (unit - 1u);
+    var r = a - rest;
+    let halfway = unit >> 1u;
+    if (rest > halfway || (rest == halfway && (r & unit) != 0u)) {
+        r = r + unit;
+    }
+    if (r >= 0x47800000u) {
+        // 65536 and beyond: the f16 infinity.
+        r = 0x7f800000u;
+    }
+    return bitcast<f32>(sign | r);
+}
+
+// Stored voxel of the thread, or false outside the dispatch's bricks.
+fn thread_voxel(wid: vec3<u32>, lid: vec3<u32>, job_index: ptr<function, u32>, local: ptr<function, vec3<u32>>) -> bool {
+    let side = params.dims.y;
+    let blocks = (side + 3u) / 4u;
+    *job_index = wid.z / blocks;
+    *local = vec3<u32>(wid.x * 4u + lid.x, wid.y * 4u + lid.y, (wid.z % blocks) * 4u + lid.z);
+    return *job_index < params.last.z && all(*local < vec3<u32>(side));
+}
+
+// ---------------------------------------------------------------- end COPIED
+
+// ---------------------------------------------------------------- square root
+
+// sqrt(x) rounded to nearest f32, ties impossible (a midpoint between f32s has 25
+// significant bits, its square ≥ 49, x has 24): the driver's estimate s is stepped by one
+// ulp until (s − ½ulp⁻)² < x < (s + ½ulp)², tested exactly in 64-bit integers. x = +0, +inf,
+// NaN and negatives are left to the driver (the producer only takes roots of sums of squares,
+// where +0 is exact).
+fn sqrt_rn(x: f32) -> f32 {
+    let bx = bitcast<u32>(x);
+    if (bx == 0u || bx >= 0x7f800000u) {
+        return sqrt(x);
+    }
+    // x = mx · 2^ex with mx ∈ [2^23, 2^24) (subnormals normalised).
+    var mx = bx & 0x7fffffu;
+    var ex = i32(bx >> 23u) - 150;
+    if ((bx >> 23u) == 0u) {
+        let z = countLeadingZeros(mx) - 8u;
+        mx = mx << z;
+        ex = -149 - i32(z);
+    } else {
+        mx = mx | 0x800000u;
+    }
+    var s = sqrt(x);
+    for (var i = 0u; i < 8u; i = i + 1u) {
+        let bs = bitcast<u32>(s);
+        // s = ms · 2^es, ms ∈ [2^23, 2^24).
+        let ms = (bs & 0x7fffffu) | 0x800000u;
+        let es = i32(bs >> 23u) - 150;
+        // (s ± ½ulp)² = (2ms ± 1)² · 2^(2es − 2), against x = (mx · 2^sh) · 2^(2es − 2).
+        // For s within a factor 2 of √x, mx·2^sh ≈ 4ms² ∈ [2^47, 2^51): sh ∈ [23, 28].
+        let sh = ex - 2 * es + 2;
+        if ((bs >> 23u) == 0u || sh < 20 || sh > 31) {
+            break;
+        }
+        let xs = shl_wide(vec2<u32>(mx, 0u), u32(sh));
+        if (!less_wide(xs, mul_wide(2u * ms + 1u, 2u * ms + 1u))) {
+            // x ≥ (s + ½ulp)²: s is too small.
+            s = bitcast<f32>(bs + 1u);
+            continue;
+        }
+        // The midpoint below s: at ms = 2^23 the ulp below is half as large,
+        // (s − ¼ulp)² = (4ms − 1)² · 2^(2es − 4).
+        var below = false;
+        if (ms == 0x800000u) {
+            below = less_wide(shl_wide(xs, 2u), mul_wide(4u * ms - 1u, 4u * ms - 1u));
+        } else {
+            below = less_wide(xs, mul_wide(2u * ms - 1u, 2u * ms - 1u));
+        }
+        if (below) {
+            s = bitcast<f32>(bs - 1u);
+            continue;
+        }
+        break;
+    }
+    return s;
+}
+
+// ---------------------------------------------------------------- the fields
+
+// hypertexture.rs `SdfField::Balls` in `distance_f32`: min over balls of
+// sqrt((dx·dx + dy·dy) + dz·dz) − r, folded from +inf (the first ball's value: min(inf, d) = d).
+fn ball_distance(p: vec3<f32>) -> f32 {
+    var d = 0.0;
+    for (var b = 0u; b < MAX_BALLS; b = b + 1u) {
+        if (b >= params.field.y) {
+            break;
+        }
+        let ball = params.balls[b];
+        let dx = p.x - ball.x;
+        let dy = p.y - ball.y;
+        let dz = p.z - ball.z;
+        let db = sqrt_rn(rounded(dx * dx) + rounded(dy * dy) + rounded(dz * dz)) - ball.w;
+        if (b == 0u) {
+            d = db;
+        } else {
+            d = min(d, db);
+        }
+    }
+    return d;
+}
+
+// mesh_sdf.rs `lattice_coordinate` for one axis of a grid of n samples.
+struct GridAxis {
+    i0: u32,
+    i1: u32,
+    t: f32,
+}
+
+fn lattice_coordinate(x: f32, n: u32) -> GridAxis {
+    let r = f32(n);
+    let g = min(max(rounded(x * r) - 0.5, 0.0), r - 1.0);
+    let i0 = min(u32(floor(g)), max(n, 2u) - 2u);
+    return GridAxis(i0, min(i0 + 1u, n - 1u), g - f32(i0));
+}
+
+// mesh_sdf.rs `lerp`: ((1 − t)·a) + (t·b).
+fn grid_lerp(a: f32, b: f32, t: f32) -> f32 {
+    return rounded((1.0 - t) * a) + rounded(t * b);
+}
+
+fn grid_value(i: u32, j: u32, k: u32, n: u32) -> f32 {
+    return grid[(k * n + j) * n + i];
+}
+
+// mesh_sdf.rs `SdfGrid::sample_f32` (p is finite and the grid has res³ values: the host
+// checks the length).
+fn grid_distance(p: vec3<f32>) -> f32 {
+    let n = params.field.z;
+    let ax = lattice_coordinate(p.x, n);
+    let ay = lattice_coordinate(p.y, n);
+    let az = lattice_coordinate(p.z, n);
+    let c00 = grid_lerp(grid_value(ax.i0, ay.i0, az.i0, n), grid_value(ax.i1, ay.i0, az.i0, n), ax.t);
+    let c10 = grid_lerp(grid_value(ax.i0, ay.i1, az.i0, n), grid_value(ax.i1, ay.i1, az.i0, n), ax.t);
+    let c01 = grid_lerp(grid_value(ax.i0, ay.i0, az.i1, n), grid_value(ax.i1, ay.i0, az.i1, n), ax.t);
+    let c11 = grid_lerp(grid_value(ax.i0, ay.i1, az.i1, n), grid_value(ax.i1, ay.i1, az.i1, n), ax.t);
+    let inner = grid_lerp(grid_lerp(c00, c10, ay.t), grid_lerp(c01, c11, ay.t), az.t);
+    let ox = max(max(-p.x, p.x - 1.0), 0.0);
+    let oy = max(max(-p.y, p.y - 1.0), 0.0);
+    let oz = max(max(-p.z, p.z - 1.0), 0.0);
+    return inner + sqrt_rn(rounded(ox * ox) + rounded(oy * oy) + rounded(oz * oz));
+}
+
+// ---------------------------------------------------------------- the voxel
+
+// perlin.rs `Fbm::at_voxel` over the kept octaves, from 2g + 1 per axis.
+fn fbm_at_voxel(ox: vec2<u32>, oy: vec2<u32>, oz: vec2<u32>) -> f32 {
+    let k = params.dims.z;
+    var noise = 0.0;
+    for (var o = 0u; o < MAX_OCTAVES; o = o + 1u) {
+        if (o >= params.dims.w) {
+            break;
+        }
+        let oct = params.octave[o];
+        let freq = oct.zw;
+        let nx = mul_lo(ox, freq);
+        let ny = mul_lo(oy, freq);
+        let nz = mul_lo(oz, freq);
+        let cell = vec3<u32>(shr_wide(nx, k).x, shr_wide(ny, k).x, shr_wide(nz, k).x);
+        let frac = vec3<f32>(
+            to_f32_scaled(low_bits(nx, k), k, true),
+            to_f32_scaled(low_bits(ny, k), k, true),
+            to_f32_scaled(low_bits(nz, k), k, true),
+        );
+        noise = noise + rounded(bitcast<f32>(oct.x) * perlin_noise(cell, frac, oct.y));
+    }
+    return noise;
+}
+
+// The CPU twin's voxel of global index g (fill_brick's closure in `Hypertexture::produce`)
+// for stored voxel `local` of `job`.
+fn hypertexture_voxel(job: HyperJob, local: vec3<u32>) -> vec4<f32> {
+    fence_bits = job.fence;
+    let k = params.dims.z;
+    let last = params.last.xy;
+    // 2g + 1 per axis.
+    let gx = global_index(vec2<u32>(job.base_lo.x, job.base_hi.x), local.x, last);
+    let gy = global_index(vec2<u32>(job.base_lo.y, job.base_hi.y), local.y, last);
+    let gz = global_index(vec2<u32>(job.base_lo.z, job.base_hi.z), local.z, last);
+    let ox = shl_wide(gx, 1u) | vec2<u32>(1u, 0u);
+    let oy = shl_wide(gy, 1u) | vec2<u32>(1u, 0u);
+    let oz = shl_wide(gz, 1u) | vec2<u32>(1u, 0u);
+
+    // p = centre_f32(g, r) per axis; d = field.distance_f32(p).
+    let p = vec3<f32>(to_f32_scaled(ox, k, false), to_f32_scaled(oy, k, false), to_f32_scaled(oz, k, false));
+    var d = 0.0;
+    if (params.field.x == FIELD_GRID) {
+        d = grid_distance(p);
+    } else {
+        d = ball_distance(p);
+    }
+    let noise = fbm_at_voxel(ox, oy, oz);
+
+    // alpha: clamp(0.5 − d·inv_shell + noise, 0, 1) (f32::clamp's comparisons).
+    var alpha = 0.5 - rounded(d * params.core_inv_shell.w) + noise;
+    if (alpha < 0.0) {
+        alpha = 0.0;
+    }
+    if (alpha > 1.0) {
+        alpha = 1.0;
+    }
+    // voxel: material(s + α·(c − s), σ·α).
+    let s = params.surface_sigma;
+    let c = params.core_inv_shell;
+    let r = s.x + rounded(alpha * (c.x - s.x));
+    let g = s.y + rounded(alpha * (c.y - s.y));
+    let b = s.z + rounded(alpha * (c.z - s.z));
+    let sigma = s.w * alpha;
+    return vec4<f32>(r * sigma, g * sigma, b * sigma, sigma);
+}
+
+// ---------------------------------------------------------------- entries
+
+// Contract-test output: voxel `local` of job j at voxels[j·side³ + (z·side + y)·side + x].
+@compute @workgroup_size(4, 4, 4)
+fn produce_hypertexture_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    var j = 0u;
+    var local = vec3<u32>(0u);
+    if (!thread_voxel(wid, lid, &j, &local)) {
+        return;
+    }
+    let side = params.dims.y;
+    voxels[j * side * side * side + (local.z * side + local.y) * side + local.x] = hypertexture_voxel(jobs[j], local);
+}
+
+// The engine's path: voxel `local` of job j into the brick atlas at jobs[j].slot + local,
+// rounded to f16 by hand first (the driver's own f32 → f16 conversion is not RNE on lavapipe).
+@compute @workgroup_size(4, 4, 4)
+fn produce_hypertexture_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    var j = 0u;
+    var local = vec3<u32>(0u);
+    if (!thread_voxel(wid, lid, &j, &local)) {
+        return;
+    }
+    let job = jobs[j];
+    let v = hypertexture_voxel(job, local);
+    textureStore(atlas, job.slot + local, vec4<f32>(f16_rounded(v.x), f16_rounded(v.y), f16_rounded(v.z), f16_rounded(v.w)));
+}

@@ -1,0 +1,136 @@
+// GPU brick producer of the Menger sponge (src/production/menger.rs): its one shared brick
+// (`Menger::shared_brick`, used by every non-empty node of every level) written to each
+// job's slot. Integer-only: stored voxel `local` is solid iff its clamped index
+// v = clamp(local − apron, 0, m − 1) keeps, at each of the brick's `levels` base-3 digits,
+// fewer than two digits equal to 1 (`in_sponge(v, brick_levels)`); the solid value is the
+// host's `material(colour, sigma)`, so the bricks equal the CPU's bit for bit.
+//
+// Bindings (group 0):
+//   0: uniform MengerParams                         (both entries)
+//   1: storage, read  array<MengerJob>              (both entries)
+//   2: storage, read_write array<vec4<f32>>         (produce_menger_buffer only)
+//   3: texture_storage_3d<rgba16float, write>       (produce_menger_atlas only)
+// Dispatch: workgroups (ceil(side/4), ceil(side/4), jobs·ceil(side/4)), workgroup size 4³.
+
+// 32 bytes, Rust `GpuMengerParams`.
+struct MengerParams {
+    // material(colour, sigma) of a solid voxel.                          offset 0
+    solid: vec4<f32>,
+    // x: m = 3^levels, y: side = m + 2·apron, z: levels, w: jobs.         offset 16
+    dims: vec4<u32>,
+}
+
+// 16 bytes, Rust `GpuMengerJob`.
+struct MengerJob {
+    // Atlas texel of the brick's first stored voxel (apron included).    offset 0
+    slot: vec3<u32>,
+    pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: MengerParams;
+@group(0) @binding(1) var<storage, read> jobs: array<MengerJob>;
+@group(0) @binding(2) var<storage, read_write> voxels: array<vec4<f32>>;
+@group(0) @binding(3) var atlas: texture_storage_3d<rgba16float, write>;
+
+// menger.rs `in_sponge(v, levels)`: no level with two or more base-3 digits equal to 1.
+fn in_sponge(v: vec3<u32>, levels: u32) -> bool {
+    var c = v;
+    for (var l = 0u; l < levels; l = l + 1u) {
+        let d = c % vec3<u32>(3u);
+        if (u32(d.x == 1u) + u32(d.y == 1u) + u32(d.z == 1u) >= 2u) {
+            return false;
+        }
+        c = c / vec3<u32>(3u);
+    }
+    return true;
+}
+
+// Stored voxel `local` of the shared brick.
+fn menger_voxel(local: vec3<u32>) -> vec4<f32> {
+    let m = params.dims.x;
+    // clamp(local − 1, 0, m − 1) (APRON = 1).
+    let v = min(max(local, vec3<u32>(1u)) - vec3<u32>(1u), vec3<u32>(m - 1u));
+    if (in_sponge(v, params.dims.z)) {
+        return params.solid;
+    }
+    return vec4<f32>(0.0);
+}
+
+// Stored voxel of the thread, or false outside the dispatch's bricks.
+fn menger_thread(wid: vec3<u32>, lid: vec3<u32>, job_index: ptr<function, u32>, local: ptr<function, vec3<u32>>) -> bool {
+    let side = params.dims.y;
+    let blocks = (side + 3u) / 4u;
+    *job_index = wid.z / blocks;
+    *local = vec3<u32>(wid.x * 4u + lid.x, wid.y * 4u + lid.y, (wid.z % blocks) * 4u + lid.z);
+    return *job_index < params.dims.w && all(*local < vec3<u32>(side));
+}
+
+// ---- COPIED from produce_noise.wgsl
+
+// x rounded to the nearest binary16 value (ties to even, f16 subnormals kept), as f32, so
+// the rgba16float store converts exactly whatever rounding the driver's f32 → f16 uses
+// (lavapipe's is not round-to-nearest-even). Equals the engine's `pack::f32_to_f16_bits`
+// and `half::f16::from_f32`; |x| ≥ 65520 gives ±inf (the CPU packer refuses > 65504).
+fn f16_rounded(x: f32) -> f32 {
+    let b = bitcast<u32>(x);
+    let sign = b & 0x80000000u;
+    let a = b & 0x7fffffffu;
+    let e = a >> 23u;
+    if (e == 255u) {
+        return x;
+    }
+    if (e < 102u) {
+        // Below 2^-25: ±0.
+        return bitcast<f32>(sign);
+    }
+    if (e == 102u) {
+        // [2^-25, 2^-24): the tie 2^-25 goes to 0 (even), the rest to 2^-24.
+        if ((a & 0x7fffffu) == 0u) {
+            return bitcast<f32>(sign);
+        }
+        return bitcast<f32>(sign | 0x33800000u);
+    }
+    // Bits of the f32 pattern below the f16 quantum: 13 for f16 normals (e ≥ 113), up to
+    // 23 for f16 subnormals (quantum 2^-24). Rounding the pattern carries into the exponent.
+    let drop = 13u + select(0u, 113u - e, e < 113u);
+    let unit = 1u << drop;
+    let rest = a & (unit - 1u);
+    var r = a - rest;
+    let halfway = unit >> 1u;
+    if (rest > halfway || (rest == halfway && (r & unit) != 0u)) {
+        r = r + unit;
+    }
+    if (r >= 0x47800000u) {
+        // 65536 and beyond: the f16 infinity.
+        r = 0x7f800000u;
+    }
+    return bitcast<f32>(sign | r);
+}
+// ---- end COPIED
+
+// Contract-test output: voxel `local` of job j at voxels[j·side³ + (z·side + y)·side + x].
+@compute @workgroup_size(4, 4, 4)
+fn produce_menger_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    var j = 0u;
+    var local = vec3<u32>(0u);
+    if (!menger_thread(wid, lid, &j, &local)) {
+        return;
+    }
+    // The jobs are not read here (the brick is the same for every node), but binding 1 stays
+    // in this entry's layout, as in produce_noise_buffer's.
+    _ = jobs[j].pad;
+    let side = params.dims.y;
+    voxels[j * side * side * side + (local.z * side + local.y) * side + local.x] = menger_voxel(local);
+}
+
+// The engine's path: into the brick atlas at jobs[j].slot + local, rounded to f16 by hand.
+@compute @workgroup_size(4, 4, 4)
+fn produce_menger_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    var j = 0u;
+    var local = vec3<u32>(0u);
+    if (!menger_thread(wid, lid, &j, &local)) {
+        return;
+    }
+    let v = menger_voxel(local);
+    textureStore(atlas, jobs[j].slot + local, vec4<f32>(f16_rounded(v.x), f16_rounded(v.y), f16_rounded(v.z), f16_rounded(v.w)));
+}
