@@ -54,7 +54,8 @@ fn six_views_and_one_knob_sweeps_per_scene() {
         }
         let has = |k: &str| points.iter().any(|p| p.knob == k);
         assert!(has("lod_bias") && has("step") && has("opacity_threshold") && has("mip_filtering") && has("feedback") && has("M"), "{name}");
-        assert_eq!(has("preintegration"), *name == "brain", "{name}: pre-integration only for the scalar scan");
+        let scalar = desc.volumes.iter().any(|v| matches!(v.producer, gigavoxels::scene::ProducerDesc::File(_)));
+        assert_eq!(has("preintegration"), scalar, "{name}: pre-integration is swept for the scalar scans only");
     }
 }
 
