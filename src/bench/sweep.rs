@@ -43,6 +43,9 @@ fn rescale_m(p: &ProducerDesc, double: bool) -> Option<ProducerDesc> {
     match p {
         ProducerDesc::Shape(s) if s.n == 2 => remap(s.m, s.max_level, double).map(|(m, l)| ProducerDesc::Shape(Shape { m, max_level: l, ..s.clone() })),
         ProducerDesc::Noise(s) if s.n == 2 => remap(s.m, s.max_level, double).map(|(m, l)| ProducerDesc::Noise(NoiseCloud { m, max_level: l, ..s.clone() })),
+        ProducerDesc::Hypertexture(h) if h.n == 2 => {
+            remap(h.m, h.max_level, double).map(|(m, l)| ProducerDesc::Hypertexture(crate::scene::HypertextureDesc { m, max_level: l, ..h.clone() }))
+        }
         // A scan's depth follows from its size and M.
         ProducerDesc::File(f) => Some(ProducerDesc::File(crate::scene::FileVolumeDesc { m: if double { f.m * 2 } else { (f.m / 2).max(4) }, ..f.clone() })),
         // 81^3 bricks would make the fixed streaming pool gigabytes: Menger only halves (27 → 9).
@@ -61,6 +64,9 @@ fn rearity(p: &ProducerDesc) -> Option<ProducerDesc> {
         ProducerDesc::Shape(s) if s.n == 2 && s.max_level % 2 == 0 => Some(ProducerDesc::Shape(Shape { n: 4, max_level: s.max_level / 2, ..s.clone() })),
         ProducerDesc::Noise(s) if s.n == 2 && s.max_level % 2 == 0 => Some(ProducerDesc::Noise(NoiseCloud { n: 4, max_level: s.max_level / 2, ..s.clone() })),
         ProducerDesc::File(f) if f.n == 2 && f.tiling == 1 => Some(ProducerDesc::File(crate::scene::FileVolumeDesc { n: 3, ..f.clone() })),
+        ProducerDesc::Hypertexture(h) if h.n == 2 && h.max_level % 2 == 0 => {
+            Some(ProducerDesc::Hypertexture(crate::scene::HypertextureDesc { n: 4, max_level: h.max_level / 2, ..h.clone() }))
+        }
         _ => None,
     }
 }
