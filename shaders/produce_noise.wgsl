@@ -27,7 +27,7 @@ const MAX_OCTAVES: u32 = 24u;
 struct NoiseParams {
     // rgb: colour, w: sigma (peak extinction).                             offset 0
     colour_sigma: vec4<f32>,
-    // xyz: ball centre as f32 (`c as f32`), w: inv_r2 = (1/(radius²)) as f32. offset 16
+    // xyz: ball centre as f32 (`c as f32`), w: inv_r = (1/radius) as f32.  offset 16
     centre_inv_rsq: vec4<f32>,
     // x: m, y: side = m + 2·apron, z: k (2r = 2^k), w: kept octaves.     offset 32
     dims: vec4<u32>,
@@ -262,6 +262,63 @@ fn global_index(base: vec2<u32>, local: u32, last: vec2<u32>) -> vec2<u32> {
     return g;
 }
 
+// ---------------------------------------------------------------- square root
+
+// sqrt(x) rounded to nearest f32, ties impossible (a midpoint between f32s has 25
+// significant bits, its square ≥ 49, x has 24): the driver's estimate s is stepped by one
+// ulp until (s − ½ulp⁻)² < x < (s + ½ulp)², tested exactly in 64-bit integers. x = +0, +inf,
+// NaN and negatives are left to the driver (the producer only takes roots of sums of squares,
+// where +0 is exact).
+fn sqrt_rn(x: f32) -> f32 {
+    let bx = bitcast<u32>(x);
+    if (bx == 0u || bx >= 0x7f800000u) {
+        return sqrt(x);
+    }
+    // x = mx · 2^ex with mx ∈ [2^23, 2^24) (subnormals normalised).
+    var mx = bx & 0x7fffffu;
+    var ex = i32(bx >> 23u) - 150;
+    if ((bx >> 23u) == 0u) {
+        let z = countLeadingZeros(mx) - 8u;
+        mx = mx << z;
+        ex = -149 - i32(z);
+    } else {
+        mx = mx | 0x800000u;
+    }
+    var s = sqrt(x);
+    for (var i = 0u; i < 8u; i = i + 1u) {
+        let bs = bitcast<u32>(s);
+        // s = ms · 2^es, ms ∈ [2^23, 2^24).
+        let ms = (bs & 0x7fffffu) | 0x800000u;
+        let es = i32(bs >> 23u) - 150;
+        // (s ± ½ulp)² = (2ms ± 1)² · 2^(2es − 2), against x = (mx · 2^sh) · 2^(2es − 2).
+        // For s within a factor 2 of √x, mx·2^sh ≈ 4ms² ∈ [2^47, 2^51): sh ∈ [23, 28].
+        let sh = ex - 2 * es + 2;
+        if ((bs >> 23u) == 0u || sh < 20 || sh > 31) {
+            break;
+        }
+        let xs = shl_wide(vec2<u32>(mx, 0u), u32(sh));
+        if (!less_wide(xs, mul_wide(2u * ms + 1u, 2u * ms + 1u))) {
+            // x ≥ (s + ½ulp)²: s is too small.
+            s = bitcast<f32>(bs + 1u);
+            continue;
+        }
+        // The midpoint below s: at ms = 2^23 the ulp below is half as large,
+        // (s − ¼ulp)² = (4ms − 1)² · 2^(2es − 4).
+        var below = false;
+        if (ms == 0x800000u) {
+            below = less_wide(shl_wide(xs, 2u), mul_wide(4u * ms - 1u, 4u * ms - 1u));
+        } else {
+            below = less_wide(xs, mul_wide(2u * ms - 1u, 2u * ms - 1u));
+        }
+        if (below) {
+            s = bitcast<f32>(bs - 1u);
+            continue;
+        }
+        break;
+    }
+    return s;
+}
+
 // The CPU twin's `NoiseCloud::voxel(g, r)` for stored voxel `local` of `job`.
 fn noise_voxel(job: NoiseJob, local: vec3<u32>) -> vec4<f32> {
     fence_bits = job.fence;
@@ -275,13 +332,13 @@ fn noise_voxel(job: NoiseJob, local: vec3<u32>) -> vec4<f32> {
     let oy = shl_wide(gy, 1u) | vec2<u32>(1u, 0u);
     let oz = shl_wide(gz, 1u) | vec2<u32>(1u, 0u);
 
-    // falloff_f32: 1 − (dx·dx + dy·dy + dz·dz) · inv_r2, p = centre_f32(g, r).
+    // falloff_f32: 1 − sqrt((dx·dx + dy·dy) + dz·dz) · inv_r, p = centre_f32(g, r).
     let c = params.centre_inv_rsq;
     let dx = to_f32_scaled(ox, k, false) - c.x;
     let dy = to_f32_scaled(oy, k, false) - c.y;
     let dz = to_f32_scaled(oz, k, false) - c.z;
     let dist_sq = rounded(dx * dx) + rounded(dy * dy) + rounded(dz * dz);
-    let falloff = 1.0 - rounded(dist_sq * c.w);
+    let falloff = 1.0 - rounded(sqrt_rn(dist_sq) * c.w);
 
     // Fbm::at_voxel over the kept octaves.
     var noise = 0.0;

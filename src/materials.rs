@@ -152,7 +152,8 @@ fn apply_materials(
                 info!("gigavoxels: hypertexture material {} changed: volume {entity} re-produces its bricks", watch.path);
             }
             if awaiting {
-                commands.entity(entity).remove::<AwaitingMaterial>();
+                // A first load that failed left a VolumeError: a fixed file clears it.
+                commands.entity(entity).remove::<(AwaitingMaterial, VolumeError)>();
             }
         }
     }

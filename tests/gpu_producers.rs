@@ -652,6 +652,7 @@ fn copied_helpers_equal_noise_shader() {
         "global_index",
         "f16_rounded",
         "thread_voxel",
+        "sqrt_rn",
     ];
     for name in names {
         assert_eq!(wgsl_function(ght::SHADER, name), wgsl_function(gpu_noise::SHADER, name), "fn {name} differs from produce_noise.wgsl");

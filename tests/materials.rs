@@ -132,3 +132,30 @@ fn a_material_edit_reproduces_the_bricks_and_a_broken_edit_keeps_the_old_materia
     assert_eq!(applied, 1, "an invalid material must not be applied");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A material file broken from the start: the volume is not drawn and the error names the
+/// file; fixing the file brings the volume in.
+#[test]
+fn a_volume_whose_material_starts_broken_appears_once_the_file_is_fixed() {
+    let dir = std::env::temp_dir().join(format!("gigavoxels-broken-material-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("late.hypertexture.ron");
+    std::fs::write(&file, "(octaves: ").unwrap();
+    let desc = scene(MaterialRef::File("late.hypertexture.ron".into()));
+    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), asset_root: Some(dir.clone()), watch_assets: true, ..GpuOptions::default() };
+    let mut session = HeadlessSession::new(&desc, &opts, |_| {}).unwrap();
+    step_until(&mut session, "the broken first load to be reported", |s| !reloads(s).2.is_empty());
+    let (_, _, errors) = reloads(&mut session);
+    assert!(errors[0].contains("late.hypertexture.ron"), "{}", errors[0]);
+    let count = |s: &mut HeadlessSession| {
+        let w = s.app_mut().world_mut();
+        let errors = w.query_filtered::<(), bevy::prelude::With<gigavoxels::plugin::VolumeError>>().iter(w).count();
+        let streams = w.query_filtered::<(), bevy::prelude::With<gigavoxels::streaming::VolumeStream>>().iter(w).count();
+        (errors, streams)
+    };
+    assert_eq!(count(&mut session), (1, 0), "a volume without its material is an error, not streamed");
+    write(&file, &HypertextureMaterial::default());
+    step_until(&mut session, "the fixed file to bring the volume in", |s| count(s) == (0, 1));
+    assert!(session.converge(400).unwrap().converged_at.is_some());
+    let _ = std::fs::remove_dir_all(&dir);
+}

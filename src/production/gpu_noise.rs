@@ -28,7 +28,7 @@ pub const WORKGROUP: u32 = 4;
 /// | offset | WGSL                                   | Rust              | meaning |
 /// |-------:|----------------------------------------|-------------------|---------|
 /// |      0 | `colour_sigma: vec4<f32>`              | `[f32; 4]`        | colour rgb, sigma |
-/// |     16 | `centre_inv_rsq: vec4<f32>`            | `[f32; 4]`        | `centre[a] as f32`, `(1/(radius²)) as f32` |
+/// |     16 | `centre_inv_rsq: vec4<f32>`            | `[f32; 4]`        | `centre[a] as f32`, `(1/radius) as f32` |
 /// |     32 | `dims: vec4<u32>`                      | `[u32; 4]`        | m, side = m + 2·APRON, k (2r = 2^k), kept octaves |
 /// |     48 | `last: vec4<u32>`                      | `[u32; 4]`        | r − 1 low word, high word, jobs, 0 |
 /// |     64 | `octave: array<vec4<u32>, 24>` (stride 16) | `[[u32; 4]; 24]` | per kept octave: `(w_o·amp_o).to_bits()`, `seed + o`, `f_o` low, `f_o` high |
@@ -94,11 +94,11 @@ pub fn level_params(cloud: &NoiseCloud, level: u32, jobs: u32) -> Option<GpuNois
         }
     }
     let c = cloud.centre.map(|x| x as f32);
-    let inv_r2 = (1.0 / (cloud.radius * cloud.radius)) as f32;
+    let inv_r = (1.0 / cloud.radius) as f32;
     let [last_lo, last_hi] = split(r - 1);
     Some(GpuNoiseParams {
         colour_sigma: [cloud.colour[0], cloud.colour[1], cloud.colour[2], cloud.sigma],
-        centre_inv_rsq: [c[0], c[1], c[2], inv_r2],
+        centre_inv_rsq: [c[0], c[1], c[2], inv_r],
         dims: [cloud.m, info.brick_side(), k, kept as u32],
         last: [last_lo, last_hi, jobs, 0],
         octave,

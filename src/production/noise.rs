@@ -1,7 +1,7 @@
 //! A noise-amplified density: a soft ball carved by fractal improved Perlin noise — the
 //! paper's procedural amplification (§7 Examples 1 and 4) in its simplest form.
 //!
-//! `σ(p) = σ_max · clamp(1 − |p − c|² / r² + A · Σ_o w_o 2^{-o·h} noise(2^o f₀ p), 0, 1)`,
+//! `σ(p) = σ_max · clamp(1 − |p − c| / r + A · Σ_o w_o 2^{-o·h} noise(2^o f₀ p), 0, 1)`,
 //! colour constant. Band limiting (the mip of a procedural volume, paper §5.2): at level
 //! `L` the lattice has `R = M·N^L` voxels per axis; an octave of frequency `f_o` is kept
 //! with weight `w_o = clamp(R / (2 f_o) − 1, 0, 1)` — whole when a noise cell spans ≥ 4
@@ -9,8 +9,8 @@
 //! replaced by its average, which is what box-filtering the finer level would give.
 //!
 //! Nodes whose region (grown by one voxel for the apron) cannot reach positive density
-//! (`1 − d_min²/r² + A·Σ 2^{-o·h} ≤ 0`) are empty. The voxels are computed with f32 products and
-//! sums only, so the GPU producer reproduces them (H14).
+//! (`1 − d_min/r + A·Σ 2^{-o·h} ≤ 0`) are empty. The voxels are computed with f32 products, sums
+//! and one correctly rounded square root, so the GPU producer reproduces them (H14).
 
 use serde::{Deserialize, Serialize};
 
@@ -84,7 +84,7 @@ impl NoiseCloud {
     }
 
     /// Density of global voxel `g` on the lattice of `r` voxels per axis — f32 arithmetic
-    /// only (products and sums, no division or square root), so the GPU producer
+    /// only (products, sums, one correctly rounded square root, no division), so the GPU producer
     /// (`shaders/produce_noise.wgsl`) computes the same bits, up to fused multiply-adds.
     pub fn voxel(&self, g: [u64; 3], r: u64) -> Voxel {
         let p = g.map(|c| centre_f32(c, r));
@@ -106,23 +106,24 @@ impl NoiseCloud {
             })
             .sum();
         // f32 rounding of the voxels' falloff is far below this margin.
-        let max_falloff = 1.0 - d2_min / (self.radius * self.radius) + 1e-5;
+        let max_falloff = 1.0 - d2_min.sqrt() / self.radius + 1e-5;
         if max_falloff as f32 + self.fbm().bound() <= 0.0 {
             return Produced { content: NodeContent::Empty, terminal: true };
         }
         Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
     }
 
-    /// `1 − |p − c|² / radius²` (a smooth ball), f32 in a fixed order.
+    /// `1 − |p − c| / radius`, f32 in a fixed order (the square root correctly rounded,
+    /// which the GPU's `sqrt_rn` reproduces).
     pub fn falloff_f32(&self, p: [f32; 3]) -> f32 {
         let c = self.centre.map(|x| x as f32);
-        let inv_r2 = (1.0 / (self.radius * self.radius)) as f32;
+        let inv_r = (1.0 / self.radius) as f32;
         let (dx, dy, dz) = (p[0] - c[0], p[1] - c[1], p[2] - c[2]);
-        1.0 - (dx * dx + dy * dy + dz * dz) * inv_r2
+        1.0 - (dx * dx + dy * dy + dz * dz).sqrt() * inv_r
     }
 
     fn falloff_f64(&self, p: [f64; 3]) -> f64 {
-        1.0 - (0..3).map(|a| (p[a] - self.centre[a]).powi(2)).sum::<f64>() / (self.radius * self.radius)
+        1.0 - (0..3).map(|a| (p[a] - self.centre[a]).powi(2)).sum::<f64>().sqrt() / self.radius
     }
 }
 
