@@ -3,7 +3,8 @@
 // job's slot. Integer-only: stored voxel `local` is solid iff its clamped index
 // v = clamp(local − apron, 0, m − 1) keeps, at each of the brick's `levels` base-3 digits,
 // fewer than two digits equal to 1 (`in_sponge(v, brick_levels)`); the solid value is the
-// host's `material(colour, sigma)`, so the bricks equal the CPU's bit for bit.
+// host's `material(colour, sigma)`, so the bricks equal the CPU's bit for bit. Compiled
+// after produce_common.wgsl (`f16_rounded`, `thread_voxel`).
 //
 // Bindings (group 0):
 //   0: uniform MengerParams                         (both entries)
@@ -56,64 +57,13 @@ fn menger_voxel(local: vec3<u32>) -> vec4<f32> {
     return vec4<f32>(0.0);
 }
 
-// Stored voxel of the thread, or false outside the dispatch's bricks.
-fn menger_thread(wid: vec3<u32>, lid: vec3<u32>, job_index: ptr<function, u32>, local: ptr<function, vec3<u32>>) -> bool {
-    let side = params.dims.y;
-    let blocks = (side + 3u) / 4u;
-    *job_index = wid.z / blocks;
-    *local = vec3<u32>(wid.x * 4u + lid.x, wid.y * 4u + lid.y, (wid.z % blocks) * 4u + lid.z);
-    return *job_index < params.dims.w && all(*local < vec3<u32>(side));
-}
-
-// ---- COPIED from produce_noise.wgsl
-
-// x rounded to the nearest binary16 value (ties to even, f16 subnormals kept), as f32, so
-// the rgba16float store converts exactly whatever rounding the driver's f32 → f16 uses
-// (lavapipe's is not round-to-nearest-even). Equals the engine's `pack::f32_to_f16_bits`
-// and `half::f16::from_f32`; |x| ≥ 65520 gives ±inf (the CPU packer refuses > 65504).
-fn f16_rounded(x: f32) -> f32 {
-    let b = bitcast<u32>(x);
-    let sign = b & 0x80000000u;
-    let a = b & 0x7fffffffu;
-    let e = a >> 23u;
-    if (e == 255u) {
-        return x;
-    }
-    if (e < 102u) {
-        // Below 2^-25: ±0.
-        return bitcast<f32>(sign);
-    }
-    if (e == 102u) {
-        // [2^-25, 2^-24): the tie 2^-25 goes to 0 (even), the rest to 2^-24.
-        if ((a & 0x7fffffu) == 0u) {
-            return bitcast<f32>(sign);
-        }
-        return bitcast<f32>(sign | 0x33800000u);
-    }
-    // Bits of the f32 pattern below the f16 quantum: 13 for f16 normals (e ≥ 113), up to
-    // 23 for f16 subnormals (quantum 2^-24). Rounding the pattern carries into the exponent.
-    let drop = 13u + select(0u, 113u - e, e < 113u);
-    let unit = 1u << drop;
-    let rest = a & (unit - 1u);
-    var r = a - rest;
-    let halfway = unit >> 1u;
-    if (rest > halfway || (rest == halfway && (r & unit) != 0u)) {
-        r = r + unit;
-    }
-    if (r >= 0x47800000u) {
-        // 65536 and beyond: the f16 infinity.
-        r = 0x7f800000u;
-    }
-    return bitcast<f32>(sign | r);
-}
-// ---- end COPIED
 
 // Contract-test output: voxel `local` of job j at voxels[j·side³ + (z·side + y)·side + x].
 @compute @workgroup_size(4, 4, 4)
 fn produce_menger_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     var j = 0u;
     var local = vec3<u32>(0u);
-    if (!menger_thread(wid, lid, &j, &local)) {
+    if (!thread_voxel(wid, lid, params.dims.y, params.dims.w, &j, &local)) {
         return;
     }
     // The jobs are not read here (the brick is the same for every node), but binding 1 stays
@@ -128,7 +78,7 @@ fn produce_menger_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_i
 fn produce_menger_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     var j = 0u;
     var local = vec3<u32>(0u);
-    if (!menger_thread(wid, lid, &j, &local)) {
+    if (!thread_voxel(wid, lid, params.dims.y, params.dims.w, &j, &local)) {
         return;
     }
     let v = menger_voxel(local);

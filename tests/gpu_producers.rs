@@ -328,7 +328,7 @@ use gigavoxels::production::noise::centre_f32;
 use gigavoxels::production::{BrickProducer, NodeContent};
 use gigavoxels::structure::Voxel;
 use producer_gpu::scenes::{bunny, cumulus, main_path, surface_bricks, surface_points};
-use producer_gpu::{Job, run_atlas_entry, run_buffer_entry, slots, wgsl_function};
+use producer_gpu::{Job, run_atlas_entry, run_buffer_entry, slots};
 
 /// The shader with the driver's `sqrt` in place of `sqrt_rn`.
 fn plain_sqrt_source() -> String {
@@ -489,17 +489,6 @@ fn odd_resolution_grid_gpu_equals_cpu_twin() {
     assert_eq!(t.shipped.equal, t.shipped.values);
 }
 
-struct HRng(u64);
-impl HRng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-}
-
 /// WGSL `sqrt` and the shader's `sqrt_rn` against Rust's `f32::sqrt` (IEEE, correctly rounded):
 /// (a) the cumulus's own radicands (dx² + dy² + dz² of every voxel of its level-3 and level-21
 /// surface bricks, every ball), (b) random normal f32 over every exponent, (c) values next to
@@ -531,7 +520,7 @@ fn sqrt_against_rust() {
             }
         }
     }
-    let mut rng = HRng(11);
+    let mut rng = Rng(11);
     let random: Vec<f32> = (0..200_000).map(|_| f32::from_bits(((rng.next() % 253 + 1) as u32) << 23 | (rng.next() as u32 & 0x7f_ffff))).collect();
     // x = m² ± 1 ulp around the square of a midpoint m = (2s+1)/2 of consecutive f32 roots.
     let mut hard = Vec::new();
@@ -628,9 +617,12 @@ fn gpu_reads_the_hypertexture_layouts() {
     assert_eq!(&got[..want.len()], &want[..], "WGSL HyperParams/HyperJob field offsets differ from the Rust structs");
 }
 
-/// The helpers repeated from produce_noise.wgsl are the same text there and here.
+/// The three producer shaders share one copy of the helpers (produce_common.wgsl): each
+/// compiled source defines each shared function exactly once, and none of the producers'
+/// own files repeats one.
 #[test]
-fn copied_helpers_equal_noise_shader() {
+fn producers_share_one_copy_of_the_helpers() {
+    let common = include_str!("../shaders/produce_common.wgsl");
     let names = [
         "mul_wide",
         "mul_lo",
@@ -650,16 +642,17 @@ fn copied_helpers_equal_noise_shader() {
         "corner",
         "perlin_noise",
         "global_index",
+        "sqrt_rn",
         "f16_rounded",
         "thread_voxel",
-        "sqrt_rn",
     ];
-    for name in names {
-        assert_eq!(wgsl_function(ght::SHADER, name), wgsl_function(gpu_noise::SHADER, name), "fn {name} differs from produce_noise.wgsl");
+    for (shader, source) in [("noise", gpu_noise::SHADER), ("hypertexture", ght::SHADER), ("menger", gigavoxels::production::gpu_menger::SHADER)] {
+        assert!(source.starts_with(common), "{shader}: not compiled after produce_common.wgsl");
+        for name in names {
+            assert_eq!(source.matches(&format!("\nfn {name}(")).count(), 1, "{shader}: fn {name} defined more than once");
+        }
     }
-    assert_eq!(wgsl_function(gigavoxels::production::gpu_menger::SHADER, "f16_rounded"), wgsl_function(gpu_noise::SHADER, "f16_rounded"));
-    // The fields' and the fBm's shared constants.
-    assert!(ght::SHADER.contains("const MAX_OCTAVES: u32 = 24u;"));
+    assert!(ght::SHADER.contains("const MAX_OCTAVES: u32 = 24u;") && gpu_noise::SHADER.contains("const MAX_OCTAVES: u32 = 24u;"));
     assert_eq!(ght::MAX_BALLS, 16);
     assert!(ght::SHADER.contains("const MAX_BALLS: u32 = 16u;"));
 }

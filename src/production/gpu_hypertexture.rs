@@ -20,12 +20,13 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::BrickProducer;
+use super::gpu_noise::{LevelLattice, level_lattice, split};
 use super::hypertexture::{Hypertexture, SdfField};
 use super::perlin::MAX_OCTAVES;
 use crate::structure::NodeKey;
 
-/// The WGSL source (entries `produce_hypertexture_buffer`, `produce_hypertexture_atlas`).
-pub const SHADER: &str = include_str!("../../shaders/produce_hypertexture.wgsl");
+/// The WGSL source, `produce_common.wgsl` followed by `produce_hypertexture.wgsl` (entries `produce_hypertexture_buffer`, `produce_hypertexture_atlas`).
+pub const SHADER: &str = concat!(include_str!("../../shaders/produce_common.wgsl"), "\n", include_str!("../../shaders/produce_hypertexture.wgsl"));
 
 /// Most balls of a union the uniform holds.
 pub const MAX_BALLS: usize = 16;
@@ -82,37 +83,13 @@ pub struct GpuHypertextureJob {
     pub pad_b: u32,
 }
 
-fn split(v: u64) -> [u32; 2] {
-    [v as u32, (v >> 32) as u32]
-}
-
 /// The dispatch constants of `ht` at `level` for `jobs` bricks, or `None` where the GPU
 /// cannot reproduce the CPU twin exactly (see the module doc).
 pub fn level_params(ht: &Hypertexture, level: u32, jobs: u32) -> Option<GpuHypertextureParams> {
     let info = ht.info();
     let r = info.voxels_per_axis(level);
-    if !r.is_power_of_two() || r > 1 << 62 {
-        return None;
-    }
-    let k = r.trailing_zeros() + 1;
     let mat = &ht.material;
-    let fbm = mat.fbm();
-    let mut octave = [[0u32; 4]; MAX_OCTAVES as usize];
-    let mut kept = 0usize;
-    for o in 0..fbm.octaves {
-        // Exactly the CPU's `Fbm::at_voxel`: skip w = 0, weight·amplitude as one f32 product.
-        let w = fbm.octave_weight(o, r);
-        if w > 0.0 {
-            let freq = fbm.base_frequency.checked_shl(o).filter(|f| f >> o == fbm.base_frequency)?;
-            if kept == MAX_OCTAVES as usize || (2 * r as u128) * freq as u128 >= 1 << 64 {
-                return None;
-            }
-            let wa = w * fbm.octave_amplitude(o);
-            let [lo, hi] = split(freq);
-            octave[kept] = [wa.to_bits(), fbm.seed.wrapping_add(o), lo, hi];
-            kept += 1;
-        }
-    }
+    let LevelLattice { k, octave, kept } = level_lattice(&mat.fbm(), r)?;
     let mut balls = [[0f32; 4]; MAX_BALLS];
     let field = match &ht.field {
         SdfField::Balls(list) => {

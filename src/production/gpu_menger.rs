@@ -14,8 +14,8 @@ use super::menger::Menger;
 use crate::structure::APRON;
 use crate::structure::voxel::material;
 
-/// The WGSL source (entries `produce_menger_buffer`, `produce_menger_atlas`).
-pub const SHADER: &str = include_str!("../../shaders/produce_menger.wgsl");
+/// The WGSL source, `produce_common.wgsl` followed by `produce_menger.wgsl` (entries `produce_menger_buffer`, `produce_menger_atlas`).
+pub const SHADER: &str = concat!(include_str!("../../shaders/produce_common.wgsl"), "\n", include_str!("../../shaders/produce_menger.wgsl"));
 
 /// Largest `brick_levels`: `3^levels + 2·APRON` stored voxels per axis must stay far inside
 /// u32 (and a 3D texture holds 2048 at most anyway).

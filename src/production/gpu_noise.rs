@@ -14,11 +14,11 @@ use bytemuck::{Pod, Zeroable};
 
 use super::BrickProducer;
 use super::noise::NoiseCloud;
-use super::perlin::MAX_OCTAVES;
+use super::perlin::{Fbm, MAX_OCTAVES};
 use crate::structure::{APRON, NodeKey};
 
-/// The WGSL source (entries `produce_noise_buffer`, `produce_noise_atlas`).
-pub const SHADER: &str = include_str!("../../shaders/produce_noise.wgsl");
+/// The WGSL source, `produce_common.wgsl` followed by `produce_noise.wgsl` (entries `produce_noise_buffer`, `produce_noise_atlas`).
+pub const SHADER: &str = concat!(include_str!("../../shaders/produce_common.wgsl"), "\n", include_str!("../../shaders/produce_noise.wgsl"));
 
 /// Threads per workgroup axis (`@workgroup_size(4, 4, 4)`).
 pub const WORKGROUP: u32 = 4;
@@ -63,8 +63,43 @@ pub struct GpuNoiseJob {
     pub pad_b: u32,
 }
 
-fn split(v: u64) -> [u32; 2] {
+pub fn split(v: u64) -> [u32; 2] {
     [v as u32, (v >> 32) as u32]
+}
+
+/// What every producer kernel with noise needs of a lattice of `r` voxels per axis.
+pub struct LevelLattice {
+    /// `2r = 2^k`.
+    pub k: u32,
+    /// Kept octaves in order: bits of `w_o·amplitude_o`, `seed + o`, frequency low and high word.
+    pub octave: [[u32; 4]; MAX_OCTAVES as usize],
+    pub kept: usize,
+}
+
+/// The lattice and the kept octaves of `fbm` on `r` voxels per axis, or `None` where the GPU
+/// cannot reproduce the CPU: `r` not a power of two (or above 2^62), a kept octave with
+/// `(2r)·f_o ≥ 2^64` (or a frequency that overflows u64), more than [`MAX_OCTAVES`] kept.
+pub fn level_lattice(fbm: &Fbm, r: u64) -> Option<LevelLattice> {
+    if !r.is_power_of_two() || r > 1 << 62 {
+        return None;
+    }
+    let mut octave = [[0u32; 4]; MAX_OCTAVES as usize];
+    let mut kept = 0usize;
+    for o in 0..fbm.octaves {
+        // Exactly the CPU's `Fbm::at_voxel`: skip w = 0, weight·amplitude as one f32 product.
+        let w = fbm.octave_weight(o, r);
+        if w > 0.0 {
+            let freq = fbm.base_frequency.checked_shl(o).filter(|f| f >> o == fbm.base_frequency)?;
+            if kept == MAX_OCTAVES as usize || (2 * r as u128) * freq as u128 >= 1 << 64 {
+                return None;
+            }
+            let wa = w * fbm.octave_amplitude(o);
+            let [lo, hi] = split(freq);
+            octave[kept] = [wa.to_bits(), fbm.seed.wrapping_add(o), lo, hi];
+            kept += 1;
+        }
+    }
+    Some(LevelLattice { k: r.trailing_zeros() + 1, octave, kept })
 }
 
 /// The dispatch constants of `cloud` at `level` for `jobs` bricks, or `None` where the GPU
@@ -72,27 +107,7 @@ fn split(v: u64) -> [u32; 2] {
 pub fn level_params(cloud: &NoiseCloud, level: u32, jobs: u32) -> Option<GpuNoiseParams> {
     let info = cloud.info();
     let r = info.voxels_per_axis(level);
-    if !r.is_power_of_two() || r > 1 << 62 {
-        return None;
-    }
-    let k = r.trailing_zeros() + 1;
-    let fbm = cloud.fbm();
-    let mut octave = [[0u32; 4]; MAX_OCTAVES as usize];
-    let mut kept = 0usize;
-    for o in 0..cloud.octaves {
-        // Exactly the CPU's `Fbm::at_voxel`: skip w = 0, weight·amplitude as one f32 product.
-        let w = fbm.octave_weight(o, r);
-        if w > 0.0 {
-            let freq = cloud.base_frequency << o;
-            if kept == MAX_OCTAVES as usize || (2 * r as u128) * freq as u128 >= 1 << 64 {
-                return None;
-            }
-            let wa = w * fbm.octave_amplitude(o);
-            let [lo, hi] = split(freq);
-            octave[kept] = [wa.to_bits(), cloud.seed.wrapping_add(o), lo, hi];
-            kept += 1;
-        }
-    }
+    let LevelLattice { k, octave, kept } = level_lattice(&cloud.fbm(), r)?;
     let c = cloud.centre.map(|x| x as f32);
     let inv_r = (1.0 / cloud.radius) as f32;
     let [last_lo, last_hi] = split(r - 1);

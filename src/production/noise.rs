@@ -74,11 +74,6 @@ impl NoiseCloud {
         Fbm { seed: self.seed, base_frequency: self.base_frequency, octaves: self.octaves, amplitude: self.amplitude, roughness: self.roughness }
     }
 
-    /// Band-limiting weight of octave `o` on a lattice of `r` voxels per axis.
-    pub fn octave_weight(&self, o: u32, r: u64) -> f32 {
-        self.fbm().octave_weight(o, r)
-    }
-
     fn density(&self, falloff: f32, noise: f32) -> f32 {
         self.sigma * (falloff + noise).clamp(0.0, 1.0)
     }

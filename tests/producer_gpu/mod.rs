@@ -304,19 +304,3 @@ pub fn run_atlas_entry(gpu: &Gpu, pipeline: &wgpu::ComputePipeline, j: &Job, slo
         })
         .collect()
 }
-
-/// The text of WGSL function `name` in `source`, with the comment lines right above it.
-pub fn wgsl_function<'a>(source: &'a str, name: &str) -> &'a str {
-    let head = format!("\nfn {name}(");
-    let at = source.find(&head).unwrap_or_else(|| panic!("no fn {name}")) + 1;
-    let mut start = at;
-    while let Some(prev) = source[..start - 1].rfind('\n') {
-        if source[prev + 1..start].starts_with("//") {
-            start = prev + 1;
-        } else {
-            break;
-        }
-    }
-    let end = at + source[at..].find("\n}\n").unwrap() + 3;
-    &source[start..end]
-}

@@ -1,14 +1,15 @@
-//! The two hypertextures of the built-in scenes, from the asset files: the `cumulus` (7 balls of `scene/builtin.rs`,
-//! `assets/materials/cumulus.hypertexture.ron`, N = 2, M = 32) and the `bunny`
-//! (`assets/meshes/bunny.obj`, grid res 64, margin 0.12, `bunny.hypertexture.ron`, N = 2,
-//! M = 16). `max_level` is raised to 23 (it only sets the terminal bit, not the voxels).
+//! The two hypertextures of the built-in scenes, built as the scenes build them: the
+//! `cumulus` (7 balls, `cumulus.hypertexture.ron`, N = 2, M = 32) and the `bunny`
+//! (`meshes/bunny.obj`, grid res 64, margin 0.12, `bunny.hypertexture.ron`, N = 2, M = 16). `max_level` is raised to 23 (it only sets the terminal bit, not the voxels).
 //! Near-surface nodes: rays from an inside point, bisected to the field's zero, plus points
 //! half a shell inside and outside.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use gigavoxels::production::hypertexture::{Ball, Hypertexture, HypertextureMaterial, SdfField, mesh_grid};
+use gigavoxels::production::hypertexture::{Hypertexture, SdfField};
 use gigavoxels::production::{BrickProducer, NodeContent};
+use gigavoxels::scene::load::make_hypertexture;
+use gigavoxels::scene::{HypertextureDesc, ProducerDesc};
 use gigavoxels::structure::addressing::cells_per_axis;
 use gigavoxels::structure::{NodeKey, Voxel};
 
@@ -16,29 +17,19 @@ pub fn main_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
-fn material(name: &str) -> HypertextureMaterial {
-    let path = main_path(&format!("assets/materials/{name}.hypertexture.ron"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    HypertextureMaterial::from_ron(&text).unwrap()
+/// A built-in scene's hypertexture, `max_level` raised to 23 (it only sets the terminal bit).
+fn builtin_hypertexture(name: &str) -> Hypertexture {
+    let desc = gigavoxels::scene::builtin::scene(name).unwrap();
+    let ProducerDesc::Hypertexture(h) = &desc.volumes[0].producer else { panic!("{name} is a hypertexture scene") };
+    make_hypertexture(&HypertextureDesc { max_level: 23, ..h.clone() }, Path::new(env!("CARGO_MANIFEST_DIR"))).unwrap()
 }
 
 pub fn cumulus() -> Hypertexture {
-    let b = |x: f64, y: f64, z: f64, radius: f64| Ball { centre: [x, y, z], radius };
-    let balls = vec![
-        b(0.5, 0.4, 0.5, 0.2),
-        b(0.32, 0.4, 0.5, 0.15),
-        b(0.68, 0.4, 0.48, 0.16),
-        b(0.44, 0.56, 0.46, 0.16),
-        b(0.6, 0.58, 0.54, 0.13),
-        b(0.5, 0.45, 0.66, 0.13),
-        b(0.52, 0.7, 0.5, 0.1),
-    ];
-    Hypertexture { field: SdfField::Balls(balls), material: material("cumulus"), n: 2, m: 32, max_level: 23 }
+    builtin_hypertexture("cumulus")
 }
 
 pub fn bunny() -> Hypertexture {
-    let grid = mesh_grid(&main_path("assets/meshes/bunny.obj"), 64, 0.12).unwrap();
-    Hypertexture { field: SdfField::Grid(grid), material: material("bunny"), n: 2, m: 16, max_level: 23 }
+    builtin_hypertexture("bunny")
 }
 
 /// A point well inside the surface.
