@@ -119,15 +119,6 @@ fn watch_new_volumes(mut commands: Commands, server: Res<AssetServer>, volumes: 
     }
 }
 
-fn set_material(volume: &mut VoxelVolume, material: &HypertextureMaterial) -> bool {
-    let ProducerDesc::Hypertexture(h) = &mut volume.producer else { return false };
-    if matches!(&h.material, MaterialRef::Inline(m) if m == material) {
-        return false;
-    }
-    h.material = MaterialRef::Inline(material.clone());
-    true
-}
-
 fn apply_materials(
     mut commands: Commands,
     mut events: MessageReader<AssetEvent<HypertextureMaterial>>,
@@ -145,11 +136,17 @@ fn apply_materials(
                 continue;
             }
             // Compare before writing: only a real change marks the volume changed.
-            let differs = !matches!(&volume.producer, ProducerDesc::Hypertexture(h) if matches!(&h.material, MaterialRef::Inline(m) if m == material));
-            if differs && set_material(&mut volume, material) && !awaiting {
-                reloads.applied += 1;
-                reloads.applied_at_update = reloads.updates;
-                info!("gigavoxels: hypertexture material {} changed: volume {entity} re-produces its bricks", watch.path);
+            let same = matches!(&volume.producer, ProducerDesc::Hypertexture(h) if matches!(&h.material, MaterialRef::Inline(m) if m == material));
+            if !same {
+                // Written only when it differs: the write marks the volume changed.
+                if let ProducerDesc::Hypertexture(h) = &mut volume.producer {
+                    h.material = MaterialRef::Inline(material.clone());
+                }
+                if !awaiting {
+                    reloads.applied += 1;
+                    reloads.applied_at_update = reloads.updates;
+                    info!("gigavoxels: hypertexture material {} changed: volume {entity} re-produces its bricks", watch.path);
+                }
             }
             if awaiting {
                 // A first load that failed left a VolumeError: a fixed file clears it.
