@@ -3,7 +3,7 @@
 // CPU twin: the same rays through src/reference/raycast.rs::raycast_volume.
 
 #import gv::traverse::{raycast_volume, LocalRay, Accum, RayStats, Shade}
-#import gv::bindings::params
+#import gv::bindings::{params, volumes}
 #import gv::view::{GpuViewParams, pixel_ray, volume_ray}
 
 struct GpuContractRay {
@@ -13,7 +13,8 @@ struct GpuContractRay {
     t_end: f32,
     t_near: f32,
     slope: f32,
-    min_cell: f32,
+    // First entry of the ray's origin table in `origins`.
+    table: u32,
     volume: u32,
 }
 
@@ -40,7 +41,7 @@ fn contract(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let r = rays[i];
-    let ray = LocalRay(r.origin, r.dir, r.t_start, r.t_end, r.t_near, r.slope, r.min_cell);
+    let ray = LocalRay(r.table, r.dir, r.t_start, r.t_end, r.t_near, r.slope);
     var acc = Accum(vec3(0.0), 1.0);
     var stats = RayStats(0u, 0u, 0u, 0u, 0u, 0u);
     let sh = Shade(normalize(params.light_dir), -r.dir);
@@ -70,5 +71,6 @@ fn view_rays_kernel(@builtin(global_invocation_id) id: vec3<u32>) {
     if vr.hit {
         flag = 1u;
     }
-    view_rays[i] = GpuContractRay(r.origin, r.t_start, r.dir, r.t_end, r.t_near, r.slope, r.min_cell, flag);
+    let o = (volumes[vi].volume_from_world * vec4<f32>(pixel_ray(view, frag).origin, 1.0)).xyz;
+    view_rays[i] = GpuContractRay(o, r.t_start, r.dir, r.t_end, r.t_near, r.slope, r.origin, flag);
 }

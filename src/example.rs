@@ -28,9 +28,12 @@ pub struct ExampleArgs {
     pub size: Option<(u32, u32)>,
     /// A scanned volume (`.nii`, `.nii.gz`) shown instead of the scene's own file.
     pub volume: Option<PathBuf>,
+    /// The `menger` example's deep zoom: start `K` levels of 3 deep (0..=26).
+    pub zoom: Option<f64>,
 }
 
-const USAGE: &str = "usage: [--frames N] [--screenshot OUT.png] [--size WxH] [--volume SCAN.nii.gz]  (--frames or --screenshot: headless)";
+const USAGE: &str =
+    "usage: [--frames N] [--screenshot OUT.png] [--size WxH] [--volume SCAN.nii.gz] [--zoom K (menger: 3^K deep)]  (--frames or --screenshot: headless)";
 
 impl ExampleArgs {
     /// Parses `args` (without the program name).
@@ -46,6 +49,14 @@ impl ExampleArgs {
                 }
                 "--screenshot" => out.screenshot = Some(PathBuf::from(value("--screenshot")?)),
                 "--volume" => out.volume = Some(PathBuf::from(value("--volume")?)),
+                "--zoom" => {
+                    let v = value("--zoom")?;
+                    let max = crate::scene::builtin::MENGER_ZOOM_LEVELS as f64;
+                    match v.parse::<f64>() {
+                        Ok(k) if (0.0..=max).contains(&k) => out.zoom = Some(k),
+                        _ => return Err(format!("--zoom {v}: expected a depth in levels of 3, 0..={max}")),
+                    }
+                }
                 "--size" => {
                     let v = value("--size")?;
                     let bad = || format!("--size {v}: expected WxH, e.g. 256x256, each 1..=8192");

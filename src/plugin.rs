@@ -70,6 +70,10 @@ pub struct VoxelCamera {
     pub feedback: crate::cache::FeedbackMode,
     /// Colour pixels by tree level or residency instead of the volumes. Default off.
     pub debug: crate::reference::debug_view::DebugView,
+    /// The eye in f64 world coordinates, for the volumes' rays, in place of the transform's
+    /// f32 translation: a deep zoom (2^40) places the eye where f32 cannot. Keep the
+    /// transform's translation near it (meshes are drawn from there). Default none.
+    pub eye: Option<bevy::math::DVec3>,
 }
 
 impl Default for VoxelCamera {
@@ -92,6 +96,7 @@ impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
             max_iterations: s.max_iterations,
             feedback: crate::cache::FeedbackMode::default(),
             debug: Default::default(),
+            eye: None,
         }
     }
 }
@@ -163,16 +168,19 @@ fn enable_depth_sampling(mut cameras: Query<&mut Camera3d, Added<VoxelCamera>>) 
 pub fn bevy_camera(cam: &crate::reference::camera::Camera, width: u32, height: u32) -> (PerspectiveProjection, Transform) {
     let projection =
         PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, far: 1000.0, aspect_ratio: width as f32 / height as f32, ..default() };
-    let transform = Transform::from_translation(Vec3::from(cam.position)).looking_at(Vec3::from(cam.look_at), Vec3::from(cam.up));
+    // The view direction in f64: far from the origin (or 2^-40 from a surface) the f32
+    // difference of the two points would be off by their ulps.
+    let forward = (bevy::math::DVec3::from(cam.look_at) - bevy::math::DVec3::from(cam.position)).as_vec3();
+    let transform = Transform::from_translation(Vec3::from(cam.position.map(|x| x as f32))).looking_to(forward, Vec3::from(cam.up));
     (projection, transform)
 }
 
-/// The CPU camera frame of a Bevy camera (perspective only).
-pub fn camera_frame(transform: &GlobalTransform, projection: &Projection) -> Option<CameraFrame> {
+/// The CPU camera frame of a Bevy camera (perspective only), at `eye` when given (f64).
+pub fn camera_frame(transform: &GlobalTransform, projection: &Projection, eye: Option<bevy::math::DVec3>) -> Option<CameraFrame> {
     let Projection::Perspective(p) = projection else { return None };
     let (_, rotation, position) = transform.to_scale_rotation_translation();
     Some(CameraFrame {
-        position,
+        position: eye.unwrap_or(position.as_dvec3()),
         forward: rotation * Vec3::NEG_Z,
         right: rotation * Vec3::X,
         up: rotation * Vec3::Y,
@@ -196,7 +204,7 @@ fn preload_volumes(
 ) {
     let Some((camera, cam_xf, projection, settings)) = cameras.iter().find(|(c, ..)| c.is_active) else { return };
     let Some(size) = camera.physical_viewport_size() else { return };
-    let Some(frame) = camera_frame(cam_xf, projection) else {
+    let Some(frame) = camera_frame(cam_xf, projection, settings.eye) else {
         error!("gigavoxels: voxel cameras must use a perspective projection");
         return;
     };

@@ -304,12 +304,12 @@ fn update_lru(
 
 fn request_production(
     residency: Res<Residency>,
-    cameras: Query<(&Camera, &GlobalTransform, &Projection), With<VoxelCamera>>,
+    cameras: Query<(&Camera, &GlobalTransform, &Projection, &VoxelCamera)>,
     mut streams: Query<(&mut VolumeStream, &GlobalTransform)>,
     mut stats: ResMut<StreamStats>,
 ) {
     let Residency::Streaming(config) = &*residency else { return };
-    let frame = cameras.iter().find(|(c, ..)| c.is_active).and_then(|(_, xf, p)| camera_frame(xf, p));
+    let frame = cameras.iter().find(|(c, ..)| c.is_active).and_then(|(_, xf, p, v)| camera_frame(xf, p, v.eye));
     let pool = AsyncComputeTaskPool::get();
     for (mut s, xf) in &mut streams {
         s.volume.world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));

@@ -101,6 +101,18 @@ fn example_menger_matches_the_cpu_renderer() {
 /// The game scene has meshes the CPU renderer does not draw: it must run clean, show both
 /// meshes and volumes, and move (the orbiting sponge and sphere).
 #[test]
+fn example_menger_deep_zoom_matches_the_cpu_renderer() {
+    // 3^26 ≈ 2^41: streamed from empty pools down 31 levels of the 27-tree.
+    let k = gigavoxels::scene::builtin::MENGER_ZOOM_LEVELS;
+    let (gpu, stdout) = run_example_with("menger", 160, &["--zoom", &k.to_string()]);
+    assert!(stdout.contains("last frame: 0 requests") && stdout.contains(", 0 in flight"), "menger --zoom {k} had not converged:\n{stdout}");
+    let cpu = cpu_picture_of(gigavoxels::scene::builtin::menger_zoom(k as f64));
+    let (mean, p95) = common::flip(&cpu, &gpu);
+    println!("example menger --zoom {k}: FLIP against the CPU renderer mean {mean:.4}, p95 {p95:.4}");
+    assert!(mean <= MEAN && p95 <= P95, "menger --zoom {k}: FLIP mean {mean}, p95 {p95}");
+}
+
+#[test]
 fn example_game_scene_renders_and_moves() {
     let (a, _) = run_example("game_scene", 20);
     let (b, _) = run_example("game_scene", 45);
@@ -142,6 +154,9 @@ fn example_arguments_are_checked() {
     assert!(parse(&["--frames", "many"]).unwrap_err().contains("many"));
     assert!(parse(&["--frames"]).unwrap_err().contains("needs a value"));
     assert!(parse(&["--fast"]).unwrap_err().contains("--fast"));
+    assert_eq!(parse(&["--zoom", "12.5"]).unwrap().zoom, Some(12.5));
+    assert!(parse(&["--zoom", "27"]).unwrap_err().contains("0..=26"));
+    assert!(parse(&["--zoom", "NaN"]).unwrap_err().contains("NaN"));
     // A missing file and a scene without a scan are errors with exit status 1, not panics.
     for (name, file) in [("scan", "nope.nii.gz"), ("bunny", "assets/volumes/anatomical.nii")] {
         let out = Command::new(example_binary(name)).args(["--frames", "1", "--volume", file]).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();

@@ -17,7 +17,8 @@ use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::production::shapes::Shape;
 use gigavoxels::production::volume_file::ScalarGrid;
 use gigavoxels::reference::instance::VolumeInstance;
-use gigavoxels::reference::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, Visit, unit_box_interval};
+use gigavoxels::reference::origin::{ORIGIN_LEVELS, OriginLevel, origin_table};
+use gigavoxels::reference::raycast::{Accum, LocalRay, RayStats, Visit, unit_box_interval};
 use gigavoxels::reference::settings::RenderSettings;
 use gigavoxels::reference::transfer::TransferFunction;
 use gigavoxels::render::gpu_types::*;
@@ -71,10 +72,10 @@ fn rays(rng: &mut Rng, volumes: usize) -> Vec<(usize, LocalRay)> {
             let target = Vec3::new(0.2 + 0.6 * rng.f32(), 0.2 + 0.6 * rng.f32(), 0.2 + 0.6 * rng.f32());
             let from = Vec3::new(rng.f32() - 0.5, rng.f32() - 0.5, rng.f32() - 0.5).normalize() * 1.7 + Vec3::splat(0.5);
             let dir = (target - from).normalize();
-            let (t0, t1) = unit_box_interval(from, dir);
+            let (t0, t1) = unit_box_interval(from.as_dvec3(), dir);
             // Pixel cones of 1/64 .. 1/512 per unit length: LOD stops at varied levels.
             let slope = [1.0 / 64.0, 1.0 / 128.0, 1.0 / 512.0][rng.below(3) as usize];
-            out.push((vol, LocalRay { origin: from, dir, t_start: t0.max(0.0), t_end: t1, t_near: 0.05, slope, min_cell: PRECISION_FLOOR }));
+            out.push((vol, LocalRay { origin: from.as_dvec3(), dir, t_start: t0.max(0.0), t_end: t1, t_near: 0.05, slope }));
         }
     }
     out
@@ -132,17 +133,20 @@ fn run_contract(
     let packed = pack_scene(volumes, limits).unwrap();
     let gpu_rays: Vec<GpuContractRay> = batch
         .iter()
-        .map(|(v, r)| GpuContractRay {
-            origin: r.origin.to_array(),
+        .enumerate()
+        .map(|(i, (v, r))| GpuContractRay {
+            origin: r.origin.as_vec3().to_array(),
             t_start: r.t_start,
             dir: r.dir.to_array(),
             t_end: r.t_end,
             t_near: r.t_near,
             slope: r.slope,
-            min_cell: r.min_cell,
+            table: (i * ORIGIN_LEVELS) as u32,
             volume: *v as u32,
         })
         .collect();
+    // One origin table per ray, made in f64 as the pass makes the eye's.
+    let origins: Vec<OriginLevel> = batch.iter().flat_map(|(v, r)| origin_table(r.origin, volumes[*v].tree.info.n)).collect();
     let module = gpu::compose("raycast_contract.wgsl", &["GV_RECORD_VISITS"]).unwrap();
     let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("contract"), source: wgpu::ShaderSource::Naga(Cow::Owned(module)) });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -165,7 +169,7 @@ fn run_contract(
     let visits_buf = storage("visits", &vec![0u8; n * CONTRACT_MAX_VISITS as usize * std::mem::size_of::<GpuVisit>()]);
     let counts_buf = storage("counts", &vec![0u8; n * 4]);
     let results_buf = storage("results", &vec![0u8; n * std::mem::size_of::<GpuContractResult>()]);
-    let g0 = gpu::pools_bind_group(device, queue, &pipeline.get_bind_group_layout(0), &packed, &params);
+    let g0 = gpu::pools_bind_group(device, queue, &pipeline.get_bind_group_layout(0), &packed, &params, bytemuck::cast_slice(&origins));
     let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("contract"),
         layout: &pipeline.get_bind_group_layout(1),
@@ -281,8 +285,8 @@ fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     let (adapter, device, queue) = gpu::device();
     let base = gigavoxels::scene::builtin::scene("default").unwrap();
     let mut camera = base.camera.clone();
-    camera.position = std::array::from_fn(|a| camera.position[a] + offset[a]);
-    camera.look_at = std::array::from_fn(|a| camera.look_at[a] + offset[a]);
+    camera.position = std::array::from_fn(|a| camera.position[a] + offset[a] as f64);
+    camera.look_at = std::array::from_fn(|a| camera.look_at[a] + offset[a] as f64);
     let mut desc = gigavoxels::bench::views::View { name: "offset", camera, offset }.apply(&base);
     let (w, h) = (64u32, 64u32);
     desc.settings.width = w;
@@ -321,12 +325,14 @@ fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     };
     let (pb, vb) = (uniform(bytemuck::bytes_of(&params)), storage(bytemuck::cast_slice(&packed.volumes)));
     let (view_b, out) = (uniform(bytemuck::bytes_of(&view)), storage(&vec![0u8; n * std::mem::size_of::<GpuContractRay>()]));
+    let ob = storage(&gigavoxels::render::pass::eye_origins(&packed.volumes, bevy::math::DVec3::from(cam.position)));
     let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,
         layout: &pipeline.get_bind_group_layout(0),
         entries: &[
             wgpu::BindGroupEntry { binding: 0, resource: pb.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 2, resource: vb.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 6, resource: ob.as_entire_binding() },
         ],
     });
     let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {

@@ -9,7 +9,7 @@ use std::collections::HashSet;
 use bevy::math::{DVec3, Vec3};
 use common::{Rng, parallel_ray, trace, tree};
 use gigavoxels::production::shapes::{Geometry, Shape};
-use gigavoxels::reference::raycast::{LocalRay, MIN_DIR, ON_PLANE_ULPS, PRECISION_FLOOR, Visit};
+use gigavoxels::reference::raycast::{LocalRay, MIN_DIR, ON_PLANE_ULPS, Visit};
 use gigavoxels::structure::addressing::cells_per_axis;
 use gigavoxels::structure::{NodeKey, UpToLevel, VolumeTree};
 
@@ -73,7 +73,7 @@ fn h1_zero_and_tiny_direction_components_give_identical_traversals() {
 /// interval at every plane crossing, and name each piece by its midpoint's cell.
 fn reference_cells(ray: &LocalRay, n: u32, level: u32) -> Vec<[u64; 3]> {
     let r = cells_per_axis(n, level) as f64;
-    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+    let (o, d) = (ray.origin, ray.dir.as_dvec3());
     let (t0, t1) = (ray.t_start as f64, ray.t_end as f64);
     let mut ts = vec![t0, t1];
     for a in 0..3 {
@@ -156,7 +156,7 @@ fn h3_rays_from_vertices_edges_and_faces_follow_the_f64_reference() {
                 let tol = 4.0 * f32::EPSILON * v.t1.abs().max(1.0);
                 let lo = Vec3::new(v.key.coord[0] as f32, v.key.coord[1] as f32, v.key.coord[2] as f32) / cells_per_axis(n, v.key.level) as f32;
                 let hi = lo + Vec3::splat(1.0 / cells_per_axis(n, v.key.level) as f32);
-                let mid = ray.origin + ray.dir * (0.5 * (v.t0 + v.t1));
+                let mid = ray.origin.as_vec3() + ray.dir * (0.5 * (v.t0 + v.t1));
                 assert!((mid - lo).min_element() >= -tol && (hi - mid).min_element() >= -tol, "segment outside its node {:?}", v.key);
             }
             // N = 3 planes k/3^L are not f32 numbers: the origin is the rounded vertex, and a
@@ -176,8 +176,8 @@ fn h3_rays_from_vertices_edges_and_faces_follow_the_f64_reference() {
 
 #[test]
 fn h4_deep_in_plane_and_diagonal_rays_always_progress() {
-    // L 20..23, in-plane rays and (1,1,1) rays through a finest-cell corner, with the
-    // precision floor off (min_cell = 0) to stress f32: every ray ends, t never decreases,
+    // L 20..23, in-plane rays and (1,1,1) rays through a finest-cell corner, deeper than
+    // unit-cube f32 positions can address: every ray ends, t never decreases,
     // 0 cap hits, visits ≤ 2 × (f64 count of leaves the segment crosses) + 16.
     for depth in [20u32, 21, 22, 23] {
         let cube =
@@ -193,8 +193,7 @@ fn h4_deep_in_plane_and_diagonal_rays_always_progress() {
         let dirs = [Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, -1.0, 1.0), Vec3::ONE, Vec3::new(-1.0, 1.0, 1.0), Vec3::new(1.0, 2.0, 0.0)];
         for d in dirs {
             let o = q.as_vec3() - d.normalize() * 0.25;
-            let mut ray = parallel_ray(o, d);
-            ray.min_cell = 0.0;
+            let ray = parallel_ray(o, d);
             let (acc, stats, visits, t_end) = trace(&t, &ray, 0.5, 1.0);
             assert!(acc.transmittance.is_finite());
             assert_eq!(stats.cap_hits, 0, "depth {depth} dir {d:?}");
@@ -203,7 +202,7 @@ fn h4_deep_in_plane_and_diagonal_rays_always_progress() {
                 assert!(w[1].t0 >= w[0].t0 && w[0].t1 >= w[0].t0, "t decreased");
             }
             // f64 count of leaves the segment crosses with positive length.
-            let (od, dd) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+            let (od, dd) = (ray.origin, ray.dir.as_dvec3());
             let crossed = leaves
                 .iter()
                 .filter(|(lo, s)| {
@@ -221,7 +220,7 @@ fn h4_deep_in_plane_and_diagonal_rays_always_progress() {
 /// Distance at which a ray from 4 cells outside a dense sphere (σ = 50 per cell, M = 8, so
 /// the band-limited surface ramp is 1/8 cell wide) reaches 50 % opacity, compared with the
 /// exact surface distance, in cells of `level`: the hit error.
-fn hit_error(level: u32, min_cell: f32) -> f64 {
+fn hit_error(level: u32) -> f64 {
     let cell = 1.0 / cells_per_axis(2, level) as f64;
     let nrm = DVec3::new(0.3, 0.4, 0.866).normalize();
     let (c, r) = (DVec3::splat(0.5), 0.25);
@@ -230,41 +229,33 @@ fn hit_error(level: u32, min_cell: f32) -> f64 {
     let q = c + nrm * r;
     let t = refined_near(&shape, q, 1.0);
     let o = q + nrm * 4.0 * cell;
-    let ray = LocalRay { origin: o.as_vec3(), dir: (-nrm).as_vec3(), t_start: 0.0, t_end: 0.5, t_near: 0.0, slope: 0.0, min_cell };
+    let ray = LocalRay { origin: o, dir: (-nrm).as_vec3(), t_start: 0.0, t_end: 0.5, t_near: 0.0, slope: 0.0 };
     let (_, _, _, t_hit) = trace(&t, &ray, 0.125, 0.5);
-    // Where the f32 origin really is (rounded), the surface is this far along the ray.
-    let expected = (ray.origin.as_dvec3() - c).length() - r;
+    // Along the (f32-rounded) direction, the surface is this far.
+    let expected = ray_sphere(o, ray.dir.as_dvec3(), c, r);
     ((t_hit as f64 - expected) / cell).abs()
 }
 
+/// First hit of the ray `o + t·d` (unit `d`) with the sphere `(c, r)`, in f64.
+fn ray_sphere(o: DVec3, d: DVec3, c: DVec3, r: f64) -> f64 {
+    let d = d.normalize();
+    let b = (o - c).dot(d);
+    let q = (o - c).length_squared() - r * r;
+    -b - (b * b - q).sqrt()
+}
+
 #[test]
-fn h5_precision_cliff_is_recorded_and_lod_clamps_beyond_it() {
-    // Hit error ≤ 0.25 cell up to the declared depth; beyond the f32 floor the LOD is clamped
-    // at 2^-20 and the error is ≤ 0.25 of a floor cell (coarser but right, never garbage).
-    let (mut cliff, mut broken) = (0, false);
+fn h5_no_precision_cliff_down_to_level_40() {
+    // Hit error ≤ 0.25 cell at every level: camera-relative coordinates (src/reference/origin.rs)
+    // give the mirror no f32 floor. With unit-cube f32 positions it was correct through L23
+    // (0.18 cell) and garbage from L30; the LOD had to be clamped at 2^-20.
     let mut report = Vec::new();
-    for level in [8u32, 12, 16, 19, 20, 23, 30, 40] {
-        let raw = hit_error(level, 0.0);
-        let clamped = hit_error(level, PRECISION_FLOOR);
-        report.push(format!("L{level}: raw {raw:.3} cells, clamped {clamped:.3} cells"));
-        // The cliff: the deepest level before the first one the raw mirror gets wrong.
-        if raw <= 0.25 && !broken {
-            cliff = level;
-        } else {
-            broken = true;
-        }
-        if level <= 20 {
-            assert!(clamped <= 0.25, "L{level}: hit error {clamped} cells");
-        } else {
-            let floor_cells = PRECISION_FLOOR as f64 * cells_per_axis(2, level) as f64;
-            assert!(clamped.is_finite() && clamped <= 0.25 * floor_cells + 4.0, "L{level}: clamped error {clamped} cells");
-        }
+    for level in [8u32, 12, 16, 19, 20, 23, 26, 30, 34, 40] {
+        let err = hit_error(level);
+        report.push(format!("L{level}: {err:.3} cells"));
+        assert!(err <= 0.25, "L{level}: hit error {err} cells");
     }
-    println!("H5 precision (N = 2, f32 mirror): {}", report.join("; "));
-    println!("H5 precision cliff: deepest correct level without the floor = {cliff}");
-    // Recorded on this implementation: the raw mirror is correct through L23 (0.18 cell at
-    // L23, garbage from L30). A change may never move the cliff down.
-    assert!(cliff >= 23, "precision cliff moved down to L{cliff}");
+    println!("H5 hit error (N = 2, f32 mirror, camera-relative): {}", report.join("; "));
 }
 
 #[test]
@@ -276,8 +267,8 @@ fn h13_non_finite_cameras_and_transforms_are_errors_not_panics() {
     let settings = RenderSettings { width: 8, height: 8, ..RenderSettings::default() };
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let cams = [
-            ("position", Camera { position: [bad, 0.0, 3.0], ..Camera::default() }),
-            ("look_at", Camera { look_at: [0.0, bad, 0.0], ..Camera::default() }),
+            ("position", Camera { position: [bad as f64, 0.0, 3.0], ..Camera::default() }),
+            ("look_at", Camera { look_at: [0.0, bad as f64, 0.0], ..Camera::default() }),
             ("up", Camera { up: [0.0, 1.0, bad], ..Camera::default() }),
             ("fov_y_degrees", Camera { fov_y_degrees: bad, ..Camera::default() }),
             ("near", Camera { near: bad, ..Camera::default() }),

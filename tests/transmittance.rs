@@ -61,7 +61,7 @@ fn constant_nodes_are_integrated_in_closed_form_exactly() {
             let len = visits[0].t1 - visits[0].t0;
             assert_eq!(acc.transmittance, 1.0 - (1.0 - (-sd * len).exp()), "σD={sd}");
             let chord = gigavoxels::production::shapes::Geometry::Slab { axis: 2, lo: 0.0, hi: 1.0 }.chord(
-                ray.origin.as_dvec3().to_array(),
+                ray.origin.to_array(),
                 ray.dir.as_dvec3().to_array(),
                 ray.t_start as f64,
                 ray.t_end as f64,

@@ -68,6 +68,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("tf_offset", offset_of!(GpuVolume, tf_offset)),
             ("tile_offset", offset_of!(GpuVolume, tile_offset)),
             ("brick_offset", offset_of!(GpuVolume, brick_offset)),
+            ("scale_free", offset_of!(GpuVolume, scale_free)),
         ],
         size_of::<GpuVolume>(),
     );
@@ -110,7 +111,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("t_end", offset_of!(GpuContractRay, t_end)),
             ("t_near", offset_of!(GpuContractRay, t_near)),
             ("slope", offset_of!(GpuContractRay, slope)),
-            ("min_cell", offset_of!(GpuContractRay, min_cell)),
+            ("table", offset_of!(GpuContractRay, table)),
             ("volume", offset_of!(GpuContractRay, volume)),
         ],
         size_of::<GpuContractRay>(),
@@ -155,4 +156,6 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
         ],
         size_of::<GpuViewParams>(),
     );
+    use gigavoxels::reference::origin::OriginLevel;
+    check(&pass, "OriginLevel", &[("offset", offset_of!(OriginLevel, offset)), ("step", offset_of!(OriginLevel, step))], size_of::<OriginLevel>());
 }

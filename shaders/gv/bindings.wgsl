@@ -16,6 +16,10 @@ struct GpuVolume {
     tf_offset: u32,
     tile_offset: u32,
     brick_offset: u32,
+    scale_free: u32,
+    pad_a: u32,
+    pad_b: u32,
+    pad_c: u32,
 }
 
 struct GpuRayParams {
@@ -35,9 +39,18 @@ struct GpuRayParams {
     pad_c: u32,
 }
 
+// The ray origin at every level of a tree (src/reference/origin.rs): `offset` = o·N^L − cell_L
+// in [−½, ½], `step` = cell_L − N·cell_{L−1}. The pass holds one table of ORIGIN_LEVELS per
+// volume for its view's eye; the contract kernel one per ray.
+struct OriginLevel {
+    offset: vec3<f32>,
+    step: vec3<i32>,
+}
+
 @group(0) @binding(0) var<uniform> params: GpuRayParams;
 @group(0) @binding(1) var<storage, read> nodes: array<vec2<u32>>;
 @group(0) @binding(2) var<storage, read> volumes: array<GpuVolume>;
 @group(0) @binding(3) var atlas: texture_3d<f32>;
 @group(0) @binding(4) var atlas_sampler: sampler;
 @group(0) @binding(5) var<storage, read> tf_table: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> origins: array<OriginLevel>;

@@ -2,12 +2,16 @@
 // descent from the root (paper §5.1), LOD where a voxel covers ≤ lod_bias pixels, a 3-entry
 // mip queue and quadrilinear blending (§5.2), constant nodes in closed form, opacity-
 // corrected marching, early termination, gradient shading, and integer exit-face restarts.
+// Camera-relative coordinates (src/reference/origin.rs): a node knows the ray origin in its
+// own units, Δ + offset (Δ an exact small integer), and the point at t is that + dir·t·N^L,
+// so no depth of the tree runs out of f32 bits. The restart target is kept as the path of
+// child digits from the root (coordinates of deep nodes do not fit u32).
 #define_import_path gv::traverse
 
 #import gv::node::{node_child_tile, node_is_terminal, node_is_constant, node_brick_pointer, decode_constant, VOXEL_KIND_MATERIAL}
 #import gv::addressing::{child_index, pow_u32}
 #import gv::brick::{BrickPacking, atlas_uvw}
-#import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, GpuVolume}
+#import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
 #import gv::shading::shade
 #import gv::transfer::segment
 
@@ -15,24 +19,23 @@
 fn min_dir() -> f32 {
     return bitcast<f32>(#{MIN_DIR_BITS}u);
 }
-fn precision_floor() -> f32 {
-    return bitcast<f32>(#{PRECISION_FLOOR_BITS}u);
-}
 const ON_PLANE_ULPS: f32 = #{ON_PLANE_ULPS}.0;
 // Every loop is bounded by construction: drivers may assume forward progress (LLVM does)
 // and miscompile loops whose termination they cannot prove.
 const MAX_DESCENT: u32 = #{GV_MAX_DESCENT}u;
 const MAX_BRICK_STEPS: u32 = #{GV_MAX_BRICK_STEPS}u;
+const ORIGIN_LEVELS: u32 = #{GV_ORIGIN_LEVELS}u;
+const DELTA_LIMIT: i32 = #{GV_DELTA_LIMIT};
 const F32_EPSILON: f32 = 1.1920929e-7;
 
 struct LocalRay {
-    origin: vec3<f32>,
+    // First entry of the origin's table in `origins` (ORIGIN_LEVELS entries).
+    origin: u32,
     dir: vec3<f32>,
     t_start: f32,
     t_end: f32,
     t_near: f32,
     slope: f32,
-    min_cell: f32,
 }
 
 struct Accum {
@@ -50,11 +53,12 @@ struct RayStats {
     requests: u32,
 }
 
+// A brick of the mip queue: the origin in its node's units (Δ + offset) and N^level.
 struct QueueEntry {
     slot: u32,
     level: u32,
-    min: vec3<f32>,
-    size: f32,
+    rel: vec3<f32>,
+    scale: f32,
     valid: bool,
 }
 
@@ -131,10 +135,12 @@ fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
     return r;
 }
 
-fn unit_box_interval(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
+// Ray-box interval of the unit cube from the origin's root level: face b is
+// (b − cell_0) − offset_0 away, exact near the faces.
+fn box_interval(root: OriginLevel, dir: vec3<f32>) -> vec2<f32> {
     let inv = safe_inverse(dir);
-    let t0 = (vec3(0.0) - origin) * inv;
-    let t1 = (vec3(1.0) - origin) * inv;
+    let t0 = (vec3<f32>(-root.step) - root.offset) * inv;
+    let t1 = (vec3<f32>(vec3<i32>(1) - root.step) - root.offset) * inv;
     let lo = min(t0, t1);
     let hi = max(t0, t1);
     return vec2<f32>(max(max(lo.x, lo.y), lo.z), min(min(hi.x, hi.y), hi.z));
@@ -148,8 +154,9 @@ fn mip_level(n: u32, m: u32, footprint: f32) -> f32 {
     return -log(f32(m) * footprint) / log(f32(n));
 }
 
-fn sample_entry(vol: GpuVolume, e: QueueEntry, p: vec3<f32>) -> vec4<f32> {
-    let u = (p - e.min) / e.size;
+// The brick coordinate of the point at `t` in entry `e`, shifted by `du` (brick units).
+fn sample_entry(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, du: vec3<f32>) -> vec4<f32> {
+    let u = e.rel + dir * (t * e.scale) + du;
     let size = vec3<f32>(textureDimensions(atlas));
     return textureSampleLevel(atlas, atlas_sampler, atlas_uvw(vol.packing, vol.m, e.slot, u, size), 0.0);
 }
@@ -159,9 +166,18 @@ struct MipSample {
     entry: QueueEntry,
 }
 
-fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, p: vec3<f32>, lambda: f32, mip: bool) -> MipSample {
+// Scale-free volumes: a level-L voxel's σ (and premultiplied colour) is per node size.
+fn sample_scaled(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32) -> vec4<f32> {
+    let v = sample_entry(vol, e, dir, t, vec3(0.0));
+    if vol.scale_free != 0u {
+        return v * e.scale;
+    }
+    return v;
+}
+
+fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, dir: vec3<f32>, t: f32, lambda: f32, mip: bool) -> MipSample {
     if !mip || lambda >= f32(q0.level) {
-        return MipSample(sample_entry(vol, q0, p), q0);
+        return MipSample(sample_scaled(vol, q0, dir, t), q0);
     }
     let coarse_level = u32(max(floor(lambda), 0.0));
     var fine = q0;
@@ -179,20 +195,21 @@ fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, p:
         var last = q0;
         if q1.valid { last = q1; }
         if q2.valid { last = q2; }
-        return MipSample(sample_entry(vol, last, p), last);
+        return MipSample(sample_scaled(vol, last, dir, t), last);
     }
     let w = clamp(lambda - f32(coarse_level), 0.0, 1.0);
-    let a = sample_entry(vol, coarse, p);
-    let b = sample_entry(vol, fine, p);
+    let a = sample_scaled(vol, coarse, dir, t);
+    let b = sample_scaled(vol, fine, dir, t);
     return MipSample(a + (b - a) * w, fine);
 }
 
-fn gradient(vol: GpuVolume, e: QueueEntry, p: vec3<f32>, ch: u32) -> vec3<f32> {
-    let h = 0.5 * e.size / f32(vol.m);
-    let gx = sample_entry(vol, e, p + vec3(h, 0.0, 0.0))[ch] - sample_entry(vol, e, p - vec3(h, 0.0, 0.0))[ch];
-    let gy = sample_entry(vol, e, p + vec3(0.0, h, 0.0))[ch] - sample_entry(vol, e, p - vec3(0.0, h, 0.0))[ch];
-    let gz = sample_entry(vol, e, p + vec3(0.0, 0.0, h))[ch] - sample_entry(vol, e, p - vec3(0.0, 0.0, h))[ch];
-    return vec3<f32>(gx, gy, gz) / (2.0 * h);
+// Central differences at the point at `t`, ½ voxel, per unit of local length.
+fn gradient(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, ch: u32) -> vec3<f32> {
+    let h = 0.5 / f32(vol.m);
+    let gx = sample_entry(vol, e, dir, t, vec3(h, 0.0, 0.0))[ch] - sample_entry(vol, e, dir, t, vec3(-h, 0.0, 0.0))[ch];
+    let gy = sample_entry(vol, e, dir, t, vec3(0.0, h, 0.0))[ch] - sample_entry(vol, e, dir, t, vec3(0.0, -h, 0.0))[ch];
+    let gz = sample_entry(vol, e, dir, t, vec3(0.0, 0.0, h))[ch] - sample_entry(vol, e, dir, t, vec3(0.0, 0.0, -h))[ch];
+    return vec3<f32>(gx, gy, gz) / (2.0 * h) * e.scale;
 }
 
 struct Shade {
@@ -237,8 +254,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
         var c: vec3<f32>;
         var alpha: f32;
         if vol.kind == VOXEL_KIND_MATERIAL {
-            let p = ray.origin + ray.dir * tm;
-            let ms = sample_mip(vol, q0, q1, q2, p, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
+            let ms = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
             (*stats).samples += 1u;
             let sigma = ms.v.w;
             if sigma <= 0.0 {
@@ -249,37 +265,33 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             let albedo = ms.v.xyz / sigma;
             var g = vec3(0.0);
             if shading {
-                g = gradient(vol, ms.entry, p, 3u);
+                g = gradient(vol, ms.entry, ray.dir, tm, 3u);
             }
             c = shade(shading, albedo, g, vol.normal_from_local, sh.light, sh.view) * alpha;
         } else if params.preintegration == 0u {
             // Post-classification: the midpoint's value over the whole step.
-            let p = ray.origin + ray.dir * tm;
-            let mm = sample_mip(vol, q0, q1, q2, p, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
+            let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
             (*stats).samples += 1u;
             let seg = segment(vol.tf_offset, mm.v.x, mm.v.x, dt);
             var g = vec3(0.0);
             if shading {
-                g = gradient(vol, mm.entry, p, 0u);
+                g = gradient(vol, mm.entry, ray.dir, tm, 0u);
             }
             c = seg.xyz * shade(shading, vec3(1.0), g, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         } else {
             if !have_front {
-                let pf = ray.origin + ray.dir * t;
-                s_front = sample_mip(vol, q0, q1, q2, pf, mip_level(vol.n, vol.m, ray.slope * max(t, ray.t_near)), mip).v.x;
+                s_front = sample_mip(vol, q0, q1, q2, ray.dir, t, mip_level(vol.n, vol.m, ray.slope * max(t, ray.t_near)), mip).v.x;
                 (*stats).samples += 1u;
                 have_front = true;
             }
-            let pb = ray.origin + ray.dir * t_sample;
-            let mb = sample_mip(vol, q0, q1, q2, pb, mip_level(vol.n, vol.m, ray.slope * max(t_sample, ray.t_near)), mip);
+            let mb = sample_mip(vol, q0, q1, q2, ray.dir, t_sample, mip_level(vol.n, vol.m, ray.slope * max(t_sample, ray.t_near)), mip);
             (*stats).samples += 1u;
             let seg = segment(vol.tf_offset, s_front, mb.v.x, dt);
             s_front = mb.v.x;
-            let p = ray.origin + ray.dir * tm;
             var g = vec3(0.0);
             if shading {
-                g = gradient(vol, mb.entry, p, 0u);
+                g = gradient(vol, mb.entry, ray.dir, tm, 0u);
             }
             c = seg.xyz * shade(shading, vec3(1.0), g, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
@@ -295,6 +307,47 @@ fn empty_entry() -> QueueEntry {
     return QueueEntry(0u, 0u, vec3(0.0), 0.0, false);
 }
 
+// The child digits of the current node, one child index per level (path[l] = digits of level
+// l + 1); after an exit they become the neighbour's, which the next descent follows.
+var<private> path: array<u32, MAX_DESCENT>;
+
+fn digits_of(n: u32, c: u32) -> vec3<u32> {
+    return vec3<u32>(c % n, (c / n) % n, c / (n * n));
+}
+
+// Steps the path of a level-`level` node to its neighbour along axis `a` (towards −a when
+// `down`), carrying through the levels above; false when the neighbour is outside the volume.
+fn step_path(n: u32, level: u32, a: i32, down: bool) -> bool {
+    var l = level;
+    for (var i = 0u; i < MAX_DESCENT && l > 0u; i++) {
+        var o = digits_of(n, path[l - 1u]);
+        if down {
+            if o[a] > 0u {
+                o[a] -= 1u;
+                path[l - 1u] = child_index(n, o);
+                return true;
+            }
+            o[a] = n - 1u;
+        } else {
+            if o[a] + 1u < n {
+                o[a] += 1u;
+                path[l - 1u] = child_index(n, o);
+                return true;
+            }
+            o[a] = 0u;
+        }
+        path[l - 1u] = child_index(n, o);
+        l -= 1u;
+    }
+    return false;
+}
+
+// The next level's Δ of a child with digit `o`, clamped to ±DELTA_LIMIT (src/reference/origin.rs
+// `child_delta`; the products stay below 2^31: |Δ| ≤ 2^24, N ≤ 64).
+fn child_delta(delta: vec3<i32>, n: u32, step: vec3<i32>, o: vec3<u32>) -> vec3<i32> {
+    return clamp(delta * i32(n) + step - vec3<i32>(o), vec3<i32>(-DELTA_LIMIT), vec3<i32>(DELTA_LIMIT));
+}
+
 // Integrates volume `vi` along `ray` into `acc`; returns the parameter where it stopped.
 fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<function, Accum>, stats: ptr<function, RayStats>) -> f32 {
     let vol = volumes[vi];
@@ -304,9 +357,8 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
     let inv = safe_inverse(ray.dir);
     let neg = vec3<bool>(ray.dir.x < 0.0, ray.dir.y < 0.0, ray.dir.z < 0.0);
     var t = ray.t_start;
-    var has_target = false;
+    // The next descent follows `path` down to target_level (the neighbour of the last exit).
     var target_level = 0u;
-    var target_coord = vec3<u32>(0u);
     var iterations = 0u;
     var requested = false; // at most one subdivision request per ray
     var requested_stat = false;
@@ -316,34 +368,31 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
             return t;
         }
         iterations += 1u;
-        let p = clamp(ray.origin + ray.dir * t, vec3(0.0), vec3(1.0));
         let footprint = ray.slope * max(t, ray.t_near);
 
-        // 1. kd-restart descent from the root.
+        // 1. kd-restart descent from the root, the origin in each node's units: Δ + offset.
         var level = 0u;
-        var coord = vec3<u32>(0u);
+        var coord = vec3<u32>(0u); // low 32 bits, for the contract's visit records only
         var index = 0u;
         var node = nodes[vol.node_offset];
         var size = 1.0;
-        var minc = vec3(0.0);
+        var scale = 1.0; // N^level
+        var ol = origins[ray.origin];
+        var delta = ol.step;
+        var rel = vec3<f32>(delta) + ol.offset;
         var q0 = empty_entry();
         var q1 = empty_entry();
         var q2 = empty_entry();
         var request = false;
         (*stats).fetches += 1u;
-        // Digit divisor of the target cell for the next level: N^(target_level - level - 1).
-        var divisor = 1u;
-        if has_target && target_level > 0u {
-            divisor = pow_u32(n, target_level - 1u);
-        }
         for (var depth = 0u; depth < MAX_DESCENT; depth++) {
             let bp = node_brick_pointer(node);
             if !node_is_constant(node) && bp != 0u {
                 q2 = q1;
                 q1 = q0;
-                q0 = QueueEntry(bp - 1u, level, minc, size, true);
+                q0 = QueueEntry(bp - 1u, level, rel, scale, true);
             }
-            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || size / nf < ray.min_cell {
+            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || level + 1u >= ORIGIN_LEVELS {
                 break;
             }
             if node_child_tile(node) == 0u {
@@ -351,11 +400,12 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                 break;
             }
             var o: vec3<u32>;
-            for (var a = 0; a < 3; a++) {
-                if has_target && level < target_level {
-                    o[a] = (target_coord[a] / divisor) % n;
-                } else {
-                    let x = (p[a] - minc[a]) / size * nf;
+            if level < target_level {
+                o = digits_of(n, path[level]);
+            } else {
+                let ts = t * scale;
+                for (var a = 0; a < 3; a++) {
+                    let x = (rel[a] + ray.dir[a] * ts) * nf;
                     let r = round(x);
                     var c = floor(x);
                     if abs(x - r) <= ON_PLANE_ULPS * F32_EPSILON * nf {
@@ -363,37 +413,30 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                     }
                     o[a] = u32(clamp(c, 0.0, nf - 1.0));
                 }
-            }
-            if has_target && level < target_level && divisor > 1u {
-                divisor /= n;
+                path[level] = child_index(n, o);
             }
             coord = coord * n + o;
             level += 1u;
             index = node_child_tile(node) * n * n * n + child_index(n, o);
             node = nodes[vol.node_offset + index];
             size /= nf;
-            minc = vec3<f32>(coord) * size;
+            scale *= nf;
+            ol = origins[ray.origin + level];
+            delta = child_delta(delta, n, ol.step, o);
+            rel = vec3<f32>(delta) + ol.offset;
             (*stats).fetches += 1u;
         }
 
-        // Exit face; every axis tied with the nearest steps at once.
-        let far = select(minc + vec3(size), minc, neg);
-        let t_axis = (far - ray.origin) * inv;
+        // Exit face, (b − Δ) − offset node units from the origin; every axis tied with the
+        // nearest steps at once.
+        let far_face = select(vec3<i32>(1), vec3<i32>(0), neg);
+        let t_axis = (vec3<f32>(far_face - delta) - ol.offset) / scale * inv;
         let t_exit = min(min(t_axis.x, t_axis.y), t_axis.z);
         let tie = 4.0 * ulp(max(abs(t_exit), size));
-        var next = coord;
         var leaves = false;
-        let cells = pow_u32(n, level);
+        var tied = vec3<bool>(false);
         for (var a = 0; a < 3; a++) {
-            if t_axis[a] - t_exit <= tie {
-                if neg[a] {
-                    if coord[a] == 0u { leaves = true; } else { next[a] -= 1u; }
-                } else if coord[a] + 1u >= cells {
-                    leaves = true;
-                } else {
-                    next[a] += 1u;
-                }
-            }
+            tied[a] = t_axis[a] - t_exit <= tie;
         }
         let t1 = max(min(t_exit, ray.t_end), t);
         (*stats).visited += 1u;
@@ -439,7 +482,10 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
 
         // 2. Integrate [t, t1] in this node.
         if node_is_constant(node) {
-            let v = decode_constant(node.y, vol.kind, vol.sigma_scale);
+            var v = decode_constant(node.y, vol.kind, vol.sigma_scale);
+            if vol.scale_free != 0u {
+                v *= scale;
+            }
             integrate_constant(vol, v, t1 - t, acc);
         } else if q0.valid {
             let stop = march_brick(vol, ray, q0, q1, q2, size / m, t, t1, sh, acc, stats);
@@ -447,12 +493,16 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                 return stop;
             }
         }
+        // The neighbour through the exit face (the path of the next descent).
+        for (var a = 0; a < 3; a++) {
+            if tied[a] && !step_path(n, level, a, neg[a]) {
+                leaves = true;
+            }
+        }
         if leaves {
             return t1;
         }
-        has_target = true;
         target_level = level;
-        target_coord = next;
         t = t1;
     }
     return t;

@@ -2,8 +2,8 @@
 // (src/reference/camera.rs, src/reference/render.rs). The contract kernel checks it.
 #define_import_path gv::view
 
-#import gv::traverse::{unit_box_interval, LocalRay, precision_floor}
-#import gv::bindings::{params, volumes}
+#import gv::traverse::{box_interval, LocalRay, ORIGIN_LEVELS}
+#import gv::bindings::{params, volumes, origins}
 
 struct GpuViewParams {
     // world_from_clip without the camera translation: eye-relative positions.
@@ -39,7 +39,9 @@ fn pixel_ray(view: GpuViewParams, frag: vec2<f32>) -> PixelRay {
 }
 
 // The local ray of volume `vi` for a world ray clipped at `t_max` (world); `t_end ≤ t_start`
-// when the box is missed. Returns the world entry distance in `entry`.
+// when the box is missed. Returns the world entry distance in `entry`. The eye is the view's
+// origin table of the volume (made in f64 on the CPU), not `pr.origin`: the box interval and
+// the traversal are exact however close the eye is to what it sees.
 struct VolumeRay {
     ray: LocalRay,
     entry: f32,
@@ -48,7 +50,6 @@ struct VolumeRay {
 
 fn volume_ray(view: GpuViewParams, vi: u32, pr: PixelRay, t_max: f32) -> VolumeRay {
     let m = volumes[vi].volume_from_world;
-    let o = (m * vec4<f32>(pr.origin, 1.0)).xyz;
     let dl = (m * vec4<f32>(pr.dir, 0.0)).xyz;
     let k = length(dl);
     var out: VolumeRay;
@@ -57,11 +58,12 @@ fn volume_ray(view: GpuViewParams, vi: u32, pr: PixelRay, t_max: f32) -> VolumeR
         return out;
     }
     let d = dl / k;
-    let box = unit_box_interval(o, d);
+    let table = vi * ORIGIN_LEVELS;
+    let box = box_interval(origins[table], d);
     let tn = pr.t_near * k;
     let t_start = max(box.x, tn);
     let t_end = min(box.y, t_max * k);
-    out.ray = LocalRay(o, d, t_start, t_end, tn, view.slope * params.lod_bias, precision_floor());
+    out.ray = LocalRay(table, d, t_start, t_end, tn, view.slope * params.lod_bias);
     out.entry = t_start / k;
     out.hit = t_end > t_start;
     return out;

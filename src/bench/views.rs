@@ -60,18 +60,23 @@ pub fn views(desc: &SceneDesc, levels: (u32, u32, u32)) -> Vec<View> {
     };
     let (c, s) = (v.translation, v.scale);
     let e = s.iter().cloned().fold(0.0f32, f32::max);
-    let cam = |position: [f32; 3], look_at: [f32; 3], fov: f32| Camera { position, look_at, fov_y_degrees: fov, ..base.clone() };
+    let wide = |v: [f32; 3]| v.map(f64::from);
+    let cam = |position: [f32; 3], look_at: [f32; 3], fov: f32| Camera { position: wide(position), look_at: wide(look_at), fov_y_degrees: fov, ..base.clone() };
     let grazing = cam(add(c, [0.0, 0.45 * s[1], 2.4 * e]), add(c, [0.0, 0.3 * s[1], 0.0]), base.fov_y_degrees);
     let inside = cam(add(c, mul(s, [0.1, 0.05, 0.15])), add(c, mul(s, [-0.3, -0.1, -0.5])), 70.0);
     let deep = cam(add(c, [0.08 * s[0], 0.12 * s[1], 0.9 * e]), add(c, [0.08 * s[0], 0.12 * s[1], 0.0]), 4.0);
-    let far = Camera { position: add(base.position, FAR_OFFSET), look_at: add(base.look_at, FAR_OFFSET), ..base.clone() };
+    let far = Camera {
+        position: wide(add(base.position.map(|x| x as f32), FAR_OFFSET)),
+        look_at: wide(add(base.look_at.map(|x| x as f32), FAR_OFFSET)),
+        ..base.clone()
+    };
     // λ = L_max − 1.5 at the centre: voxel size e / (M·N^λ) equals the footprint slope·d.
     let (n, m, max_level) = levels;
     let lambda = (max_level as f32 - 1.5).max(0.5);
     let voxel = e / (m as f32 * (n as f32).powf(lambda));
     let slope = 2.0 * (base.fov_y_degrees.to_radians() * 0.5).tan() / desc.settings.height as f32 * desc.settings.lod_bias;
     let dist = (voxel / slope).max(0.8 * e);
-    let towards = [base.position[0] - c[0], base.position[1] - c[1], base.position[2] - c[2]];
+    let towards = std::array::from_fn::<f32, 3, _>(|a| base.position[a] as f32 - c[a]);
     let len = (towards[0] * towards[0] + towards[1] * towards[1] + towards[2] * towards[2]).sqrt().max(1e-6);
     let lod = cam(add(c, towards.map(|x| x / len * dist)), c, base.fov_y_degrees);
     vec![

@@ -242,7 +242,7 @@ pub fn screen_score(frame: &CameraFrame, world_from_volume: &Affine3A, n: u32, k
     let size = key.size(n) as f32;
     let lo = key.min_corner(n).map(|x| x as f32);
     let centre = world_from_volume.transform_point3(Vec3::from(lo) + Vec3::splat(0.5 * size));
-    let to = (centre - frame.position).normalize_or_zero();
+    let to = (centre - frame.position.as_vec3()).normalize_or_zero();
     to.dot(frame.forward).clamp(-1.0, 1.0).acos()
 }
 

@@ -243,7 +243,7 @@ impl Hypertexture {
 
 impl BrickProducer for Hypertexture {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.material.sigma }
+        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.material.sigma, scale_free: false }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

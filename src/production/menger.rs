@@ -32,11 +32,14 @@ pub struct Menger {
     pub sigma: f32,
     /// Colour. Default (0.85, 0.8, 0.7).
     pub colour: [f32; 3],
+    /// `sigma` per unit of a node's size instead of local length: every level looks alike
+    /// ([`VolumeInfo::scale_free`]), for the deep zoom. Default false.
+    pub scale_free: bool,
 }
 
 impl Default for Menger {
     fn default() -> Self {
-        Menger { brick_levels: 3, max_level: 6, sigma: 600.0, colour: [0.85, 0.8, 0.7] }
+        Menger { brick_levels: 3, max_level: 6, sigma: 600.0, colour: [0.85, 0.8, 0.7], scale_free: false }
     }
 }
 
@@ -71,7 +74,7 @@ impl Menger {
 
 impl BrickProducer for Menger {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 3, m: self.m(), max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma }
+        VolumeInfo { n: 3, m: self.m(), max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: self.scale_free }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

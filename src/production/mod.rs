@@ -59,6 +59,10 @@ pub struct VolumeInfo {
     pub kind: VoxelKind,
     /// Extinction that maps to 255 in an RGBA8 constant (materials).
     pub sigma_scale: f32,
+    /// Materials: σ is per unit of the node's size, not of local length, so every level of
+    /// detail looks alike however deep the camera goes (the Menger deep zoom: a 2^-40 cube
+    /// is as opaque as the whole sponge). The traversal multiplies a level-L sample by N^L.
+    pub scale_free: bool,
 }
 
 impl VolumeInfo {

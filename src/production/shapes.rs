@@ -132,7 +132,7 @@ fn norm(d: [f64; 3]) -> f64 {
 
 impl BrickProducer for Shape {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma }
+        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: false }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

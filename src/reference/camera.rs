@@ -5,8 +5,11 @@
 //! a ray it is `near / dot(dir, forward)` (testing.md H6); the cone footprint at distance
 //! `t` is `slope · max(t, t_near)`, which floors it so a camera inside a volume does not
 //! ask for infinite detail at its eye.
+//!
+//! Positions are f64: a deep zoom puts the eye 2^-40 from a surface, where f32 world
+//! coordinates cannot tell the eye from what it looks at. Directions are f32.
 
-use bevy::math::Vec3;
+use bevy::math::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// A perspective camera.
@@ -14,9 +17,9 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct Camera {
     /// Eye position (world). Default (0, 0, 3).
-    pub position: [f32; 3],
+    pub position: [f64; 3],
     /// Point looked at (world). Default origin.
-    pub look_at: [f32; 3],
+    pub look_at: [f64; 3],
     /// Up direction. Default +y.
     pub up: [f32; 3],
     /// Vertical field of view in degrees. Default 45.
@@ -47,7 +50,7 @@ pub enum CameraError {
 /// A world-space ray through one pixel.
 #[derive(Clone, Copy, Debug)]
 pub struct PixelRay {
-    pub origin: Vec3,
+    pub origin: DVec3,
     /// Unit direction.
     pub dir: Vec3,
     /// Distance along the ray to the near plane.
@@ -59,7 +62,7 @@ pub struct PixelRay {
 /// Camera basis, validated.
 #[derive(Clone, Copy, Debug)]
 pub struct CameraFrame {
-    pub position: Vec3,
+    pub position: DVec3,
     pub forward: Vec3,
     pub right: Vec3,
     pub up: Vec3,
@@ -70,14 +73,14 @@ pub struct CameraFrame {
 impl Camera {
     /// Validates the camera and computes its basis.
     pub fn frame(&self) -> Result<CameraFrame, CameraError> {
-        let finite = |v: [f32; 3]| v.iter().all(|x| x.is_finite());
+        let finite = |v: [f64; 3]| v.iter().all(|x| x.is_finite());
         if !finite(self.position) {
             return Err(CameraError::NotFinite("position"));
         }
         if !finite(self.look_at) {
             return Err(CameraError::NotFinite("look_at"));
         }
-        if !finite(self.up) {
+        if !self.up.iter().all(|x| x.is_finite()) {
             return Err(CameraError::NotFinite("up"));
         }
         if !self.fov_y_degrees.is_finite() {
@@ -92,8 +95,8 @@ impl Camera {
         if self.near <= 0.0 {
             return Err(CameraError::BadNear(self.near));
         }
-        let position = Vec3::from(self.position);
-        let forward = (Vec3::from(self.look_at) - position).normalize_or_zero();
+        let position = DVec3::from(self.position);
+        let forward = (DVec3::from(self.look_at) - position).normalize_or_zero().as_vec3();
         let right = forward.cross(Vec3::from(self.up)).normalize_or_zero();
         if forward == Vec3::ZERO || right == Vec3::ZERO {
             return Err(CameraError::Degenerate);

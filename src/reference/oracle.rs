@@ -72,7 +72,7 @@ pub fn render_oracle(volumes: &[VolumeInstance], camera: &Camera, settings: &Ren
             let v = &volumes[hit.volume];
             let sp = ShadeParams { enabled: settings.shading, light, view: -ray.dir, normal_from_local: v.normal_from_local() };
             let r = &hit.ray;
-            stats.samples += oracle_volume(v, r.origin.as_dvec3(), r.dir.as_dvec3(), r.t_start as f64, r.t_end as f64, oversample, &sp, &mut acc);
+            stats.samples += oracle_volume(v, r.origin, r.dir.as_dvec3(), r.t_start as f64, r.t_end as f64, oversample, &sp, &mut acc);
         }
         (Accum { colour: acc.0.as_vec3(), transmittance: acc.1 as f32 }, stats)
     });

@@ -7,7 +7,7 @@
 //! of the mirror descends). Without streaming this is what the renderers draw; with it,
 //! the same set is what the rays converge to.
 
-use bevy::math::{Affine3A, Vec3};
+use bevy::math::{Affine3A, DVec3};
 
 use super::camera::CameraFrame;
 use crate::structure::{NodeKey, RefinePolicy};
@@ -33,25 +33,25 @@ impl CameraLod {
 }
 
 impl RefinePolicy for CameraLod {
+    // In f64, like the camera: a deep zoom refines nodes 2^-40 wide next to the eye.
     fn refine(&self, key: NodeKey) -> bool {
-        let size = key.size(self.n) as f32;
-        let lo = key.min_corner(self.n).map(|x| x as f32);
-        let centre_local = Vec3::from(lo) + Vec3::splat(0.5 * size);
+        let size = key.size(self.n);
+        let centre_local = DVec3::from(key.min_corner(self.n)) + DVec3::splat(0.5 * size);
         let m3 = self.world_from_volume.matrix3;
-        let s_max = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length());
-        let centre = self.world_from_volume.transform_point3(centre_local);
-        let radius = 0.5 * size * 3f32.sqrt() * s_max;
+        let s_max = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length()) as f64;
+        let centre = super::render::world_point(&self.world_from_volume, centre_local);
+        let radius = 0.5 * size * 3f64.sqrt() * s_max;
         let to = centre - self.frame.position;
         let dist = to.length();
         if dist > radius {
             // Outside the view cone?
-            let cos = to.dot(self.frame.forward) / dist;
+            let cos = to.dot(self.frame.forward.as_dvec3()) / dist;
             let angle = cos.clamp(-1.0, 1.0).acos();
-            if angle - (radius / dist).clamp(-1.0, 1.0).asin() > self.half_angle {
+            if angle - (radius / dist).clamp(-1.0, 1.0).asin() > self.half_angle as f64 {
                 return false;
             }
         }
-        let nearest = (dist - radius).max(self.frame.near);
-        size / self.m as f32 * s_max > self.slope * nearest
+        let nearest = (dist - radius).max(self.frame.near as f64);
+        size / self.m as f64 * s_max > self.slope as f64 * nearest
     }
 }

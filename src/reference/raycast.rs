@@ -1,10 +1,13 @@
 //! `raycast_volume`: the f32 CPU twin of the GPU traversal of one volume (paper §5.1–5.2).
 //!
-//! Per ray, in the volume's local cube `[0,1]^3`:
+//! Per ray, in the volume's local cube `[0,1]^3`, in camera-relative coordinates
+//! ([`super::origin`]): a node never sees a position, only where the ray origin is in its
+//! own units, `Δ + offset`, and the point `(Δ + offset) + d·t·N^L`.
 //!
 //! 1. **kd-restart descent** (§5.1, [HSHH07]): from the root, child = `int(x·N)` of the
-//!    point `o + t·d`, until the node is constant, terminal, not refined on the GPU, or fine
-//!    enough: its voxel `N^-L/M` is no larger than the cone footprint `lod_bias·slope·max(t, t_near)`.
+//!    point at `t` in the node's units, until the node is constant, terminal, not refined on
+//!    the GPU, or fine enough: its voxel `N^-L/M` is no larger than the cone footprint
+//!    `lod_bias·slope·max(t, t_near)`.
 //!    The bricks of the last three nodes met on the way are kept in a 3-entry queue (§5.2).
 //! 2. **Integrate the node's segment** up to its exit face: constant nodes in closed form
 //!    (`α = 1 − e^{−σ·ℓ}`), bricks by ray marching with steps of `step · max(footprint,
@@ -17,11 +20,13 @@
 //!
 //! Numerics: direction components are clamped to `|d| ≥ 2^-23` keeping their side, decided
 //! by `d < 0` (H1); a point on a plane belongs to the child the ray moves into (H3).
-//! Positions are f32 in the unit cube, so levels past ~20 (N = 2) lose exactness — the
-//! precision cliff measured in `tests/numerics.rs`.
+//! Camera-relative coordinates remove the f32 precision cliff of unit-cube positions
+//! (~level 20 for N = 2, the paper's 2^19 zoom): `tests/numerics.rs` and `tests/deep_zoom.rs`
+//! check cells and pictures down to 2^-40.
 
-use bevy::math::Vec3;
+use bevy::math::{DVec3, Vec3};
 
+use super::origin::{DELTA_LIMIT, OriginLevel, child_delta, origin_levels};
 use super::shading::{ShadeParams, shade};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
@@ -43,7 +48,8 @@ pub const MIP_QUEUE: usize = 3;
 /// A ray in a volume's local cube.
 #[derive(Clone, Copy, Debug)]
 pub struct LocalRay {
-    pub origin: Vec3,
+    /// Origin (local), in f64: the traversal sees it through its origin table.
+    pub origin: DVec3,
     /// Unit direction in local space.
     pub dir: Vec3,
     /// Parameter interval to integrate (local lengths).
@@ -53,15 +59,7 @@ pub struct LocalRay {
     pub t_near: f32,
     /// Cone spread per unit length (already scaled by the LOD bias).
     pub slope: f32,
-    /// The descent never enters cells smaller than this: below it f32 positions cannot
-    /// address cells exactly, so the LOD is clamped there (coarser but right). Default
-    /// [`PRECISION_FLOOR`].
-    pub min_cell: f32,
 }
-
-/// Smallest cell the f32 mirror descends into: 2^-20 of the unit cube, 8 ulps of 1.0.
-/// The precision cliff measured in `tests/numerics.rs` sits just below it.
-pub const PRECISION_FLOOR: f32 = 1.0 / 1_048_576.0;
 
 /// Accumulated radiance and transmittance of a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -116,19 +114,28 @@ pub struct VolumeMaterial<'a> {
     pub preintegrated: bool,
 }
 
+/// A brick of the mip queue: the ray origin in its node's units (`Δ + offset`) and the
+/// node's scale `N^L`, so the brick coordinate of the point at `t` is `rel + d·t·scale`.
 #[derive(Clone, Copy)]
 struct QueueEntry {
     slot: u32,
     level: u32,
-    min: Vec3,
-    size: f32,
+    rel: Vec3,
+    scale: f32,
 }
 
 /// Ray-box interval of the unit cube, with the clamped inverse direction (H1).
-pub fn unit_box_interval(origin: Vec3, dir: Vec3) -> (f32, f32) {
+pub fn unit_box_interval(origin: DVec3, dir: Vec3) -> (f32, f32) {
+    box_interval(&origin_levels(origin, 2, 1)[0], dir)
+}
+
+/// Ray-box interval of the unit cube from the root level of an origin table: face `b` is
+/// `(b − cell_0) − offset_0` away along each axis, exact near the faces.
+pub fn box_interval(root: &OriginLevel, dir: Vec3) -> (f32, f32) {
     let inv = safe_inverse(dir);
-    let t0 = (Vec3::ZERO - origin) * inv;
-    let t1 = (Vec3::ONE - origin) * inv;
+    let face = |b: i32| Vec3::from_array(std::array::from_fn(|a| (b - root.step[a]) as f32 - root.offset[a]));
+    let t0 = face(0) * inv;
+    let t1 = face(1) * inv;
     let lo = t0.min(t1);
     let hi = t0.max(t1);
     (lo.max_element(), hi.min_element())
@@ -163,6 +170,8 @@ pub fn raycast_volume(
     let nf = n as f32;
     let inv = safe_inverse(ray.dir);
     let neg = [ray.dir.x < 0.0, ray.dir.y < 0.0, ray.dir.z < 0.0];
+    // The origin at every level the descent can reach (the root and MAX_DESCENT below it).
+    let origin = origin_levels(ray.origin, n, (tree.info.max_level as usize + 2).min(MAX_DESCENT as usize + 1));
     let mut t = ray.t_start;
     // Same-level neighbour the next descent must enter (level, coord), from the last exit.
     let mut target: Option<NodeKey> = None;
@@ -173,34 +182,36 @@ pub fn raycast_volume(
             return t;
         }
         iterations += 1;
-        let p = (ray.origin + ray.dir * t).clamp(Vec3::ZERO, Vec3::ONE);
         let footprint = ray.slope * t.max(ray.t_near);
 
-        // 1. kd-restart descent from the root.
+        // 1. kd-restart descent from the root, the origin in each node's units: Δ + offset.
         let mut key = NodeKey::ROOT;
         let mut index = 0u32;
         let mut node = tree.nodes.get(0);
         let mut size = 1.0f32;
-        let mut min = Vec3::ZERO;
+        let mut scale = 1.0f32; // N^level
+        let mut delta: [i32; 3] = origin[0].step;
+        let mut rel = rel_origin(delta, &origin[0]);
         let mut queue: [Option<QueueEntry>; MIP_QUEUE] = [None; MIP_QUEUE];
         let mut request = false;
         stats.fetches += 1;
         for _ in 0..MAX_DESCENT {
             if let Some(slot) = node.brick_slot() {
                 queue.rotate_right(1);
-                queue[0] = Some(QueueEntry { slot, level: key.level, min, size });
+                queue[0] = Some(QueueEntry { slot, level: key.level, rel, scale });
             }
-            if node.is_constant() || node.is_terminal() || size / m <= footprint || size / nf < ray.min_cell {
+            if node.is_constant() || node.is_terminal() || size / m <= footprint || key.level as usize + 1 >= origin.len() {
                 break;
             }
             if node.child_tile() == 0 {
                 request = true; // finer data wanted but not resident
                 break;
             }
+            let ts = t * scale;
             let o: [u32; 3] = std::array::from_fn(|a| match target {
                 Some(tk) if key.level < tk.level => digit(n, tk.coord[a], tk.level, key.level + 1),
                 _ => {
-                    let x = (p[a] - min[a]) / size * nf;
+                    let x = (rel[a] + ray.dir[a] * ts) * nf;
                     // Within 4 ulps of a child plane counts as on it (N = 3 scales are
                     // inexact in f32): the point belongs to the child the ray moves into.
                     let r = x.round();
@@ -212,13 +223,20 @@ pub fn raycast_volume(
             index = node.child_tile() * n * n * n + child_index(n, o);
             node = tree.nodes.get(index);
             size /= nf;
-            min = Vec3::new(key.coord[0] as f32, key.coord[1] as f32, key.coord[2] as f32) * size;
+            scale *= nf;
+            let level = &origin[key.level as usize];
+            delta = std::array::from_fn(|a| child_delta(delta[a], n, level.step[a], o[a]));
+            rel = rel_origin(delta, level);
             stats.fetches += 1;
         }
 
-        // Exit face of the node; every axis tied with the nearest steps at once.
-        let far = Vec3::new(if neg[0] { min.x } else { min.x + size }, if neg[1] { min.y } else { min.y + size }, if neg[2] { min.z } else { min.z + size });
-        let t_axis = (far - ray.origin) * inv;
+        // Exit face of the node, `(b − Δ) − offset` node units from the origin; every axis
+        // tied with the nearest steps at once.
+        let offset = origin[key.level as usize].offset;
+        let t_axis = Vec3::from_array(std::array::from_fn(|a| {
+            let b = if neg[a] { 0 } else { 1 };
+            ((b - delta[a]) as f32 - offset[a]) / scale * inv[a]
+        }));
         let t_exit = t_axis.min_element();
         let tie = 4.0 * ulp(t_exit.abs().max(size));
         let mut next = key;
@@ -249,6 +267,7 @@ pub fn raycast_volume(
         // 2. Integrate [t, t1] in this node.
         if node.is_constant() {
             let v = decode_constant(node.constant_rgba8(), mat.kind, tree.info.sigma_scale);
+            let v = if tree.info.scale_free { v.map(|c| c * scale) } else { v };
             integrate_constant(mat, v, t1 - t, acc);
         } else if queue[0].is_some() {
             let stop = march_brick(tree, mat, ray, &queue, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
@@ -263,6 +282,12 @@ pub fn raycast_volume(
         t = t1;
     }
     t
+}
+
+/// The origin in a node's units relative to its corner: `Δ + offset` (f32; `Δ` is exact).
+fn rel_origin(delta: [i32; 3], level: &OriginLevel) -> Vec3 {
+    debug_assert!(delta.iter().all(|d| d.abs() <= DELTA_LIMIT));
+    Vec3::from_array(std::array::from_fn(|a| delta[a] as f32 + level.offset[a]))
 }
 
 fn ulp(x: f32) -> f32 {
@@ -299,17 +324,23 @@ pub fn mip_level(n: u32, m: u32, footprint: f32) -> f32 {
     -(m as f32 * footprint).ln() / (n as f32).ln()
 }
 
-fn sample_entry(tree: &VolumeTree, e: &QueueEntry, p: Vec3) -> Voxel {
-    let u = (p - e.min) / e.size;
+/// The brick coordinate of the point at `t` of `dir` in entry `e`, shifted by `du` (brick units).
+fn sample_entry(tree: &VolumeTree, e: &QueueEntry, dir: Vec3, t: f32, du: Vec3) -> Voxel {
+    let u = e.rel + dir * (t * e.scale) + du;
     tree.bricks.sample(e.slot, u.to_array())
 }
 
 /// Quadrilinear sample at `p`: the two queue levels around `λ`, or the finest one.
 /// Returns the voxel and the queue entry used for the gradient (the finer of the two).
-fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], p: Vec3, lambda: f32, mip: bool) -> (Voxel, QueueEntry) {
+fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: Vec3, t: f32, lambda: f32, mip: bool) -> (Voxel, QueueEntry) {
     let finest = queue[0].unwrap();
+    // Scale-free volumes: a level-L voxel's σ (and premultiplied colour) is per node size.
+    let at = |e: &QueueEntry| {
+        let v = sample_entry(tree, e, dir, t, Vec3::ZERO);
+        if tree.info.scale_free { v.map(|c| c * e.scale) } else { v }
+    };
     if !mip || lambda >= finest.level as f32 {
-        return (sample_entry(tree, &finest, p), finest);
+        return (at(&finest), finest);
     }
     // Entry for level ℓ sits at queue index finest.level - ℓ, when present.
     let coarse_level = lambda.floor().max(0.0) as u32;
@@ -317,11 +348,11 @@ fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], p: Vec
     let (Some(fine), Some(coarse)) = (pick(coarse_level + 1), pick(coarse_level)) else {
         // Beyond the queue: the coarsest entry we hold.
         let e = queue.iter().flatten().last().copied().unwrap();
-        return (sample_entry(tree, &e, p), e);
+        return (at(&e), e);
     };
     let w = (lambda - coarse_level as f32).clamp(0.0, 1.0);
-    let a = sample_entry(tree, &coarse, p);
-    let b = sample_entry(tree, &fine, p);
+    let a = at(&coarse);
+    let b = at(&fine);
     (std::array::from_fn(|c| a[c] + (b[c] - a[c]) * w), fine)
 }
 
@@ -353,8 +384,7 @@ fn march_brick(
         let (tm, t_sample) = (t + 0.5 * dt, t + dt);
         let (c, alpha) = match mat.kind {
             VoxelKind::Material => {
-                let p = ray.origin + ray.dir * tm;
-                let (v, e) = sample_mip(tree, queue, p, mip_level(n, m, ray.slope * tm.max(ray.t_near)), mip);
+                let (v, e) = sample_mip(tree, queue, ray.dir, tm, mip_level(n, m, ray.slope * tm.max(ray.t_near)), mip);
                 stats.samples += 1;
                 let sigma = v[3];
                 if sigma <= 0.0 {
@@ -363,22 +393,18 @@ fn march_brick(
                 }
                 let alpha = 1.0 - (-sigma * dt).exp();
                 let albedo = Vec3::new(v[0], v[1], v[2]) / sigma;
-                let lit = shade(&mat.shade, albedo, || gradient(tree, &e, p, 3));
+                let lit = shade(&mat.shade, albedo, || gradient(tree, &e, ray.dir, tm, 3));
                 (lit * alpha, alpha)
             }
             VoxelKind::Scalar => {
                 let Some(tf) = mat.transfer else { return t1 };
-                let scalar = |tt: f32| {
-                    let p = ray.origin + ray.dir * tt;
-                    sample_mip(tree, queue, p, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip)
-                };
-                let p = ray.origin + ray.dir * tm;
+                let scalar = |tt: f32| sample_mip(tree, queue, ray.dir, tt, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip);
                 if !mat.preintegrated {
                     // Post-classification: the midpoint's value over the whole step.
                     let (vm, e) = scalar(tm);
                     stats.samples += 1;
                     let (c, alpha) = tf.segment(vm[0], vm[0], dt);
-                    let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, p, 0));
+                    let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, ray.dir, tm, 0));
                     acc.colour += acc.transmittance * Vec3::from(c) * lit;
                     acc.transmittance *= 1.0 - alpha;
                     t += dt;
@@ -395,7 +421,7 @@ fn march_brick(
                 stats.samples += 1;
                 s_front = Some(vb[0]);
                 let (c, alpha) = tf.segment(sf, vb[0], dt);
-                let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, p, 0));
+                let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, ray.dir, tm, 0));
                 (Vec3::from(c) * lit, alpha)
             }
         };
@@ -406,10 +432,10 @@ fn march_brick(
     if t < t1 { t } else { t1 }
 }
 
-/// Central-difference gradient of channel `ch` in one brick, step ½ voxel (stays inside
-/// the one-voxel apron, testing.md H12).
-fn gradient(tree: &VolumeTree, e: &QueueEntry, p: Vec3, ch: usize) -> Vec3 {
-    let h = 0.5 * e.size / tree.info.m as f32;
-    let s = |q: Vec3| sample_entry(tree, e, q)[ch];
-    Vec3::new(s(p + Vec3::X * h) - s(p - Vec3::X * h), s(p + Vec3::Y * h) - s(p - Vec3::Y * h), s(p + Vec3::Z * h) - s(p - Vec3::Z * h)) / (2.0 * h)
+/// Central-difference gradient of channel `ch` in one brick at the point at `t`, step ½
+/// voxel (stays inside the one-voxel apron, testing.md H12), per unit of local length.
+fn gradient(tree: &VolumeTree, e: &QueueEntry, dir: Vec3, t: f32, ch: usize) -> Vec3 {
+    let h = 0.5 / tree.info.m as f32; // brick units
+    let s = |du: Vec3| sample_entry(tree, e, dir, t, du)[ch];
+    Vec3::new(s(Vec3::X * h) - s(-Vec3::X * h), s(Vec3::Y * h) - s(-Vec3::Y * h), s(Vec3::Z * h) - s(-Vec3::Z * h)) / (2.0 * h) * e.scale
 }

@@ -12,7 +12,7 @@ use bevy::math::Vec3;
 use super::camera::{Camera, CameraError, CameraFrame, PixelRay};
 use super::image::Image;
 use super::instance::VolumeInstance;
-use super::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, VolumeMaterial, raycast_volume, unit_box_interval};
+use super::raycast::{Accum, LocalRay, RayStats, VolumeMaterial, raycast_volume, unit_box_interval};
 use super::settings::{RenderSettings, SettingsError};
 use super::shading::ShadeParams;
 
@@ -55,7 +55,7 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
     let mut hits = Vec::with_capacity(volumes.len());
     for (i, v) in volumes.iter().enumerate() {
         let volume_from_world = v.world_from_volume.inverse();
-        let o = volume_from_world.transform_point3(ray.origin);
+        let o = local_origin(&v.world_from_volume, ray.origin);
         let d = volume_from_world.transform_vector3(ray.dir);
         let k = d.length();
         if !(k > 0.0 && k.is_finite()) {
@@ -69,12 +69,29 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
             hits.push(VolumeHit {
                 volume: i,
                 world_entry: t_start / k,
-                ray: LocalRay { origin: o, dir: d, t_start, t_end: t1, t_near, slope: ray.slope * lod_bias, min_cell: PRECISION_FLOOR },
+                ray: LocalRay { origin: o, dir: d, t_start, t_end: t1, t_near, slope: ray.slope * lod_bias },
             });
         }
     }
     hits.sort_by(|a, b| a.world_entry.total_cmp(&b.world_entry));
     hits
+}
+
+/// `world_from_volume` in f64 (its f32 entries are exact in f64).
+pub fn affine_f64(world_from_volume: &bevy::math::Affine3A) -> bevy::math::DAffine3 {
+    let m = world_from_volume.matrix3;
+    let m = bevy::math::DMat3::from_cols(m.x_axis.as_dvec3(), m.y_axis.as_dvec3(), m.z_axis.as_dvec3());
+    bevy::math::DAffine3::from_mat3_translation(m, world_from_volume.translation.as_dvec3())
+}
+
+/// A world point in a volume's local coordinates, in f64 (the camera of a deep zoom).
+pub fn local_origin(world_from_volume: &bevy::math::Affine3A, p: bevy::math::DVec3) -> bevy::math::DVec3 {
+    affine_f64(world_from_volume).inverse().transform_point3(p)
+}
+
+/// A local point in world coordinates, in f64.
+pub fn world_point(world_from_volume: &bevy::math::Affine3A, p: bevy::math::DVec3) -> bevy::math::DVec3 {
+    affine_f64(world_from_volume).transform_point3(p)
 }
 
 /// Traces one volume's local ray with the f32 mirror, lit as seen along `view_dir` (world,

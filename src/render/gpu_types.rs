@@ -2,12 +2,13 @@
 //! shaders. `tests/wgsl.rs` checks every field offset against naga's layout of the WGSL.
 //!
 //! ```text
-//!  GpuVolume (160 B, storage)                       GpuRayParams (64 B, uniform)
+//!  GpuVolume (176 B, storage)                       GpuRayParams (64 B, uniform)
 //!    0  volume_from_world   mat4x4<f32>               0 light_dir vec3  12 step
 //!   64  normal_from_local   mat3x3<f32> (3×vec4)     16 lod_bias 20 opacity_threshold
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
 //!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug 48 preintegration
+//!  160  scale_free pad pad pad
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -34,6 +35,11 @@ pub struct GpuVolume {
     pub tile_offset: u32,
     /// First brick slot of this volume in the feedback's brick stamps.
     pub brick_offset: u32,
+    /// 1: σ per unit of node size ([`crate::production::VolumeInfo::scale_free`]).
+    pub scale_free: u32,
+    pub pad_a: u32,
+    pub pad_b: u32,
+    pub pad_c: u32,
 }
 
 /// Where a volume's brick slots sit in the atlas (`shaders/gv/brick.wgsl`).
@@ -109,7 +115,8 @@ pub struct GpuContractRay {
     pub t_end: f32,
     pub t_near: f32,
     pub slope: f32,
-    pub min_cell: f32,
+    /// First entry of the ray's origin table (group 0, binding 6).
+    pub table: u32,
     pub volume: u32,
 }
 

@@ -241,7 +241,7 @@ impl HeadlessSession {
                 Msaa::Off,
                 Tonemapping::None,
                 DebandDither::Disabled,
-                VoxelCamera { feedback: opts.feedback, debug: opts.debug, ..VoxelCamera::from(s) },
+                VoxelCamera { feedback: opts.feedback, debug: opts.debug, eye: Some(bevy::math::DVec3::from(desc.camera.position)), ..VoxelCamera::from(s) },
             ))
             .id();
         let mut session = HeadlessSession {
@@ -293,7 +293,7 @@ impl HeadlessSession {
         *e.get_mut::<Projection>().expect("the session's camera has a projection") = Projection::Perspective(projection);
         *e.get_mut::<Transform>().expect("the session's camera has a transform") = transform;
         let mut vc = e.get_mut::<VoxelCamera>().expect("the session's camera is a voxel camera");
-        *vc = VoxelCamera { feedback, debug: vc.debug, ..VoxelCamera::from(settings) };
+        *vc = VoxelCamera { feedback, debug: vc.debug, eye: Some(bevy::math::DVec3::from(camera.position)), ..VoxelCamera::from(settings) };
     }
 
     /// One update with the device polled to completion.

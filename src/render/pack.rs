@@ -184,6 +184,8 @@ pub fn layout_volumes(volumes: &[LayoutVolume], limits: PoolLimits) -> Result<Po
             tf_offset,
             tile_offset: layout.tiles,
             brick_offset: layout.slots,
+            scale_free: v.info.scale_free as u32,
+            ..GpuVolume::default()
         });
         layout.nodes += v.tiles * v.info.n.pow(3);
         layout.tiles += v.tiles;

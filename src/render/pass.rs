@@ -42,6 +42,7 @@ use super::shader_defs::shader_defs;
 use crate::cache::FeedbackMode;
 use crate::plugin::{VolumeWorkingSet, VoxelCamera};
 use crate::reference::instance::VolumeInstance;
+use crate::reference::origin::{ORIGIN_LEVELS, OriginLevel, origin_table};
 
 /// WGSL sources, embedded so the plugin works from any working directory.
 const LIBRARIES: &[(&str, &str)] = &[
@@ -374,6 +375,7 @@ fn write_stream_frame(pools: &mut GpuPools, queue: &RenderQueue, streams: &mut E
         set_transform(g, *xf);
     }
     queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
+    pools.volume_templates.clone_from(&table); // the views' origin tables need the transforms
     for up in streams.uploads.drain(..) {
         let Some(gpu) = layout.volumes.get(up.volume) else { continue };
         let tl = gpu.n.pow(3);
@@ -433,6 +435,7 @@ fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastShader>, cac
                 storage_buffer_read_only_sized(false, None),
                 texture_3d(TextureSampleType::Float { filterable: true }),
                 sampler(SamplerBindingType::Filtering),
+                storage_buffer_read_only_sized(false, None),
                 storage_buffer_read_only_sized(false, None),
             ),
         ),
@@ -555,11 +558,13 @@ impl SpecializedRenderPipeline for RaycastPipeline {
     }
 }
 
-/// Per-view uniform buffers of the pass (ray params and view), kept across frames.
+/// Per-view buffers of the pass (ray params, view, the eye's origin table per volume), kept
+/// across frames.
 #[derive(Component, Clone)]
 struct RaycastUniforms {
     params: Buffer,
     view: Buffer,
+    origins: Buffer,
 }
 
 /// Per-view pipeline and bind groups of the ray-cast pass.
@@ -576,7 +581,7 @@ pub struct ViewRaycast {
 /// The resources of a view's two main bind groups (uniforms, node and volume buffers,
 /// transfer table; atlas and depth views).
 #[derive(Clone, Copy, PartialEq)]
-struct BindKey([BufferId; 5], [TextureViewId; 2]);
+struct BindKey([BufferId; 6], [TextureViewId; 2]);
 
 /// Streaming work of a view after its ray-cast pass.
 enum ViewFeedback {
@@ -652,11 +657,14 @@ fn prepare_views(
             params.frame = fb.frame;
         }
         let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
+        let eye = settings.0.eye.unwrap_or_else(|| view.world_from_view.translation().as_dvec3());
+        let origins = eye_origins(&pools.volume_templates, eye);
         // Uniform buffers live with the view and are rewritten in place each frame.
-        let uniforms = match uniforms {
+        let uniforms = match uniforms.filter(|u| u.origins.size() >= origins.len() as u64) {
             Some(u) => {
                 queue.write_buffer(&u.params, 0, bytemuck::bytes_of(&params));
                 queue.write_buffer(&u.view, 0, bytemuck::bytes_of(&gv_view));
+                queue.write_buffer(&u.origins, 0, &origins);
                 u.clone()
             }
             None => {
@@ -667,16 +675,28 @@ fn prepare_views(
                         usage: BufferUsages::UNIFORM | BufferUsages::COPY_DST,
                     })
                 };
-                let u = RaycastUniforms { params: uniform("gv_params", bytemuck::bytes_of(&params)), view: uniform("gv_view", bytemuck::bytes_of(&gv_view)) };
+                let origins = device.create_buffer_with_data(&BufferInitDescriptor {
+                    label: Some("gv_origins"),
+                    contents: &origins,
+                    usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
+                });
+                let u = RaycastUniforms {
+                    params: uniform("gv_params", bytemuck::bytes_of(&params)),
+                    view: uniform("gv_view", bytemuck::bytes_of(&gv_view)),
+                    origins,
+                };
                 commands.entity(entity).insert(u.clone());
                 u
             }
         };
         let (params_buf, view_buf) = (&uniforms.params, &uniforms.view);
-        let key = BindKey([params_buf.id(), pools.nodes.id(), pools.volumes.id(), pools.tf.id(), view_buf.id()], [pools.atlas_view.id(), depth.view().id()]);
+        let key = BindKey(
+            [params_buf.id(), pools.nodes.id(), pools.volumes.id(), pools.tf.id(), view_buf.id(), uniforms.origins.id()],
+            [pools.atlas_view.id(), depth.view().id()],
+        );
         let (pools_group, view_group) = match previous.filter(|p| p.key == key) {
             Some(p) => (p.pools.clone(), p.view.clone()),
-            None => make_main_groups(&device, &cache, &pipeline, &pools, params_buf, view_buf, depth),
+            None => make_main_groups(&device, &cache, &pipeline, &pools, &uniforms, depth),
         };
         let readback = streams.readback.as_ref().and_then(|h| shader_buffers.get(h));
         let capacity = streams.readback_words.saturating_sub(super::shader_defs::COMPACT_HEADER);
@@ -791,10 +811,10 @@ fn make_main_groups(
     cache: &PipelineCache,
     pipeline: &RaycastPipeline,
     pools: &GpuPools,
-    params_buf: &Buffer,
-    view_buf: &Buffer,
+    uniforms: &RaycastUniforms,
     depth: &ViewDepthTexture,
 ) -> (BindGroup, BindGroup) {
+    let (params_buf, view_buf) = (&uniforms.params, &uniforms.view);
     let pools_group = device.create_bind_group(
         "gv_pools",
         &cache.get_bind_group_layout(&pipeline.pools_layout),
@@ -805,6 +825,7 @@ fn make_main_groups(
             &pools.atlas_view,
             &pools.sampler,
             pools.tf.as_entire_binding(),
+            uniforms.origins.as_entire_binding(),
         )),
     );
     let view_group = device.create_bind_group(
@@ -813,6 +834,20 @@ fn make_main_groups(
         &BindGroupEntries::sequential((view_buf.as_entire_binding(), depth.view())),
     );
     (pools_group, view_group)
+}
+
+/// The eye's origin table in every volume (`ORIGIN_LEVELS` entries each, in volume order),
+/// made in f64 from `eye` (world) and each volume's `volume_from_world`.
+pub fn eye_origins(volumes: &[GpuVolume], eye: bevy::math::DVec3) -> Vec<u8> {
+    let mut out = Vec::with_capacity(volumes.len().max(1) * ORIGIN_LEVELS * std::mem::size_of::<OriginLevel>());
+    for v in volumes {
+        let local = Mat4::from_cols_array_2d(&v.volume_from_world).as_dmat4().transform_point3(eye);
+        out.extend_from_slice(bytemuck::cast_slice(&origin_table(local, v.n)));
+    }
+    if volumes.is_empty() {
+        out.extend_from_slice(bytemuck::cast_slice(&origin_table(bevy::math::DVec3::ZERO, 2)));
+    }
+    out
 }
 
 /// The per-view uniform of the pass from a camera's projection, transform and viewport
@@ -844,7 +879,7 @@ pub fn pixel_ray_from_view(view: &GpuViewParams, frag: Vec2) -> crate::reference
     let h = relative_from_clip * Vec4::new(ndc.x, ndc.y, 1.0, 1.0);
     let origin = Vec3::from(view.camera_position);
     let dir = (h.xyz() / h.w).normalize();
-    crate::reference::camera::PixelRay { origin, dir, t_near: view.near / dir.dot(Vec3::from(view.forward)), slope: view.slope }
+    crate::reference::camera::PixelRay { origin: origin.as_dvec3(), dir, t_near: view.near / dir.dot(Vec3::from(view.forward)), slope: view.slope }
 }
 
 /// The ray-cast pass: one fullscreen triangle per voxel camera, then the feedback

@@ -11,6 +11,7 @@
 //! | `scan` | the brain tiled 2×2×2 (512^3) with Perlin detail (§7 Example 1) | tiling, procedural detail |
 //! | `bunny` | the Stanford bunny's distance field, 8 octaves in a shell (§7 Example 3) | mesh SDF, hypertexture material |
 //! | `cumulus` | noise-amplified balls, N = 2, M = 32, 2048^3 (§7 Example 4) | large bricks, soft density |
+//! | `menger_zoom` | the sponge from its centre towards a corner; [`menger_zoom`] goes 3^k closer (§7 Example 2) | camera-relative coordinates to 2^41 |
 
 use super::{FileVolumeDesc, HypertextureDesc, MaterialRef, ProducerDesc, SceneDesc, VolumeDesc};
 use crate::production::detail::NoiseDetail;
@@ -21,10 +22,32 @@ use crate::production::shapes::{Geometry, Shape};
 use crate::reference::camera::Camera;
 
 /// Names of the built-in scenes.
-pub const NAMES: &[&str] = &["default", "sphere", "slab", "menger", "cloud", "brain", "scan", "bunny", "cumulus"];
+pub const NAMES: &[&str] = &["default", "sphere", "slab", "menger", "cloud", "brain", "scan", "bunny", "cumulus", "menger_zoom"];
+
+/// Deepest zoom of [`menger_zoom`]: 3^26 ≈ 2^41.2, past the goal of 2^40 (f64 eye: 12 bits
+/// of its place in a level-26 cell remain).
+pub const MENGER_ZOOM_LEVELS: u32 = 26;
+
+/// The Menger deep zoom (paper §7 Example 2, which stopped at 2^19): the eye at
+/// `corner + 3^-k·(centre − corner)` looking at the corner, near plane `10^-3·3^-k`. The
+/// sponge is self-similar about its corner (`S ∩ [0, 3^-k]^3 = 3^-k·S`) and every ray
+/// leaves the volume through the corner's three faces, so **every depth `k` shows the same
+/// picture** — what `tests/deep_zoom.rs` checks, level by level. The sponge is scale-free
+/// (σ per node size): a 2^-40 cube is as opaque as the whole sponge. `k` may be fractional.
+pub fn menger_zoom(k: f64) -> SceneDesc {
+    let mut s = SceneDesc::default();
+    let f = 3f64.powf(-k.clamp(0.0, MENGER_ZOOM_LEVELS as f64));
+    // The volume's cube is [-½, ½]^3 in the world; its corner (0,0,0) is the world's (-½)^3.
+    let corner = -0.5;
+    s.camera = Camera { position: [corner + 0.5 * f; 3], look_at: [corner; 3], up: [0.0, 1.0, 0.0], fov_y_degrees: 30.0, near: (1e-3 * f) as f32 };
+    // Levels below the eye's: a window of 1080 rows needs ~6 (a voxel per pixel at the walls).
+    let sponge = Menger { max_level: MENGER_ZOOM_LEVELS + 7, sigma: 40.0, scale_free: true, ..Menger::default() };
+    s.volumes = one(ProducerDesc::Menger(sponge));
+    s
+}
 
 fn camera(position: [f32; 3]) -> Camera {
-    Camera { position, ..Camera::default() }
+    Camera { position: position.map(f64::from), ..Camera::default() }
 }
 
 fn one(producer: ProducerDesc) -> Vec<VolumeDesc> {
@@ -60,6 +83,7 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
             s.camera = camera([1.3, 1.0, 1.9]);
             s.volumes = one(ProducerDesc::Menger(Menger { max_level: 3, ..Menger::default() }));
         }
+        "menger_zoom" => return Some(menger_zoom(0.0)),
         "cloud" => {
             s.camera = camera([0.0, 0.3, 2.2]);
             let cloud = NoiseCloud { m: 16, max_level: 4, octaves: 6, sigma: 30.0, ..NoiseCloud::default() };

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use bevy::math::{Affine3A, Vec3};
 use gigavoxels::production::BrickProducer;
 use gigavoxels::reference::instance::VolumeInstance;
-use gigavoxels::reference::raycast::{Accum, LocalRay, PRECISION_FLOOR, RayStats, Visit, VolumeMaterial, raycast_volume, unit_box_interval};
+use gigavoxels::reference::raycast::{Accum, LocalRay, RayStats, Visit, VolumeMaterial, raycast_volume, unit_box_interval};
 use gigavoxels::reference::shading::ShadeParams;
 use gigavoxels::structure::{RefinePolicy, TreeLimits, VolumeTree, VoxelKind};
 
@@ -56,8 +56,8 @@ pub fn unlit() -> VolumeMaterial<'static> {
 /// A parallel (zero-footprint, finest-LOD) ray through the unit cube in local space.
 pub fn parallel_ray(origin: Vec3, dir: Vec3) -> LocalRay {
     let dir = dir.normalize();
-    let (t0, t1) = unit_box_interval(origin, dir);
-    LocalRay { origin, dir, t_start: t0.max(0.0), t_end: t1, t_near: 0.0, slope: 0.0, min_cell: PRECISION_FLOOR }
+    let (t0, t1) = unit_box_interval(origin.as_dvec3(), dir);
+    LocalRay { origin: origin.as_dvec3(), dir, t_start: t0.max(0.0), t_end: t1, t_near: 0.0, slope: 0.0 }
 }
 
 /// Traces a local ray with step `step` (voxels); returns accumulation, stats, visits, final t.

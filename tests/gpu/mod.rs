@@ -110,14 +110,15 @@ pub fn pool_limits(adapter: &wgpu::Adapter) -> gigavoxels::render::pack::PoolLim
 }
 
 /// Uploads a packed scene's pools (params, nodes, volume table, f16 atlas, trilinear
-/// sampler, transfer tables) and binds them as group 0 for `layout` — the layout every
-/// traversal entry shares (`shaders/gv/bindings.wgsl`).
+/// sampler, transfer tables) and the origin tables (raw `OriginLevel` bytes) and binds them as
+/// group 0 for `layout` — the layout every traversal entry shares (`shaders/gv/bindings.wgsl`).
 pub fn pools_bind_group(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
     layout: &wgpu::BindGroupLayout,
     packed: &gigavoxels::render::pack::PackedScene,
     params: &gigavoxels::render::gpu_types::GpuRayParams,
+    origins: &[u8],
 ) -> wgpu::BindGroup {
     use wgpu::util::DeviceExt;
     let buffer = |bytes: &[u8], usage| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytes, usage });
@@ -126,6 +127,7 @@ pub fn pools_bind_group(
     let nodes = buffer(bytemuck::cast_slice(&packed.nodes), storage);
     let volumes = buffer(bytemuck::cast_slice(&packed.volumes), storage);
     let tf = buffer(bytemuck::cast_slice(&packed.tf_table), storage);
+    let origins = buffer(origins, storage);
     let [w, h, d] = packed.atlas_size;
     let atlas = device.create_texture_with_data(
         queue,
@@ -161,6 +163,7 @@ pub fn pools_bind_group(
             wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&atlas_view) },
             wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&sampler) },
             wgpu::BindGroupEntry { binding: 5, resource: tf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 6, resource: origins.as_entire_binding() },
         ],
     })
 }
