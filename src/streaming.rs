@@ -420,7 +420,7 @@ fn upload(
     uploads.0.clear();
     for (i, (e, _)) in layout.key.iter().enumerate() {
         let Ok((_, mut s, _)) = streams.get_mut(*e) else { continue };
-        let gpu_cloud = s.volume.producer.gpu_noise().cloned();
+        let gpu_kernel = s.volume.producer.gpu_kernel();
         let cache = &mut s.volume.cache;
         let (tiles, slots) = cache.take_dirty();
         let tl = cache.info().n.pow(3);
@@ -440,7 +440,7 @@ fn upload(
             }
         }
         if !up.gpu_jobs.is_empty() {
-            up.gpu_cloud = gpu_cloud;
+            up.gpu_kernel = gpu_kernel;
         }
         stats.0.upload_bytes += up.bytes();
         stats.0.resident_nodes += cache.resident_tiles() as u64 * tl as u64;

@@ -44,7 +44,7 @@ fn six_views_and_one_knob_sweeps_per_scene() {
         assert_eq!(v.iter().map(|v| v.name).collect::<Vec<_>>(), VIEW_NAMES);
         let far = v.iter().find(|v| v.name == "far").unwrap().apply(&desc);
         assert_eq!(far.volumes[0].translation[0], desc.volumes[0].translation[0] + FAR_OFFSET[0]);
-        assert_eq!(far.camera.position[1], desc.camera.position[1] + FAR_OFFSET[1]);
+        assert_eq!(far.camera.position[1], desc.camera.position[1] + FAR_OFFSET[1] as f64);
         let points = sweep(&desc);
         assert_eq!(points[0].knob, "baseline");
         for p in &points[1..] {

@@ -245,7 +245,18 @@ fn exact_mode_gives_the_preloaded_image() {
 /// the bytes sent per frame drop to the nodes and the 48-byte jobs.
 #[test]
 fn gpu_produced_bricks_give_the_same_picture() {
-    for name in ["cloud", "default"] {
+    gpu_producers_keep_the_picture(&["cloud", "default"]);
+}
+
+/// The same for the hypertexture kernel: a union of balls (the cumulus) and a mesh's
+/// distance grid in a storage buffer (the bunny, its 64³ grid uploaded once).
+#[test]
+fn gpu_produced_hypertexture_bricks_give_the_same_picture() {
+    gpu_producers_keep_the_picture(&["cumulus", "bunny"]);
+}
+
+fn gpu_producers_keep_the_picture(names: &[&str]) {
+    for &name in names {
         let cpu_desc = small(name, SIZE);
         let gpu_desc = SceneDesc { streaming: StreamingConfig { gpu_producers: true, ..cpu_desc.streaming }, ..cpu_desc.clone() };
         let cpu = stream_with(&cpu_desc, FeedbackMode::UsageStamps, |_| {});

@@ -53,9 +53,9 @@ pub struct ProducedTile {
 pub fn produce_children_on(producer: &dyn BrickProducer, parent: u32, parent_key: NodeKey, gpu: bool) -> ProducedTile {
     let info = producer.info();
     let child_level = parent_key.level + 1;
-    let twin = producer.gpu_noise().filter(|c| gpu && crate::production::gpu_noise::level_params(c, child_level, 1).is_some());
-    let Some(cloud) = twin else { return produce_children(producer, parent, parent_key) };
-    let children = (0..info.n.pow(3)).map(|c| (cloud.classify(parent_key.child(info.n, child_offset(info.n, c))), Vec::new())).collect();
+    let twin = producer.gpu_kernel().filter(|k| gpu && k.reproduces(child_level));
+    let Some(kernel) = twin else { return produce_children(producer, parent, parent_key) };
+    let children = (0..info.n.pow(3)).map(|c| (kernel.classify(parent_key.child(info.n, child_offset(info.n, c))), Vec::new())).collect();
     ProducedTile { parent, parent_key, children }
 }
 

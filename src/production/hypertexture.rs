@@ -228,6 +228,30 @@ pub struct Hypertexture {
 }
 
 impl Hypertexture {
+    /// What `produce` answers for `key` without filling a brick: empty or the constant core
+    /// where the grown node's distance bounds prove it (f64), a brick otherwise.
+    pub fn classify(&self, key: NodeKey) -> Produced {
+        let r = self.info().voxels_per_axis(key.level);
+        let lo = key.min_corner(self.n);
+        let size = key.size(self.n);
+        let centre = lo.map(|c| c + 0.5 * size);
+        // Half-diagonal of the node grown by one voxel of its level (the apron).
+        let half = 3f64.sqrt() * (0.5 * size + 1.0 / r as f64);
+        let reach = self.field.lipschitz() * half as f32;
+        let d = self.field.distance(centre);
+        let bound = NOISE_BOUND_SLACK * self.material.fbm().bound();
+        let shell = self.material.shell as f32;
+        // The largest α anywhere in the grown region cannot be positive: empty.
+        if 0.5 - (d - reach) / shell + bound <= 0.0 {
+            return Produced { content: NodeContent::Empty, terminal: true };
+        }
+        // The smallest α there is still 1: the constant core.
+        if 0.5 - (d + reach) / shell - bound >= 1.0 {
+            return Produced { content: NodeContent::Constant(self.voxel(1.0)), terminal: true };
+        }
+        Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
+    }
+
     /// α at a point whose distance is `d` and noise `noise`.
     fn alpha(&self, d: f32, noise: f32) -> f32 {
         let inv_shell = (1.0 / self.material.shell) as f32;
@@ -247,31 +271,21 @@ impl BrickProducer for Hypertexture {
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
-        let info = self.info();
-        let r = info.voxels_per_axis(key.level);
-        let lo = key.min_corner(self.n);
-        let size = key.size(self.n);
-        let centre = lo.map(|c| c + 0.5 * size);
-        // Half-diagonal of the node grown by one voxel of its level (the apron).
-        let half = 3f64.sqrt() * (0.5 * size + 1.0 / r as f64);
-        let reach = self.field.lipschitz() * half as f32;
-        let d = self.field.distance(centre);
-        let bound = NOISE_BOUND_SLACK * self.material.fbm().bound();
-        let shell = self.material.shell as f32;
-        // The largest α anywhere in the grown region cannot be positive: empty.
-        if 0.5 - (d - reach) / shell + bound <= 0.0 {
-            return Produced { content: NodeContent::Empty, terminal: true };
+        let produced = self.classify(key);
+        if produced.content == NodeContent::Brick {
+            let info = self.info();
+            let r = info.voxels_per_axis(key.level);
+            let fbm = self.material.fbm();
+            fill_brick(&info, key, brick, |g| {
+                let p = g.map(|c| centre_f32(c, r));
+                self.voxel(self.alpha(self.field.distance_f32(p), fbm.at_voxel(g, r)))
+            });
         }
-        // The smallest α there is still 1: the constant core.
-        if 0.5 - (d + reach) / shell - bound >= 1.0 {
-            return Produced { content: NodeContent::Constant(self.voxel(1.0)), terminal: true };
-        }
-        let fbm = self.material.fbm();
-        fill_brick(&info, key, brick, |g| {
-            let p = g.map(|c| centre_f32(c, r));
-            self.voxel(self.alpha(self.field.distance_f32(p), fbm.at_voxel(g, r)))
-        });
-        Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
+        produced
+    }
+
+    fn gpu_kernel(&self) -> Option<super::GpuKernel> {
+        Some(super::GpuKernel::Hypertexture(self.clone()))
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {

@@ -100,10 +100,39 @@ pub trait BrickProducer: Send + Sync {
     /// A short human-readable name for stats and errors.
     fn name(&self) -> String;
 
-    /// The producer's GPU twin (`shaders/produce_noise.wgsl`), if it has one: the cloud whose
-    /// bricks the kernel reproduces bit for bit where [`gpu_noise::level_params`] allows.
-    fn gpu_noise(&self) -> Option<&noise::NoiseCloud> {
+    /// The producer's GPU twin, if it has one: the kernel that reproduces its bricks bit for
+    /// bit at the levels [`GpuKernel::reproduces`] allows.
+    fn gpu_kernel(&self) -> Option<GpuKernel> {
         None
+    }
+}
+
+/// A producer the streaming stages can leave to a compute shader writing the brick atlas:
+/// the main world classifies a node ([`GpuKernel::classify`], f64, as the CPU producer
+/// does) and the render world runs the kernel for its brick.
+#[derive(Clone, Debug)]
+pub enum GpuKernel {
+    /// `shaders/produce_noise.wgsl` ([`gpu_noise`]).
+    Noise(noise::NoiseCloud),
+    /// `shaders/produce_hypertexture.wgsl` ([`gpu_hypertexture`]; mesh grids are shared, not copied).
+    Hypertexture(hypertexture::Hypertexture),
+}
+
+impl GpuKernel {
+    /// The kernel reproduces the CPU producer's bricks at `level`.
+    pub fn reproduces(&self, level: u32) -> bool {
+        match self {
+            GpuKernel::Noise(c) => gpu_noise::level_params(c, level, 1).is_some(),
+            GpuKernel::Hypertexture(h) => gpu_hypertexture::level_params(h, level, 1).is_some(),
+        }
+    }
+
+    /// What `produce(key)` answers, without the brick's voxels.
+    pub fn classify(&self, key: NodeKey) -> Produced {
+        match self {
+            GpuKernel::Noise(c) => c.classify(key),
+            GpuKernel::Hypertexture(h) => h.classify(key),
+        }
     }
 }
 

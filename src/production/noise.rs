@@ -143,8 +143,8 @@ impl BrickProducer for NoiseCloud {
         produced
     }
 
-    fn gpu_noise(&self) -> Option<&NoiseCloud> {
-        Some(self)
+    fn gpu_kernel(&self) -> Option<super::GpuKernel> {
+        Some(super::GpuKernel::Noise(self.clone()))
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {

@@ -151,8 +151,8 @@ pub struct VolumeUpload {
     pub slots: Vec<(u32, Vec<[u16; 4]>)>,
     /// (slot, node) whose brick the GPU producer writes (`StreamingConfig::gpu_producers`).
     pub gpu_jobs: Vec<(u32, crate::structure::NodeKey)>,
-    /// The producer those jobs run (the volume's noise cloud).
-    pub gpu_cloud: Option<crate::production::noise::NoiseCloud>,
+    /// The kernel those jobs run (the volume's producer's twin).
+    pub gpu_kernel: Option<crate::production::GpuKernel>,
 }
 
 impl VolumeUpload {

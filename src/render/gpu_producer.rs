@@ -1,5 +1,7 @@
-//! Running the GPU brick producer (`shaders/produce_noise.wgsl`, host side in
-//! [`crate::production::gpu_noise`]) on a wgpu device of its own: one dispatch fills a batch
+//! Running the GPU brick producers. [`GpuProducer`]: the noise kernel
+//! (`shaders/produce_noise.wgsl`, host side in [`crate::production::gpu_noise`]) on a wgpu
+//! device of its own, for the tests and the bench; [`AtlasProducer`]: the noise and
+//! hypertexture kernels on the render device, for streaming. One dispatch fills a batch
 //! of one level's bricks, into a storage buffer (f32, the contract tests' view) or into an
 //! `Rgba16Float` 3D texture laid out like the engine's brick atlas. The tests compare both
 //! with the CPU twin (`NoiseCloud::voxel`), and `gigavoxels bench-producers` times the
@@ -9,7 +11,10 @@ use std::time::{Duration, Instant};
 
 use wgpu::util::DeviceExt;
 
+use crate::production::GpuKernel;
+use crate::production::gpu_hypertexture;
 use crate::production::gpu_noise::{self, GpuNoiseJob, GpuNoiseParams};
+use crate::production::hypertexture::{Hypertexture, SdfField};
 use crate::production::noise::NoiseCloud;
 use crate::render::headless::GpuError;
 use crate::structure::{NodeKey, Voxel};
@@ -220,70 +225,129 @@ impl GpuProducer {
     }
 }
 
-/// The atlas entry as the streaming stages run it on the render device: the bricks the
+/// The atlas entries as the streaming stages run them on the render device: the bricks the
 /// main world left to the GPU (`StreamingConfig::gpu_producers`) are written straight into
-/// the brick atlas, one dispatch per volume and level, before the frame's passes.
+/// the brick atlas, one dispatch per volume, level and kernel, before the frame's passes.
+/// Mesh distance grids are uploaded once per grid and kept while their producer lives.
 pub struct AtlasProducer {
-    pipeline: wgpu::ComputePipeline,
+    noise: wgpu::ComputePipeline,
+    hypertexture: wgpu::ComputePipeline,
+    /// Storage copies of the hypertextures' distance grids, by grid (the `Arc` keeps the
+    /// address from being reused while the entry lives).
+    grids: Vec<(std::sync::Arc<crate::production::mesh_sdf::SdfGrid>, wgpu::Buffer)>,
+    /// The one-value grid binding of ball unions (the shader reads binding 4 statically).
+    no_grid: wgpu::Buffer,
 }
 
 impl AtlasProducer {
     pub fn new(device: &wgpu::Device) -> AtlasProducer {
-        let module = device
-            .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("produce_noise"), source: wgpu::ShaderSource::Wgsl(gpu_noise::SHADER.into()) });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("produce_noise_atlas"),
-            layout: None,
-            module: &module,
-            entry_point: Some("produce_noise_atlas"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        AtlasProducer { pipeline }
+        let pipeline = |label: &str, source: &str, entry: &str| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        AtlasProducer {
+            noise: pipeline("produce_noise", gpu_noise::SHADER, "produce_noise_atlas"),
+            hypertexture: pipeline("produce_hypertexture", gpu_hypertexture::SHADER, "produce_hypertexture_atlas"),
+            grids: Vec::new(),
+            no_grid: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("gv_no_grid"),
+                contents: bytemuck::cast_slice(&[0f32]),
+                usage: wgpu::BufferUsages::STORAGE,
+            }),
+        }
     }
 
     /// Encodes the dispatches that fill `jobs` — (node, texel origin of its slot) — of
-    /// `cloud` into `atlas`. Returns how many bricks were encoded; levels the kernel cannot
+    /// `kernel` into `atlas`. Returns how many bricks were encoded; levels the kernel cannot
     /// reproduce are skipped (the main world never leaves those to the GPU).
     pub fn encode(
-        &self,
+        &mut self,
         device: &wgpu::Device,
         encoder: &mut wgpu::CommandEncoder,
         atlas: &wgpu::Texture,
-        cloud: &NoiseCloud,
+        kernel: &GpuKernel,
         jobs: &[(NodeKey, [u32; 3])],
     ) -> usize {
         let mut levels: Vec<u32> = jobs.iter().map(|(k, _)| k.level).collect();
         levels.sort_unstable();
         levels.dedup();
         let view = atlas.create_view(&Default::default());
-        let side = gpu_noise::brick_side(cloud.m);
+        let m = match kernel {
+            GpuKernel::Noise(c) => c.m,
+            GpuKernel::Hypertexture(h) => h.m,
+        };
+        let side = gpu_noise::brick_side(m);
         let per_dispatch = (device.limits().max_compute_workgroups_per_dimension / side.div_ceil(gpu_noise::WORKGROUP)).max(1) as usize;
+        let grid = match kernel {
+            GpuKernel::Hypertexture(h) => Some(self.grid_buffer(device, h)),
+            GpuKernel::Noise(_) => None,
+        };
+        let init = |bytes: &[u8], usage| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytes, usage });
         let mut encoded = 0;
         for level in levels {
-            let level_jobs: Vec<GpuNoiseJob> = jobs.iter().filter(|(k, _)| k.level == level).map(|(k, o)| gpu_noise::job(cloud, *k, *o)).collect();
-            for chunk in level_jobs.chunks(per_dispatch) {
-                let Some(params) = gpu_noise::level_params(cloud, level, chunk.len() as u32) else { continue };
-                let init = |bytes: &[u8], usage| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytes, usage });
-                let params = init(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
-                let jobs = init(bytemuck::cast_slice(chunk), wgpu::BufferUsages::STORAGE);
+            let at_level: Vec<(NodeKey, [u32; 3])> = jobs.iter().filter(|(k, _)| k.level == level).copied().collect();
+            for chunk in at_level.chunks(per_dispatch) {
+                let count = chunk.len() as u32;
+                // (params, jobs) bytes of this kernel, or None where it cannot reproduce the level.
+                let bytes = match kernel {
+                    GpuKernel::Noise(c) => gpu_noise::level_params(c, level, count).map(|p| {
+                        let jobs: Vec<GpuNoiseJob> = chunk.iter().map(|(k, o)| gpu_noise::job(c, *k, *o)).collect();
+                        (bytemuck::bytes_of(&p).to_vec(), bytemuck::cast_slice(&jobs).to_vec())
+                    }),
+                    GpuKernel::Hypertexture(h) => gpu_hypertexture::level_params(h, level, count).map(|p| {
+                        let jobs: Vec<_> = chunk.iter().map(|(k, o)| gpu_hypertexture::job(h, *k, *o)).collect();
+                        (bytemuck::bytes_of(&p).to_vec(), bytemuck::cast_slice(&jobs).to_vec())
+                    }),
+                };
+                let Some((params, job_bytes)) = bytes else { continue };
+                let params = init(&params, wgpu::BufferUsages::UNIFORM);
+                let job_buffer = init(&job_bytes, wgpu::BufferUsages::STORAGE);
+                let pipeline = if grid.is_some() { &self.hypertexture } else { &self.noise };
+                let mut entries = vec![
+                    wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: job_buffer.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
+                ];
+                if let Some(g) = &grid {
+                    entries.push(wgpu::BindGroupEntry { binding: 4, resource: g.as_entire_binding() });
+                }
                 let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("produce_noise_atlas"),
-                    layout: &self.pipeline.get_bind_group_layout(0),
-                    entries: &[
-                        wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: jobs.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
-                    ],
+                    label: Some("gv_produce_atlas"),
+                    layout: &pipeline.get_bind_group_layout(0),
+                    entries: &entries,
                 });
-                let [x, y, z] = gpu_noise::workgroups(side, chunk.len() as u32);
+                let [x, y, z] = gpu_noise::workgroups(side, count);
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("gigavoxels produce"), timestamp_writes: None });
-                pass.set_pipeline(&self.pipeline);
+                pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &group, &[]);
                 pass.dispatch_workgroups(x, y, z);
                 encoded += chunk.len();
             }
         }
         encoded
+    }
+
+    /// The storage copy of a hypertexture's distance grid (uploaded on first use).
+    fn grid_buffer(&mut self, device: &wgpu::Device, h: &Hypertexture) -> wgpu::Buffer {
+        let SdfField::Grid(g) = &h.field else { return self.no_grid.clone() };
+        // Grids no producer holds any more are dropped (only this cache refers to them).
+        self.grids.retain(|(held, _)| std::sync::Arc::strong_count(held) > 1 || std::sync::Arc::ptr_eq(held, g));
+        if let Some((_, b)) = self.grids.iter().find(|(held, _)| std::sync::Arc::ptr_eq(held, g)) {
+            return b.clone();
+        }
+        let b = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("gv_sdf_grid"),
+            contents: bytemuck::cast_slice(gpu_hypertexture::grid_values(h)),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        self.grids.push((g.clone(), b.clone()));
+        b
     }
 }

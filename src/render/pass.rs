@@ -362,9 +362,9 @@ fn produce_on_gpu(
     let producer = producer.get_or_insert_with(|| super::gpu_producer::AtlasProducer::new(device));
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gigavoxels produce") });
     for up in &streams.uploads {
-        let (Some(cloud), Some(gpu)) = (&up.gpu_cloud, layout.volumes.get(up.volume)) else { continue };
+        let (Some(kernel), Some(gpu)) = (&up.gpu_kernel, layout.volumes.get(up.volume)) else { continue };
         let jobs: Vec<_> = up.gpu_jobs.iter().map(|(slot, key)| (*key, gpu.packing.slot_origin(*slot))).collect();
-        producer.encode(device, &mut encoder, &pools.atlas, cloud, &jobs);
+        producer.encode(device, &mut encoder, &pools.atlas, kernel, &jobs);
     }
     queue.submit([encoder.finish()]);
 }
