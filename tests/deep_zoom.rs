@@ -8,7 +8,7 @@ mod common;
 
 use common::flip;
 use gigavoxels::reference::image::Image;
-use gigavoxels::reference::render::render_cpu;
+use gigavoxels::reference::render::{render_cpu, world_point};
 use gigavoxels::render::headless::render_gpu;
 use gigavoxels::scene::SceneDesc;
 use gigavoxels::scene::builtin::{MENGER_ZOOM_LEVELS, menger_zoom};
@@ -20,6 +20,21 @@ fn zoom(k: f64) -> SceneDesc {
     let mut d = menger_zoom(k);
     d.settings.width = SIZE;
     d.settings.height = SIZE;
+    d
+}
+
+/// Depth `k` with the sponge rotated, scaled by 1.3 and moved (no transform entry is exact
+/// in f32 or dyadic), the eye and target carried along in f64: the eye must reach each
+/// volume through the f64 inverse of its f32 transform on both twins.
+fn placed(k: f64) -> SceneDesc {
+    let mut d = zoom(k);
+    let v = &mut d.volumes[0];
+    (v.translation, v.rotation_degrees, v.scale) = ([0.3, -0.2, 0.1], [10.0, 35.0, 0.0], [1.3; 3]);
+    let xf = v.transform().compute_affine() * bevy::math::Affine3A::from_translation(bevy::math::Vec3::splat(-0.5));
+    // Unplaced, local = world + ½.
+    let carry = |p: [f64; 3]| world_point(&xf, bevy::math::DVec3::from(p) + 0.5).to_array();
+    (d.camera.position, d.camera.look_at) = (carry(d.camera.position), carry(d.camera.look_at));
+    d.camera.near *= 1.3;
     d
 }
 
@@ -83,6 +98,13 @@ fn gpu_deep_zoom_matches_the_cpu_twin_past_the_papers_2_pow_19() {
         let (mean, p95) = flip(&cpu(desc), &gpu.image);
         report.push(format!("k{k}: {mean:.4}/{p95:.4} ({})", gpu.adapter));
         assert!(mean <= 0.01 && p95 <= 0.05, "depth 3^{k}: GPU vs CPU FLIP mean {mean}, p95 {p95}");
+    }
+    for k in [20u32, MENGER_ZOOM_LEVELS] {
+        let desc = placed(k as f64);
+        let gpu = render_gpu(&desc, 0, false).unwrap_or_else(|e| panic!("placed, depth 3^{k}: {e}"));
+        let (mean, p95) = flip(&cpu(desc), &gpu.image);
+        report.push(format!("placed k{k}: {mean:.4}/{p95:.4}"));
+        assert!(mean <= 0.01 && p95 <= 0.05, "placed sponge, depth 3^{k}: GPU vs CPU FLIP mean {mean}, p95 {p95}");
     }
     println!("deep zoom, GPU vs CPU twin (FLIP mean/p95): {}", report.join(", "));
 }

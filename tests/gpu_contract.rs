@@ -325,7 +325,8 @@ fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     };
     let (pb, vb) = (uniform(bytemuck::bytes_of(&params)), storage(bytemuck::cast_slice(&packed.volumes)));
     let (view_b, out) = (uniform(bytemuck::bytes_of(&view)), storage(&vec![0u8; n * std::mem::size_of::<GpuContractRay>()]));
-    let ob = storage(&gigavoxels::render::pass::eye_origins(&packed.volumes, bevy::math::DVec3::from(cam.position)));
+    let frames: Vec<_> = volumes.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect();
+    let ob = storage(&gigavoxels::render::pass::eye_origins(&frames, volumes.len(), bevy::math::DVec3::from(cam.position)));
     let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,
         layout: &pipeline.get_bind_group_layout(0),

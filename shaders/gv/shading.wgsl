@@ -7,13 +7,14 @@ const SPECULAR: f32 = 0.25;
 const SHININESS: f32 = 32.0;
 const MIN_GRADIENT2: f32 = 1e-20;
 
-fn shade(enabled: bool, albedo: vec3<f32>, gradient_local: vec3<f32>, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
+// `gradient` is per unit of its brick's node, `scale` (N^L) times the per-length one.
+fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
     if !enabled {
         return albedo;
     }
-    let g = normal_from_local * gradient_local;
+    let g = normal_from_local * gradient;
     let g2 = dot(g, g);
-    if !(g2 > MIN_GRADIENT2) {
+    if !(g2 * (scale * scale) > MIN_GRADIENT2) {
         return albedo;
     }
     let nrm = -g * inverseSqrt(g2);

@@ -26,6 +26,7 @@ const MAX_DESCENT: u32 = #{GV_MAX_DESCENT}u;
 const MAX_BRICK_STEPS: u32 = #{GV_MAX_BRICK_STEPS}u;
 const ORIGIN_LEVELS: u32 = #{GV_ORIGIN_LEVELS}u;
 const DELTA_LIMIT: i32 = #{GV_DELTA_LIMIT};
+const DESCENT_DELTA: i32 = #{GV_DESCENT_DELTA};
 const F32_EPSILON: f32 = 1.1920929e-7;
 
 struct LocalRay {
@@ -203,13 +204,14 @@ fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, di
     return MipSample(a + (b - a) * w, fine);
 }
 
-// Central differences at the point at `t`, ½ voxel, per unit of local length.
+// Central differences at the point at `t`, ½ voxel, per unit of the brick's node (e.scale
+// times smaller than per unit of local length; `shade` takes both).
 fn gradient(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, ch: u32) -> vec3<f32> {
     let h = 0.5 / f32(vol.m);
     let gx = sample_entry(vol, e, dir, t, vec3(h, 0.0, 0.0))[ch] - sample_entry(vol, e, dir, t, vec3(-h, 0.0, 0.0))[ch];
     let gy = sample_entry(vol, e, dir, t, vec3(0.0, h, 0.0))[ch] - sample_entry(vol, e, dir, t, vec3(0.0, -h, 0.0))[ch];
     let gz = sample_entry(vol, e, dir, t, vec3(0.0, 0.0, h))[ch] - sample_entry(vol, e, dir, t, vec3(0.0, 0.0, -h))[ch];
-    return vec3<f32>(gx, gy, gz) / (2.0 * h) * e.scale;
+    return vec3<f32>(gx, gy, gz) / (2.0 * h);
 }
 
 struct Shade {
@@ -267,7 +269,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading {
                 g = gradient(vol, ms.entry, ray.dir, tm, 3u);
             }
-            c = shade(shading, albedo, g, vol.normal_from_local, sh.light, sh.view) * alpha;
+            c = shade(shading, albedo, g, ms.entry.scale, vol.normal_from_local, sh.light, sh.view) * alpha;
         } else if params.preintegration == 0u {
             // Post-classification: the midpoint's value over the whole step.
             let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
@@ -277,7 +279,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading {
                 g = gradient(vol, mm.entry, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         } else {
             if !have_front {
@@ -293,7 +295,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading {
                 g = gradient(vol, mb.entry, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         }
         (*acc).colour += (*acc).transmittance * c;
@@ -392,7 +394,8 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                 q1 = q0;
                 q0 = QueueEntry(bp - 1u, level, rel, scale, true);
             }
-            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || level + 1u >= ORIGIN_LEVELS {
+            let far = any(abs(delta) > vec3<i32>(DESCENT_DELTA));
+            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || far || level + 1u >= ORIGIN_LEVELS {
                 break;
             }
             if node_child_tile(node) == 0u {

@@ -65,11 +65,8 @@ pub fn views(desc: &SceneDesc, levels: (u32, u32, u32)) -> Vec<View> {
     let grazing = cam(add(c, [0.0, 0.45 * s[1], 2.4 * e]), add(c, [0.0, 0.3 * s[1], 0.0]), base.fov_y_degrees);
     let inside = cam(add(c, mul(s, [0.1, 0.05, 0.15])), add(c, mul(s, [-0.3, -0.1, -0.5])), 70.0);
     let deep = cam(add(c, [0.08 * s[0], 0.12 * s[1], 0.9 * e]), add(c, [0.08 * s[0], 0.12 * s[1], 0.0]), 4.0);
-    let far = Camera {
-        position: wide(add(base.position.map(|x| x as f32), FAR_OFFSET)),
-        look_at: wide(add(base.look_at.map(|x| x as f32), FAR_OFFSET)),
-        ..base.clone()
-    };
+    let shift = |p: [f64; 3]| std::array::from_fn(|a| p[a] + FAR_OFFSET[a] as f64);
+    let far = Camera { position: shift(base.position), look_at: shift(base.look_at), ..base.clone() };
     // λ = L_max − 1.5 at the centre: voxel size e / (M·N^λ) equals the footprint slope·d.
     let (n, m, max_level) = levels;
     let lambda = (max_level as f32 - 1.5).max(0.5);

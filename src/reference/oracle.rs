@@ -53,7 +53,7 @@ pub fn oracle_volume(v: &VolumeInstance, origin: DVec3, dir: DVec3, t0: f64, t1:
             continue;
         }
         let alpha = 1.0 - (-sigma * dt).exp();
-        let lit = shade(shade_p, albedo.as_vec3(), || grad(p).as_vec3()).as_dvec3();
+        let lit = shade(shade_p, albedo.as_vec3(), 1.0, || grad(p).as_vec3()).as_dvec3();
         acc.0 += acc.1 * alpha * lit;
         acc.1 *= 1.0 - alpha;
     }

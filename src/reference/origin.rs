@@ -15,8 +15,10 @@
 //! ```
 //!
 //! `Δ` stays small wherever the descent goes: a ray stops descending where a voxel covers
-//! its cone, so the node it stops in is a few hundred node sizes from the origin at most
-//! (it is clamped to ±2^24, far beyond that). Rounding to the *nearest* corner keeps both
+//! its cone, so the node it stops in is a few hundred node sizes from the origin. Rays
+//! without a cone (tests' parallel rays) stop at [`DESCENT_DELTA`] node sizes instead,
+//! where `Δ + offset` in f32 still places a point to 2^-5 of the node (coarser but right);
+//! the clamp at [`DELTA_LIMIT`] is never reached after that. Rounding to the *nearest* corner keeps both
 //! faces of the origin's cell exact: a face at integer `b` is `(b − Δ) − offset` away, and
 //! that is small exactly when the origin is near it. Ray parameters `t` are f32 lengths
 //! from the origin, whose relative precision needs no help.
@@ -34,6 +36,8 @@ use super::raycast::MAX_DESCENT;
 pub const ORIGIN_LEVELS: usize = MAX_DESCENT as usize + 1;
 /// Bound of the integer node offsets `Δ` (and of the root cell of far origins).
 pub const DELTA_LIMIT: i32 = 1 << 24;
+/// The descent does not refine a node more than this many of its sizes from the origin.
+pub const DESCENT_DELTA: i32 = 1 << 18;
 
 /// The origin at one level (`shaders/gv/bindings.wgsl` `OriginLevel`, 32 B).
 #[repr(C)]

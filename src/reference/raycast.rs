@@ -26,7 +26,7 @@
 
 use bevy::math::{DVec3, Vec3};
 
-use super::origin::{DELTA_LIMIT, OriginLevel, child_delta, origin_levels};
+use super::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS, OriginLevel, child_delta, origin_table};
 use super::shading::{ShadeParams, shade};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
@@ -126,7 +126,7 @@ struct QueueEntry {
 
 /// Ray-box interval of the unit cube, with the clamped inverse direction (H1).
 pub fn unit_box_interval(origin: DVec3, dir: Vec3) -> (f32, f32) {
-    box_interval(&origin_levels(origin, 2, 1)[0], dir)
+    box_interval(&super::origin::origin_levels(origin, 2, 1)[0], dir)
 }
 
 /// Ray-box interval of the unit cube from the root level of an origin table: face `b` is
@@ -171,7 +171,7 @@ pub fn raycast_volume(
     let inv = safe_inverse(ray.dir);
     let neg = [ray.dir.x < 0.0, ray.dir.y < 0.0, ray.dir.z < 0.0];
     // The origin at every level the descent can reach (the root and MAX_DESCENT below it).
-    let origin = origin_levels(ray.origin, n, (tree.info.max_level as usize + 2).min(MAX_DESCENT as usize + 1));
+    let origin = origin_table(ray.origin, n);
     let mut t = ray.t_start;
     // Same-level neighbour the next descent must enter (level, coord), from the last exit.
     let mut target: Option<NodeKey> = None;
@@ -200,7 +200,8 @@ pub fn raycast_volume(
                 queue.rotate_right(1);
                 queue[0] = Some(QueueEntry { slot, level: key.level, rel, scale });
             }
-            if node.is_constant() || node.is_terminal() || size / m <= footprint || key.level as usize + 1 >= origin.len() {
+            let far = delta.iter().any(|d| d.abs() > DESCENT_DELTA);
+            if node.is_constant() || node.is_terminal() || size / m <= footprint || far || key.level as usize + 1 >= ORIGIN_LEVELS {
                 break;
             }
             if node.child_tile() == 0 {
@@ -393,7 +394,7 @@ fn march_brick(
                 }
                 let alpha = 1.0 - (-sigma * dt).exp();
                 let albedo = Vec3::new(v[0], v[1], v[2]) / sigma;
-                let lit = shade(&mat.shade, albedo, || gradient(tree, &e, ray.dir, tm, 3));
+                let lit = shade(&mat.shade, albedo, e.scale, || gradient(tree, &e, ray.dir, tm, 3));
                 (lit * alpha, alpha)
             }
             VoxelKind::Scalar => {
@@ -404,7 +405,7 @@ fn march_brick(
                     let (vm, e) = scalar(tm);
                     stats.samples += 1;
                     let (c, alpha) = tf.segment(vm[0], vm[0], dt);
-                    let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, ray.dir, tm, 0));
+                    let lit = shade(&mat.shade, Vec3::ONE, e.scale, || gradient(tree, &e, ray.dir, tm, 0));
                     acc.colour += acc.transmittance * Vec3::from(c) * lit;
                     acc.transmittance *= 1.0 - alpha;
                     t += dt;
@@ -421,7 +422,7 @@ fn march_brick(
                 stats.samples += 1;
                 s_front = Some(vb[0]);
                 let (c, alpha) = tf.segment(sf, vb[0], dt);
-                let lit = shade(&mat.shade, Vec3::ONE, || gradient(tree, &e, ray.dir, tm, 0));
+                let lit = shade(&mat.shade, Vec3::ONE, e.scale, || gradient(tree, &e, ray.dir, tm, 0));
                 (Vec3::from(c) * lit, alpha)
             }
         };
@@ -433,9 +434,10 @@ fn march_brick(
 }
 
 /// Central-difference gradient of channel `ch` in one brick at the point at `t`, step ½
-/// voxel (stays inside the one-voxel apron, testing.md H12), per unit of local length.
+/// voxel (stays inside the one-voxel apron, testing.md H12), per unit of the brick's node
+/// (`e.scale` times smaller than per unit of local length; [`shade`] takes both).
 fn gradient(tree: &VolumeTree, e: &QueueEntry, dir: Vec3, t: f32, ch: usize) -> Vec3 {
     let h = 0.5 / tree.info.m as f32; // brick units
     let s = |du: Vec3| sample_entry(tree, e, dir, t, du)[ch];
-    Vec3::new(s(Vec3::X * h) - s(-Vec3::X * h), s(Vec3::Y * h) - s(-Vec3::Y * h), s(Vec3::Z * h) - s(-Vec3::Z * h)) / (2.0 * h) * e.scale
+    Vec3::new(s(Vec3::X * h) - s(-Vec3::X * h), s(Vec3::Y * h) - s(-Vec3::Y * h), s(Vec3::Z * h) - s(-Vec3::Z * h)) / (2.0 * h)
 }

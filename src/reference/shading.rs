@@ -29,13 +29,17 @@ pub const SHININESS: f32 = 32.0;
 pub const MIN_GRADIENT2: f32 = 1e-20;
 
 /// Lit colour of a sample of albedo `albedo`; `gradient` is only evaluated when shading.
-pub fn shade(p: &ShadeParams, albedo: Vec3, gradient: impl FnOnce() -> Vec3) -> Vec3 {
+/// The gradient is `scale` times smaller than per unit of local length (the traversal gives
+/// it per unit of its brick's node, `scale = N^L`): only its direction is used, and at deep
+/// levels the per-length gradient's square would overflow f32 (an overflowing `g2·scale²`
+/// still compares as large).
+pub fn shade(p: &ShadeParams, albedo: Vec3, scale: f32, gradient: impl FnOnce() -> Vec3) -> Vec3 {
     if !p.enabled {
         return albedo;
     }
     let g = p.normal_from_local * gradient();
     let g2 = g.length_squared();
-    if !(g2 > MIN_GRADIENT2) {
+    if !(g2 * (scale * scale) > MIN_GRADIENT2) {
         return albedo;
     }
     let nrm = -g / g2.sqrt();

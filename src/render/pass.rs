@@ -188,6 +188,9 @@ pub struct GpuPools {
     nodes: Buffer,
     volumes: Buffer,
     volume_templates: Vec<GpuVolume>,
+    /// `(N, world_from_volume)` per volume, for the views' origin tables (made in f64 from
+    /// the f32 transform, as the CPU twin makes them, not from the f32 inverse above).
+    frames: Vec<(u32, Affine3A)>,
     atlas_view: TextureView,
     sampler: Sampler,
     tf: Buffer,
@@ -217,6 +220,7 @@ fn prepare_pools(
             }
             queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
             pools.volume_templates = table;
+            pools.frames = instances.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect();
             return;
         }
     }
@@ -247,6 +251,7 @@ fn prepare_pools(
         nodes,
         volumes,
         volume_templates: packed.volumes.clone(),
+        frames: instances.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect(),
         sampler,
         tf,
     });
@@ -333,6 +338,7 @@ fn prepare_stream_pools(
                 nodes: zeroed("gv_nodes", layout.nodes as u64 * 8, storage),
                 volumes: zeroed("gv_volumes", (layout.volumes.len().max(1) * std::mem::size_of::<GpuVolume>()) as u64, storage),
                 volume_templates: layout.volumes.clone(),
+                frames: Vec::new(),
                 sampler: brick_sampler(&device),
                 tf,
             };
@@ -375,7 +381,7 @@ fn write_stream_frame(pools: &mut GpuPools, queue: &RenderQueue, streams: &mut E
         set_transform(g, *xf);
     }
     queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
-    pools.volume_templates.clone_from(&table); // the views' origin tables need the transforms
+    pools.frames = table.iter().zip(&streams.transforms).map(|(g, xf)| (g.n, *xf)).collect();
     for up in streams.uploads.drain(..) {
         let Some(gpu) = layout.volumes.get(up.volume) else { continue };
         let tl = gpu.n.pow(3);
@@ -658,7 +664,7 @@ fn prepare_views(
         }
         let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
         let eye = settings.0.eye.unwrap_or_else(|| view.world_from_view.translation().as_dvec3());
-        let origins = eye_origins(&pools.volume_templates, eye);
+        let origins = eye_origins(&pools.frames, pools.volume_templates.len(), eye);
         // Uniform buffers live with the view and are rewritten in place each frame.
         let uniforms = match uniforms.filter(|u| u.origins.size() >= origins.len() as u64) {
             Some(u) => {
@@ -836,15 +842,17 @@ fn make_main_groups(
     (pools_group, view_group)
 }
 
-/// The eye's origin table in every volume (`ORIGIN_LEVELS` entries each, in volume order),
-/// made in f64 from `eye` (world) and each volume's `volume_from_world`.
-pub fn eye_origins(volumes: &[GpuVolume], eye: bevy::math::DVec3) -> Vec<u8> {
-    let mut out = Vec::with_capacity(volumes.len().max(1) * ORIGIN_LEVELS * std::mem::size_of::<OriginLevel>());
-    for v in volumes {
-        let local = Mat4::from_cols_array_2d(&v.volume_from_world).as_dmat4().transform_point3(eye);
-        out.extend_from_slice(bytemuck::cast_slice(&origin_table(local, v.n)));
+/// The eye's origin table in every volume (`ORIGIN_LEVELS` entries each, in volume order):
+/// `eye` (world) taken into each volume by the f64 inverse of its `(N, world_from_volume)`,
+/// as the CPU twin does ([`crate::reference::render::local_origin`]). At least `count`
+/// tables (volumes without a frame yet get the root's), and at least one.
+pub fn eye_origins(frames: &[(u32, Affine3A)], count: usize, eye: bevy::math::DVec3) -> Vec<u8> {
+    let mut out = Vec::with_capacity(count.max(frames.len()).max(1) * ORIGIN_LEVELS * std::mem::size_of::<OriginLevel>());
+    for (n, world_from_volume) in frames {
+        let local = crate::reference::render::local_origin(world_from_volume, eye);
+        out.extend_from_slice(bytemuck::cast_slice(&origin_table(local, *n)));
     }
-    if volumes.is_empty() {
+    for _ in frames.len()..count.max(1) {
         out.extend_from_slice(bytemuck::cast_slice(&origin_table(bevy::math::DVec3::ZERO, 2)));
     }
     out

@@ -2,7 +2,7 @@
 //! Float constants travel as their bit patterns (`bitcast<f32>(#{NAME_BITS}u)`), so the
 //! GPU uses exactly the CPU's value.
 
-use crate::reference::origin::{DELTA_LIMIT, ORIGIN_LEVELS};
+use crate::reference::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS};
 use crate::reference::raycast::{MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
 use crate::structure::APRON;
 use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
@@ -32,6 +32,7 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("MIN_DIR_BITS", MIN_DIR.to_bits()),
         ("GV_ORIGIN_LEVELS", ORIGIN_LEVELS as u32),
         ("GV_DELTA_LIMIT", DELTA_LIMIT as u32),
+        ("GV_DESCENT_DELTA", DESCENT_DELTA as u32),
         ("ON_PLANE_ULPS", ON_PLANE_ULPS as u32),
         ("GV_MAX_DESCENT", MAX_DESCENT),
         ("GV_MAX_BRICK_STEPS", MAX_BRICK_STEPS),
