@@ -159,10 +159,12 @@ fn h3_rays_from_vertices_edges_and_faces_follow_the_f64_reference() {
                 let mid = ray.origin.as_vec3() + ray.dir * (0.5 * (v.t0 + v.t1));
                 assert!((mid - lo).min_element() >= -tol && (hi - mid).min_element() >= -tol, "segment outside its node {:?}", v.key);
             }
-            // N = 3 planes k/3^L are not f32 numbers: the origin is the rounded vertex, and a
-            // ray nearly parallel to a plane it sits on crosses it after ε/|d| — more than
-            // 4 ulp(t). That case (0 < |d_a| < 0.05 on N = 3) is left to the integer-coordinate
-            // traversal of deep zoom; everything else must match the f64 sequence exactly.
+            // N = 3 planes k/3^L are not f32 numbers: the origin is the rounded vertex, ε off
+            // the plane. The mirror's 4-ulp rule counts it on the plane (x·N rounds onto it)
+            // and puts it in the child the ray moves into, while the f64 reference sees the
+            // first piece, ε/|d| long, on the other side (e.g. origin y = f32(1/3), d_y = −3e-4:
+            // 3e-5). That case (0 < |d_a| < 0.05 on N = 3) is skipped; everything else must
+            // match the f64 sequence exactly.
             if n == 3 && (0..3).any(|a| ray.dir[a] != 0.0 && ray.dir[a].abs() < 0.05) {
                 continue;
             }

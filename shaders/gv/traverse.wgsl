@@ -9,7 +9,7 @@
 #define_import_path gv::traverse
 
 #import gv::node::{node_child_tile, node_is_terminal, node_is_constant, node_brick_pointer, decode_constant, VOXEL_KIND_MATERIAL}
-#import gv::addressing::{child_index, pow_u32}
+#import gv::addressing::child_index
 #import gv::brick::{BrickPacking, atlas_uvw}
 #import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
 #import gv::shading::shade

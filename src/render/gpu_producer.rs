@@ -19,6 +19,19 @@ use crate::production::noise::NoiseCloud;
 use crate::render::headless::GpuError;
 use crate::structure::{NodeKey, Voxel};
 
+/// The compute pipeline of `entry` in the WGSL `source` (bind group layouts from the shader).
+fn compute_pipeline(device: &wgpu::Device, source: &str, entry: &str) -> wgpu::ComputePipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(entry), source: wgpu::ShaderSource::Wgsl(source.into()) });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: None,
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
 /// A device on the system's adapter with the producer's two pipelines.
 pub struct GpuProducer {
     pub adapter: wgpu::Adapter,
@@ -82,19 +95,8 @@ impl GpuProducer {
         let (device, queue) =
             bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("gigavoxels producer"), ..Default::default() }))
                 .map_err(|e| GpuError::Failed(format!("device: {e}")))?;
-        let module = device
-            .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("produce_noise"), source: wgpu::ShaderSource::Wgsl(gpu_noise::SHADER.into()) });
-        let pipeline = |entry: &str| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
-        let (buffer_pipeline, atlas_pipeline) = (pipeline("produce_noise_buffer"), pipeline("produce_noise_atlas"));
+        let (buffer_pipeline, atlas_pipeline) =
+            (compute_pipeline(&device, gpu_noise::SHADER, "produce_noise_buffer"), compute_pipeline(&device, gpu_noise::SHADER, "produce_noise_atlas"));
         Ok(GpuProducer { adapter, device, queue, buffer_pipeline, atlas_pipeline })
     }
 
@@ -241,20 +243,9 @@ pub struct AtlasProducer {
 
 impl AtlasProducer {
     pub fn new(device: &wgpu::Device) -> AtlasProducer {
-        let pipeline = |label: &str, source: &str, entry: &str| {
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) });
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
         AtlasProducer {
-            noise: pipeline("produce_noise", gpu_noise::SHADER, "produce_noise_atlas"),
-            hypertexture: pipeline("produce_hypertexture", gpu_hypertexture::SHADER, "produce_hypertexture_atlas"),
+            noise: compute_pipeline(device, gpu_noise::SHADER, "produce_noise_atlas"),
+            hypertexture: compute_pipeline(device, gpu_hypertexture::SHADER, "produce_hypertexture_atlas"),
             grids: Vec::new(),
             no_grid: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("gv_no_grid"),
