@@ -2,11 +2,42 @@
 // which the Rust side compiles as this file followed by theirs: exact 64-bit lattice
 // integers in vec2<u32> (x = low word), the f32 helpers in the CPU's operation order with
 // the FMA fence, improved Perlin noise, clamp-to-edge voxel indices, the correctly rounded
-// square root, f16 rounding for the atlas store, and the thread → stored voxel mapping.
+// square root, f16 rounding for the atlas store, the thread → stored voxel mapping, and the
+// per-brick job and the two outputs (bindings 2 and 3) the producers share.
 // Exactness notes: produce_noise.wgsl's header. The including shader sets `fence_bits`
 // from its job (always 0) before using `rounded`.
 
 var<private> fence_bits: u32;
+
+// Per brick of the lattice producers (noise, hypertexture). 48 bytes, Rust `GpuBrickJob`.
+struct BrickJob {
+    // coord·M per axis (first interior voxel's global index), low words.  offset 0
+    base_lo: vec3<u32>,
+    // Must be 0: the FMA fence (see `rounded`).                           offset 12
+    fence: u32,
+    // coord·M, high words.                                                 offset 16
+    base_hi: vec3<u32>,
+    pad_a: u32,
+    // Atlas texel of the brick's first stored voxel (apron included).      offset 32
+    slot: vec3<u32>,
+    pad_b: u32,
+}
+
+// Every producer's two outputs: the contract tests' f32 voxels (binding 2, the `_buffer`
+// entries) and the brick atlas (binding 3, the `_atlas` entries, the engine's path).
+@group(0) @binding(2) var<storage, read_write> voxels: array<vec4<f32>>;
+@group(0) @binding(3) var atlas: texture_storage_3d<rgba16float, write>;
+
+// Voxel `local` of job j at voxels[j·side³ + (z·side + y)·side + x].
+fn store_voxel(j: u32, local: vec3<u32>, side: u32, v: vec4<f32>) {
+    voxels[j * side * side * side + (local.z * side + local.y) * side + local.x] = v;
+}
+
+// `v` into the atlas at `texel`, rounded to f16 by hand first (the driver's own f32 → f16
+// conversion is not RNE on lavapipe).
+fn store_texel(texel: vec3<u32>, v: vec4<f32>) {
+    textureStore(atlas, texel, vec4<f32>(f16_rounded(v.x), f16_rounded(v.y), f16_rounded(v.z), f16_rounded(v.w)));
+}
 
 // ---------------------------------------------------------------- 64-bit integers
 

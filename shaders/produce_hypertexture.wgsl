@@ -19,9 +19,8 @@
 //
 // Bindings (group 0):
 //   0: uniform HyperParams                              (both entries)
-//   1: storage, read  array<HyperJob>                   (both entries)
-//   2: storage, read_write array<vec4<f32>>             (produce_hypertexture_buffer only)
-//   3: texture_storage_3d<rgba16float, write>           (produce_hypertexture_atlas only)
+//   1: storage, read  array<BrickJob>                   (both entries; produce_common.wgsl)
+//   2, 3: produce_common.wgsl's `voxels` (produce_hypertexture_buffer) and `atlas` (produce_hypertexture_atlas)
 //   4: storage, read  array<f32>: the SdfGrid's res³ values, x fastest, index (k·res + j)·res + i
 //      (both entries; for a ball union bind any buffer of ≥ 4 bytes, it is not read)
 // Dispatch: workgroups (ceil(side/4), ceil(side/4), jobs·ceil(side/4)), workgroup size 4³.
@@ -50,24 +49,8 @@ struct HyperParams {
     balls: array<vec4<f32>, MAX_BALLS>,
 }
 
-// Per brick. 48 bytes, Rust `GpuHypertextureJob` (the layout of produce_noise's NoiseJob).
-struct HyperJob {
-    // coord·M per axis (first interior voxel's global index), low words.  offset 0
-    base_lo: vec3<u32>,
-    // Must be 0: the FMA fence (see `rounded`).                           offset 12
-    fence: u32,
-    // coord·M, high words.                                                 offset 16
-    base_hi: vec3<u32>,
-    pad_a: u32,
-    // Atlas texel of the brick's first stored voxel (apron included).      offset 32
-    slot: vec3<u32>,
-    pad_b: u32,
-}
-
 @group(0) @binding(0) var<uniform> params: HyperParams;
-@group(0) @binding(1) var<storage, read> jobs: array<HyperJob>;
-@group(0) @binding(2) var<storage, read_write> voxels: array<vec4<f32>>;
-@group(0) @binding(3) var atlas: texture_storage_3d<rgba16float, write>;
+@group(0) @binding(1) var<storage, read> jobs: array<BrickJob>;
 @group(0) @binding(4) var<storage, read> grid: array<f32>;
 
 // ---------------------------------------------------------------- the fields
@@ -163,7 +146,7 @@ fn fbm_at_voxel(ox: vec2<u32>, oy: vec2<u32>, oz: vec2<u32>) -> f32 {
 
 // The CPU twin's voxel of global index g (fill_brick's closure in `Hypertexture::produce`)
 // for stored voxel `local` of `job`.
-fn hypertexture_voxel(job: HyperJob, local: vec3<u32>) -> vec4<f32> {
+fn hypertexture_voxel(job: BrickJob, local: vec3<u32>) -> vec4<f32> {
     fence_bits = job.fence;
     let k = params.dims.z;
     let last = params.last.xy;
@@ -213,8 +196,7 @@ fn produce_hypertexture_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(l
     if (!thread_voxel(wid, lid, params.dims.y, params.last.z, &j, &local)) {
         return;
     }
-    let side = params.dims.y;
-    voxels[j * side * side * side + (local.z * side + local.y) * side + local.x] = hypertexture_voxel(jobs[j], local);
+    store_voxel(j, local, params.dims.y, hypertexture_voxel(jobs[j], local));
 }
 
 // The engine's path: voxel `local` of job j into the brick atlas at jobs[j].slot + local,
@@ -227,6 +209,5 @@ fn produce_hypertexture_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(lo
         return;
     }
     let job = jobs[j];
-    let v = hypertexture_voxel(job, local);
-    textureStore(atlas, job.slot + local, vec4<f32>(f16_rounded(v.x), f16_rounded(v.y), f16_rounded(v.z), f16_rounded(v.w)));
+    store_texel(job.slot + local, hypertexture_voxel(job, local));
 }

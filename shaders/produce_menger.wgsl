@@ -9,8 +9,7 @@
 // Bindings (group 0):
 //   0: uniform MengerParams                         (both entries)
 //   1: storage, read  array<MengerJob>              (both entries)
-//   2: storage, read_write array<vec4<f32>>         (produce_menger_buffer only)
-//   3: texture_storage_3d<rgba16float, write>       (produce_menger_atlas only)
+//   2, 3: produce_common.wgsl's `voxels` (produce_menger_buffer) and `atlas` (produce_menger_atlas)
 // Dispatch: workgroups (ceil(side/4), ceil(side/4), jobs·ceil(side/4)), workgroup size 4³.
 
 // 32 bytes, Rust `GpuMengerParams`.
@@ -30,8 +29,6 @@ struct MengerJob {
 
 @group(0) @binding(0) var<uniform> params: MengerParams;
 @group(0) @binding(1) var<storage, read> jobs: array<MengerJob>;
-@group(0) @binding(2) var<storage, read_write> voxels: array<vec4<f32>>;
-@group(0) @binding(3) var atlas: texture_storage_3d<rgba16float, write>;
 
 // menger.rs `in_sponge(v, levels)`: no level with two or more base-3 digits equal to 1.
 fn in_sponge(v: vec3<u32>, levels: u32) -> bool {
@@ -69,8 +66,7 @@ fn produce_menger_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_i
     // The jobs are not read here (the brick is the same for every node), but binding 1 stays
     // in this entry's layout, as in produce_noise_buffer's.
     _ = jobs[j].pad;
-    let side = params.dims.y;
-    voxels[j * side * side * side + (local.z * side + local.y) * side + local.x] = menger_voxel(local);
+    store_voxel(j, local, params.dims.y, menger_voxel(local));
 }
 
 // The engine's path: into the brick atlas at jobs[j].slot + local, rounded to f16 by hand.
@@ -81,6 +77,5 @@ fn produce_menger_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     if (!thread_voxel(wid, lid, params.dims.y, params.dims.w, &j, &local)) {
         return;
     }
-    let v = menger_voxel(local);
-    textureStore(atlas, jobs[j].slot + local, vec4<f32>(f16_rounded(v.x), f16_rounded(v.y), f16_rounded(v.z), f16_rounded(v.w)));
+    store_texel(jobs[j].slot + local, menger_voxel(local));
 }

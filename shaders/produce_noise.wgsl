@@ -17,9 +17,8 @@
 //
 // Bindings (group 0):
 //   0: uniform NoiseParams       (both entries)
-//   1: storage, read  array<NoiseJob>
-//   2: storage, read_write array<vec4<f32>>           (produce_noise_buffer only)
-//   3: texture_storage_3d<rgba16float, write>         (produce_noise_atlas only)
+//   1: storage, read  array<BrickJob>                 (produce_common.wgsl)
+//   2, 3: produce_common.wgsl's `voxels` (produce_noise_buffer) and `atlas` (produce_noise_atlas)
 // Dispatch: workgroups (ceil(side/4), ceil(side/4), jobs·ceil(side/4)), workgroup size 4³.
 
 const MAX_OCTAVES: u32 = 24u;
@@ -39,27 +38,11 @@ struct NoiseParams {
     octave: array<vec4<u32>, MAX_OCTAVES>,
 }
 
-// Per brick. 48 bytes, Rust `GpuNoiseJob`.
-struct NoiseJob {
-    // coord·M per axis (first interior voxel's global index), low words.  offset 0
-    base_lo: vec3<u32>,
-    // Must be 0: the FMA fence (see `rounded`).                           offset 12
-    fence: u32,
-    // coord·M, high words.                                                 offset 16
-    base_hi: vec3<u32>,
-    pad_a: u32,
-    // Atlas texel of the brick's first stored voxel (apron included).      offset 32
-    slot: vec3<u32>,
-    pad_b: u32,
-}
-
 @group(0) @binding(0) var<uniform> params: NoiseParams;
-@group(0) @binding(1) var<storage, read> jobs: array<NoiseJob>;
-@group(0) @binding(2) var<storage, read_write> voxels: array<vec4<f32>>;
-@group(0) @binding(3) var atlas: texture_storage_3d<rgba16float, write>;
+@group(0) @binding(1) var<storage, read> jobs: array<BrickJob>;
 
 // The CPU twin's `NoiseCloud::voxel(g, r)` for stored voxel `local` of `job`.
-fn noise_voxel(job: NoiseJob, local: vec3<u32>) -> vec4<f32> {
+fn noise_voxel(job: BrickJob, local: vec3<u32>) -> vec4<f32> {
     fence_bits = job.fence;
     let k = params.dims.z;
     let last = params.last.xy;
@@ -120,8 +103,7 @@ fn produce_noise_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     if (!thread_voxel(wid, lid, params.dims.y, params.last.z, &j, &local)) {
         return;
     }
-    let side = params.dims.y;
-    voxels[j * side * side * side + (local.z * side + local.y) * side + local.x] = noise_voxel(jobs[j], local);
+    store_voxel(j, local, params.dims.y, noise_voxel(jobs[j], local));
 }
 
 // The engine's path: voxel `local` of job j into the brick atlas at jobs[j].slot + local,
@@ -134,6 +116,5 @@ fn produce_noise_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_inv
         return;
     }
     let job = jobs[j];
-    let v = noise_voxel(job, local);
-    textureStore(atlas, job.slot + local, vec4<f32>(f16_rounded(v.x), f16_rounded(v.y), f16_rounded(v.z), f16_rounded(v.w)));
+    store_texel(job.slot + local, noise_voxel(job, local));
 }

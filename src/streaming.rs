@@ -420,8 +420,8 @@ fn upload(
     uploads.0.clear();
     for (i, (e, _)) in layout.key.iter().enumerate() {
         let Ok((_, mut s, _)) = streams.get_mut(*e) else { continue };
-        let gpu_kernel = s.volume.producer.gpu_kernel();
-        let cache = &mut s.volume.cache;
+        let volume = &mut s.volume;
+        let cache = &mut volume.cache;
         let (tiles, slots) = cache.take_dirty();
         let tl = cache.info().n.pow(3);
         let tree = &cache.tree;
@@ -440,7 +440,7 @@ fn upload(
             }
         }
         if !up.gpu_jobs.is_empty() {
-            up.gpu_kernel = gpu_kernel;
+            up.gpu_kernel = volume.producer.gpu_kernel(); // a copy only in frames that need one
         }
         stats.0.upload_bytes += up.bytes();
         stats.0.resident_nodes += cache.resident_tiles() as u64 * tl as u64;

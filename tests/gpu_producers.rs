@@ -7,7 +7,7 @@
 
 mod producer_gpu;
 
-use gigavoxels::production::gpu_noise::{self, GpuNoiseJob, GpuNoiseParams};
+use gigavoxels::production::gpu_noise::{self, GpuBrickJob, GpuNoiseParams};
 use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::render::gpu_producer::{GpuProducer, NoiseBatch};
 use gigavoxels::render::pack::{f16_bits_to_f32, f32_to_f16_bits};
@@ -216,8 +216,8 @@ fn gpu_reads_the_rust_layouts() {
     for (i, w) in bytemuck::cast_slice_mut::<GpuNoiseParams, u32>(std::slice::from_mut(&mut params)).iter_mut().enumerate() {
         *w = 0x3f80_0000 + i as u32 * 7;
     }
-    let mut jobs: [GpuNoiseJob; 2] = bytemuck::Zeroable::zeroed();
-    for (i, w) in bytemuck::cast_slice_mut::<GpuNoiseJob, u32>(&mut jobs).iter_mut().enumerate() {
+    let mut jobs: [GpuBrickJob; 2] = bytemuck::Zeroable::zeroed();
+    for (i, w) in bytemuck::cast_slice_mut::<GpuBrickJob, u32>(&mut jobs).iter_mut().enumerate() {
         *w = 0x4000_0000 + i as u32 * 13;
     }
     let p = gpu.buffer(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
@@ -228,7 +228,7 @@ fn gpu_reads_the_rust_layouts() {
     let got: Vec<u32> = bytemuck::cast_slice(&gpu.read_buffer(&echo)).to_vec();
     let mut want: Vec<u32> = bytemuck::cast_slice(bytemuck::bytes_of(&params)).to_vec();
     want.extend_from_slice(bytemuck::cast_slice(&jobs));
-    assert_eq!(got, want, "WGSL NoiseParams/NoiseJob field offsets differ from the Rust structs");
+    assert_eq!(got, want, "WGSL NoiseParams/BrickJob field offsets differ from the Rust structs");
 }
 
 #[test]
@@ -320,7 +320,7 @@ fn probe_driver_contraction() {
 // the Menger kernel (`shaders/produce_menger.wgsl`) on every brick of levels 0..4 (M = 3),
 // 0..3 (M = 9), 0..2 and a sample of 3 (M = 27).
 
-use gigavoxels::production::gpu_hypertexture::{self as ght, GpuHypertextureJob, GpuHypertextureParams};
+use gigavoxels::production::gpu_hypertexture::{self as ght, GpuHypertextureParams};
 use gigavoxels::production::gpu_menger;
 use gigavoxels::production::hypertexture::{Hypertexture, SdfField};
 use gigavoxels::production::menger::Menger;
@@ -376,7 +376,7 @@ fn check_hyper(
     let side = ht.info().brick_side();
     let params: GpuHypertextureParams = ght::level_params(ht, level, bricks.len() as u32).unwrap_or_else(|| panic!("{name}: level {level} not reproducible"));
     let (slot, size) = slots(bricks.len(), side);
-    let jobs: Vec<GpuHypertextureJob> = bricks.iter().zip(&slot).map(|((k, _), s)| ght::job(ht, *k, *s)).collect();
+    let jobs: Vec<GpuBrickJob> = bricks.iter().zip(&slot).map(|((k, _), s)| ght::job(ht, *k, *s)).collect();
     let extra = [(4, grid)];
     let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&jobs), extra: &extra, bricks: bricks.len(), side };
     let shipped = run_buffer_entry(gpu, &p.shipped, &job);
@@ -601,8 +601,8 @@ fn gpu_reads_the_hypertexture_layouts() {
     for (i, w) in bytemuck::cast_slice_mut::<GpuHypertextureParams, u32>(std::slice::from_mut(&mut params)).iter_mut().enumerate() {
         *w = 0x3f80_0000 + i as u32 * 7;
     }
-    let mut jobs: [GpuHypertextureJob; 2] = bytemuck::Zeroable::zeroed();
-    for (i, w) in bytemuck::cast_slice_mut::<GpuHypertextureJob, u32>(&mut jobs).iter_mut().enumerate() {
+    let mut jobs: [GpuBrickJob; 2] = bytemuck::Zeroable::zeroed();
+    for (i, w) in bytemuck::cast_slice_mut::<GpuBrickJob, u32>(&mut jobs).iter_mut().enumerate() {
         *w = 0x4000_0000 + i as u32 * 13;
     }
     let p = gpu.buffer(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
@@ -614,7 +614,7 @@ fn gpu_reads_the_hypertexture_layouts() {
     let got: Vec<u32> = bytemuck::cast_slice(&gpu.read_buffer(&echo)).to_vec();
     let mut want: Vec<u32> = bytemuck::cast_slice(bytemuck::bytes_of(&params)).to_vec();
     want.extend_from_slice(bytemuck::cast_slice(&jobs));
-    assert_eq!(&got[..want.len()], &want[..], "WGSL HyperParams/HyperJob field offsets differ from the Rust structs");
+    assert_eq!(&got[..want.len()], &want[..], "WGSL HyperParams/BrickJob field offsets differ from the Rust structs");
 }
 
 /// The three producer shaders share one copy of the helpers (produce_common.wgsl): each

@@ -1,6 +1,6 @@
 //! Host side of the GPU hypertexture producer (`shaders/produce_hypertexture.wgsl`): the
-//! uniform and per-brick job structs, byte for byte the WGSL `HyperParams` / `HyperJob`, and
-//! their builders. A builder answers `None` where the shader could not reproduce the CPU twin
+//! uniform struct, byte for byte the WGSL `HyperParams`, and the builders of it and of the
+//! per-brick job (the lattice producers' shared `BrickJob`, [`GpuBrickJob`]). A builder answers `None` where the shader could not reproduce the CPU twin
 //! (the brick path of `Hypertexture::produce`) bit for bit:
 //! * the lattice of `r = M·N^L` voxels per axis must be a power of two (`2r = 2^k`,
 //!   `k ≤ 63`, so voxel centres and noise fractions are shifts and masks);
@@ -12,7 +12,7 @@
 //!   ([`grid_values`]).
 //!
 //! One dispatch fills many bricks of one hypertexture at one level: one
-//! [`GpuHypertextureParams`] (uniform, binding 0) and one [`GpuHypertextureJob`] per brick
+//! [`GpuHypertextureParams`] (uniform, binding 0) and one [`GpuBrickJob`] per brick
 //! (storage array, binding 1); workgroups as [`super::gpu_noise::workgroups`]. The node's
 //! classification (empty / constant core / brick) stays the caller's business (the f64
 //! tests at the top of `Hypertexture::produce`); the shader fills a brick.
@@ -20,7 +20,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::BrickProducer;
-use super::gpu_noise::{LevelLattice, level_lattice, split};
+use super::gpu_noise::{GpuBrickJob, LevelLattice, brick_job, level_lattice, split};
 use super::hypertexture::{Hypertexture, SdfField};
 use super::perlin::MAX_OCTAVES;
 use crate::structure::NodeKey;
@@ -59,28 +59,6 @@ pub struct GpuHypertextureParams {
     pub field: [u32; 4],
     pub octave: [[u32; 4]; MAX_OCTAVES as usize],
     pub balls: [[f32; 4]; MAX_BALLS],
-}
-
-/// Per brick. WGSL `HyperJob` (element of `array<HyperJob>`, storage binding 1), 48 bytes,
-/// the layout of `GpuNoiseJob`:
-///
-/// | offset | WGSL                 | Rust       | meaning |
-/// |-------:|----------------------|------------|---------|
-/// |      0 | `base_lo: vec3<u32>` | `[u32; 3]` | `key.coord[a]·M` low words (global index of the first interior voxel) |
-/// |     12 | `fence: u32`         | `u32`      | always 0: the FMA fence the shader xors products with |
-/// |     16 | `base_hi: vec3<u32>` | `[u32; 3]` | `key.coord[a]·M` high words |
-/// |     28 | `pad_a: u32`         | `u32`      | 0 |
-/// |     32 | `slot: vec3<u32>`    | `[u32; 3]` | atlas texel of the brick's first stored voxel (apron included) |
-/// |     44 | `pad_b: u32`         | `u32`      | 0 |
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
-pub struct GpuHypertextureJob {
-    pub base_lo: [u32; 3],
-    pub fence: u32,
-    pub base_hi: [u32; 3],
-    pub pad_a: u32,
-    pub slot: [u32; 3],
-    pub pad_b: u32,
 }
 
 /// The dispatch constants of `ht` at `level` for `jobs` bricks, or `None` where the GPU
@@ -131,9 +109,8 @@ pub fn level_params(ht: &Hypertexture, level: u32, jobs: u32) -> Option<GpuHyper
 
 /// The job of node `key` (a node of `ht`'s tree, `coord < N^level`) whose brick goes to
 /// atlas texel `slot` (ignored by `produce_hypertexture_buffer`).
-pub fn job(ht: &Hypertexture, key: NodeKey, slot: [u32; 3]) -> GpuHypertextureJob {
-    let base = key.coord.map(|c| split(c * ht.m as u64));
-    GpuHypertextureJob { base_lo: base.map(|b| b[0]), fence: 0, base_hi: base.map(|b| b[1]), pad_a: 0, slot, pad_b: 0 }
+pub fn job(ht: &Hypertexture, key: NodeKey, slot: [u32; 3]) -> GpuBrickJob {
+    brick_job(ht.m, key, slot)
 }
 
 /// What storage binding 4 holds: the grid's values (res³ f32, x fastest), or one 0 for a
@@ -147,7 +124,7 @@ pub fn grid_values(ht: &Hypertexture) -> &[f32] {
 
 /// Uniform and job for one brick of `key`, or `None` where the GPU cannot reproduce the CPU
 /// twin exactly.
-pub fn build(ht: &Hypertexture, key: NodeKey, slot: [u32; 3]) -> Option<(GpuHypertextureParams, GpuHypertextureJob)> {
+pub fn build(ht: &Hypertexture, key: NodeKey, slot: [u32; 3]) -> Option<(GpuHypertextureParams, GpuBrickJob)> {
     Some((level_params(ht, key.level, 1)?, job(ht, key, slot)))
 }
 
@@ -169,13 +146,6 @@ mod tests {
         assert_eq!(offset_of!(GpuHypertextureParams, field), 64);
         assert_eq!(offset_of!(GpuHypertextureParams, octave), 80);
         assert_eq!(offset_of!(GpuHypertextureParams, balls), 464);
-        assert_eq!(size_of::<GpuHypertextureJob>(), 48);
-        assert_eq!(offset_of!(GpuHypertextureJob, base_lo), 0);
-        assert_eq!(offset_of!(GpuHypertextureJob, fence), 12);
-        assert_eq!(offset_of!(GpuHypertextureJob, base_hi), 16);
-        assert_eq!(offset_of!(GpuHypertextureJob, pad_a), 28);
-        assert_eq!(offset_of!(GpuHypertextureJob, slot), 32);
-        assert_eq!(offset_of!(GpuHypertextureJob, pad_b), 44);
     }
 
     fn balls(n: usize) -> Hypertexture {

@@ -1,6 +1,6 @@
 //! Host side of the GPU NoiseCloud producer (`shaders/produce_noise.wgsl`; paper §7: procedural
 //! bricks are created on the GPU): the uniform and
-//! per-brick job structs, byte for byte the WGSL `NoiseParams` / `NoiseJob`, and their
+//! per-brick job structs, byte for byte the WGSL `NoiseParams` / `BrickJob` (shared with the hypertexture), and their
 //! builders. A builder answers `None` where the shader could not reproduce the CPU twin
 //! (`NoiseCloud::voxel`) bit for bit: the lattice of `r = M·N^L` voxels per axis must be a
 //! power of two (`2r = 2^k`, `k ≤ 63`, so the fraction is a shift and a mask), every kept
@@ -8,7 +8,7 @@
 //! [`MAX_OCTAVES`] octaves may be kept.
 //!
 //! One dispatch fills many bricks of one cloud at one level: one [`GpuNoiseParams`]
-//! (uniform, binding 0) and one [`GpuNoiseJob`] per brick (storage array, binding 1).
+//! (uniform, binding 0) and one [`GpuBrickJob`] per brick (storage array, binding 1).
 
 use bytemuck::{Pod, Zeroable};
 
@@ -42,7 +42,8 @@ pub struct GpuNoiseParams {
     pub octave: [[u32; 4]; MAX_OCTAVES as usize],
 }
 
-/// Per brick. WGSL `NoiseJob` (element of `array<NoiseJob>`, storage binding 1), 48 bytes:
+/// Per brick of the lattice producers (noise and hypertexture). WGSL `BrickJob` of
+/// `produce_common.wgsl` (element of `array<BrickJob>`, storage binding 1), 48 bytes:
 ///
 /// | offset | WGSL                 | Rust       | meaning |
 /// |-------:|----------------------|------------|---------|
@@ -54,7 +55,7 @@ pub struct GpuNoiseParams {
 /// |     44 | `pad_b: u32`         | `u32`      | 0 |
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
-pub struct GpuNoiseJob {
+pub struct GpuBrickJob {
     pub base_lo: [u32; 3],
     pub fence: u32,
     pub base_hi: [u32; 3],
@@ -122,14 +123,19 @@ pub fn level_params(cloud: &NoiseCloud, level: u32, jobs: u32) -> Option<GpuNois
 
 /// The job of node `key` (a node of `cloud`'s tree, `coord < N^level`) whose brick goes to
 /// atlas texel `slot` (ignored by `produce_noise_buffer`).
-pub fn job(cloud: &NoiseCloud, key: NodeKey, slot: [u32; 3]) -> GpuNoiseJob {
-    let base = key.coord.map(|c| split(c * cloud.m as u64));
-    GpuNoiseJob { base_lo: base.map(|b| b[0]), fence: 0, base_hi: base.map(|b| b[1]), pad_a: 0, slot, pad_b: 0 }
+pub fn job(cloud: &NoiseCloud, key: NodeKey, slot: [u32; 3]) -> GpuBrickJob {
+    brick_job(cloud.m, key, slot)
+}
+
+/// The job of node `key` of a tree of `m`-voxel bricks whose brick goes to atlas texel `slot`.
+pub fn brick_job(m: u32, key: NodeKey, slot: [u32; 3]) -> GpuBrickJob {
+    let base = key.coord.map(|c| split(c * m as u64));
+    GpuBrickJob { base_lo: base.map(|b| b[0]), fence: 0, base_hi: base.map(|b| b[1]), pad_a: 0, slot, pad_b: 0 }
 }
 
 /// Uniform and job for one brick of `key`, or `None` where the GPU cannot reproduce the CPU
 /// twin exactly (the node's emptiness is the caller's business: `NoiseCloud::produce`).
-pub fn build(cloud: &NoiseCloud, key: NodeKey, slot: [u32; 3]) -> Option<(GpuNoiseParams, GpuNoiseJob)> {
+pub fn build(cloud: &NoiseCloud, key: NodeKey, slot: [u32; 3]) -> Option<(GpuNoiseParams, GpuBrickJob)> {
     Some((level_params(cloud, key.level, 1)?, job(cloud, key, slot)))
 }
 
@@ -160,13 +166,13 @@ mod tests {
         assert_eq!(offset_of!(GpuNoiseParams, last), 48);
         assert_eq!(offset_of!(GpuNoiseParams, octave), 64);
         assert_eq!(size_of::<[u32; 4]>(), 16, "array<vec4<u32>> stride");
-        assert_eq!(size_of::<GpuNoiseJob>(), 48);
-        assert_eq!(offset_of!(GpuNoiseJob, base_lo), 0);
-        assert_eq!(offset_of!(GpuNoiseJob, fence), 12);
-        assert_eq!(offset_of!(GpuNoiseJob, base_hi), 16);
-        assert_eq!(offset_of!(GpuNoiseJob, pad_a), 28);
-        assert_eq!(offset_of!(GpuNoiseJob, slot), 32);
-        assert_eq!(offset_of!(GpuNoiseJob, pad_b), 44);
+        assert_eq!(size_of::<GpuBrickJob>(), 48);
+        assert_eq!(offset_of!(GpuBrickJob, base_lo), 0);
+        assert_eq!(offset_of!(GpuBrickJob, fence), 12);
+        assert_eq!(offset_of!(GpuBrickJob, base_hi), 16);
+        assert_eq!(offset_of!(GpuBrickJob, pad_a), 28);
+        assert_eq!(offset_of!(GpuBrickJob, slot), 32);
+        assert_eq!(offset_of!(GpuBrickJob, pad_b), 44);
     }
 
     #[test]

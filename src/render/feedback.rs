@@ -157,7 +157,7 @@ pub struct VolumeUpload {
 
 impl VolumeUpload {
     pub fn bytes(&self) -> u64 {
-        let jobs = self.gpu_jobs.len() as u64 * std::mem::size_of::<crate::production::gpu_noise::GpuNoiseJob>() as u64;
+        let jobs = self.gpu_jobs.len() as u64 * std::mem::size_of::<crate::production::gpu_noise::GpuBrickJob>() as u64;
         self.tiles.iter().map(|(_, n)| n.len() as u64 * 8).sum::<u64>() + self.slots.iter().map(|(_, t)| t.len() as u64 * 8).sum::<u64>() + jobs
     }
 }

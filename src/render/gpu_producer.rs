@@ -13,7 +13,7 @@ use wgpu::util::DeviceExt;
 
 use crate::production::GpuKernel;
 use crate::production::gpu_hypertexture;
-use crate::production::gpu_noise::{self, GpuNoiseJob, GpuNoiseParams};
+use crate::production::gpu_noise::{self, GpuBrickJob, GpuNoiseParams};
 use crate::production::hypertexture::{Hypertexture, SdfField};
 use crate::production::noise::NoiseCloud;
 use crate::render::headless::GpuError;
@@ -44,7 +44,7 @@ pub struct GpuProducer {
 /// One level's bricks of one cloud, with atlas slots on a cubic grid.
 pub struct NoiseBatch {
     pub params: GpuNoiseParams,
-    pub jobs: Vec<GpuNoiseJob>,
+    pub jobs: Vec<GpuBrickJob>,
     pub side: u32,
 }
 
@@ -289,7 +289,7 @@ impl AtlasProducer {
                 // (params, jobs) bytes of this kernel, or None where it cannot reproduce the level.
                 let bytes = match kernel {
                     GpuKernel::Noise(c) => gpu_noise::level_params(c, level, count).map(|p| {
-                        let jobs: Vec<GpuNoiseJob> = chunk.iter().map(|(k, o)| gpu_noise::job(c, *k, *o)).collect();
+                        let jobs: Vec<GpuBrickJob> = chunk.iter().map(|(k, o)| gpu_noise::job(c, *k, *o)).collect();
                         (bytemuck::bytes_of(&p).to_vec(), bytemuck::cast_slice(&jobs).to_vec())
                     }),
                     GpuKernel::Hypertexture(h) => gpu_hypertexture::level_params(h, level, count).map(|p| {
