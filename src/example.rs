@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use bevy::prelude::*;
 
 use crate::plugin::Residency;
-use crate::render::headless::{GpuOptions, HeadlessSession};
+use crate::headless::{GpuOptions, HeadlessSession};
 use crate::scene::SceneDesc;
 
 /// An example's command line.

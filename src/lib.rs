@@ -12,6 +12,7 @@
 pub mod bench;
 pub mod cache;
 pub mod example;
+pub mod headless;
 pub mod materials;
 pub mod plugin;
 pub mod production;

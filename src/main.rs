@@ -99,7 +99,7 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
     if !(1..=1024).contains(&cfg.size) || cfg.frames == 0 || !(cfg.oversample.is_finite() && cfg.oversample >= 1.0) {
         return Err("bench: --size must be 1..=1024, --frames ≥ 1 and --oversample ≥ 1".into());
     }
-    let adapter = gigavoxels::render::headless::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
+    let adapter = gigavoxels::render::device::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
     eprintln!("gigavoxels bench on {adapter}: {} scenes at {}², results in {}", cfg.scenes.len(), cfg.size, cfg.out.display());
     if let Some(json) = &args.scene_results {
         let [name] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
@@ -260,7 +260,7 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     let mut adapter = None;
     let mut streaming = None;
     let (image, mut stats) = match args.renderer {
-        Renderer::Gpu => match gigavoxels::render::headless::render_gpu_opts(&scene.desc, &gpu_options(args, &scene.desc), |_| {}) {
+        Renderer::Gpu => match gigavoxels::headless::render_gpu_opts(&scene.desc, &gpu_options(args, &scene.desc), |_| {}) {
             Ok(frame) => {
                 if args.residency == ResidencyArg::Streaming {
                     streaming = Some(serde_json::json!({
@@ -281,7 +281,7 @@ fn render(args: &RenderArgs) -> Result<(), String> {
                 adapter = Some(frame.adapter);
                 (frame.image, st)
             }
-            Err(gigavoxels::render::headless::GpuError::NoAdapter(why)) => {
+            Err(gigavoxels::render::device::GpuError::NoAdapter(why)) => {
                 eprintln!("gigavoxels: no GPU adapter ({why}); falling back to the CPU renderer");
                 render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?
             }
@@ -364,7 +364,7 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavoxels::render::headless::GpuOptions {
+fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavoxels::headless::GpuOptions {
     let residency = match args.residency {
         ResidencyArg::Streaming => gigavoxels::plugin::Residency::Streaming(gigavoxels::cache::StreamingConfig {
             exact: args.exact || desc.streaming.exact,
@@ -377,7 +377,7 @@ fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavo
         FeedbackArg::UsageStamps => gigavoxels::cache::FeedbackMode::UsageStamps,
         FeedbackArg::NodeLists => gigavoxels::cache::FeedbackMode::NodeLists,
     };
-    gigavoxels::render::headless::GpuOptions {
+    gigavoxels::headless::GpuOptions {
         measure: 10,
         with_log: true,
         residency,

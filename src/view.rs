@@ -28,7 +28,7 @@ pub fn run(scene: &str) -> Result<(), String> {
 /// A windowed app on `desc`: its camera as a fly camera, its volumes, the debug keys and the
 /// streaming counters in the title. Add to it, then `run()`.
 pub fn windowed_app(desc: &SceneDesc, title: &str) -> Result<App, String> {
-    crate::render::headless::find_adapter().map_err(|e| format!("{e}: a window needs a GPU (use `render --renderer cpu` without one)"))?;
+    crate::render::device::find_adapter().map_err(|e| format!("{e}: a window needs a GPU (use `render --renderer cpu` without one)"))?;
     let mut app = App::new();
     app.add_plugins((
         DefaultPlugins

@@ -79,7 +79,7 @@ fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
         assert!(out.join("plots").join(format!("{name}.png")).is_file(), "no plot for {name}");
     }
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
-    let adapter = gigavoxels::render::headless::find_adapter().unwrap();
+    let adapter = gigavoxels::render::device::find_adapter().unwrap();
     assert!(md.contains(&adapter), "bench.md names the adapter");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -6,7 +6,7 @@ use gigavoxels::cache::StreamingConfig;
 use gigavoxels::plugin::Residency;
 use gigavoxels::reference::debug_view::{DebugView, MISSING, RESIDENT, render_debug_cpu};
 use gigavoxels::reference::image::Image;
-use gigavoxels::render::headless::{GpuOptions, render_gpu_opts};
+use gigavoxels::headless::{GpuOptions, render_gpu_opts};
 use gigavoxels::scene::builtin;
 use gigavoxels::structure::TreeLimits;
 

@@ -11,7 +11,7 @@ use common::flip;
 use gigavoxels::cache::{FeedbackMode, StreamingConfig};
 use gigavoxels::plugin::Residency;
 use gigavoxels::reference::render::render_cpu;
-use gigavoxels::render::headless::{GpuFrame, GpuOptions, render_gpu_opts};
+use gigavoxels::headless::{GpuFrame, GpuOptions, render_gpu_opts};
 use gigavoxels::scene::load::build_scene;
 use gigavoxels::scene::{SceneDesc, builtin};
 use gigavoxels::structure::TreeLimits;

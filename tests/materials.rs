@@ -12,7 +12,7 @@ use gigavoxels::plugin::Residency;
 use gigavoxels::production::hypertexture::{Ball, HypertextureMaterial, SdfShape};
 use gigavoxels::reference::image::Image;
 use gigavoxels::reference::render::render_cpu;
-use gigavoxels::render::headless::{GpuOptions, HeadlessSession};
+use gigavoxels::headless::{GpuOptions, HeadlessSession};
 use gigavoxels::scene::load::build_scene;
 use gigavoxels::scene::{HypertextureDesc, MaterialRef, ProducerDesc, SceneDesc, VolumeDesc};
 

@@ -43,7 +43,7 @@ use serde::{Deserialize, Serialize};
 use crate::cache::FeedbackMode;
 use crate::plugin::Residency;
 use crate::reference::image::Image;
-use crate::render::headless::{GpuOptions, HeadlessSession};
+use crate::headless::{GpuOptions, HeadlessSession};
 use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};
 use metrics::{ImageError, image_error, median_p95};
 

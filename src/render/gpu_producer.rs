@@ -16,7 +16,7 @@ use crate::production::gpu_hypertexture;
 use crate::production::gpu_noise::{self, GpuBrickJob, GpuNoiseParams};
 use crate::production::hypertexture::{Hypertexture, SdfField};
 use crate::production::noise::NoiseCloud;
-use crate::render::headless::GpuError;
+use crate::render::device::GpuError;
 use crate::structure::{NodeKey, Voxel};
 
 /// The compute pipeline of `entry` in the WGSL `source` (bind group layouts from the shader).

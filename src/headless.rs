@@ -19,6 +19,7 @@ use bevy::render::settings::{Backends, RenderCreation, WgpuSettings};
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
 use bevy::window::ExitCondition;
 
+use crate::render::device::{GpuError, find_adapter};
 use crate::plugin::{GigaVoxelsPlugin, Residency, VolumeWorkingSet, VoxelCamera, VoxelVolume};
 use crate::reference::image::{Image as GvImage, srgb_to_linear};
 use crate::scene::SceneDesc;
@@ -73,25 +74,6 @@ impl Default for GpuOptions {
             watch_assets: false,
         }
     }
-}
-
-/// Why no GPU frame was produced.
-#[derive(Debug, thiserror::Error)]
-pub enum GpuError {
-    #[error("no GPU adapter found ({0})")]
-    NoAdapter(String),
-    #[error("{0}")]
-    Failed(String),
-}
-
-/// Checks for a wgpu adapter before starting Bevy (which would panic without one).
-pub fn find_adapter() -> Result<String, GpuError> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN),
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| GpuError::NoAdapter(e.to_string()))?;
-    Ok(adapter.get_info().name)
 }
 
 #[derive(Resource, Default)]
