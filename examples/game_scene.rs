@@ -8,7 +8,7 @@
 //! renders headless. Motion follows the frame count, so a headless frame is reproducible.
 
 use bevy::prelude::*;
-use gigavoxels::plugin::VoxelVolume;
+use gigavoxels::components::VoxelVolume;
 use gigavoxels::scene::{ProducerDesc, VolumeDesc};
 
 /// Moves a volume or mesh along a circle and spins it, by frame.

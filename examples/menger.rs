@@ -9,7 +9,7 @@
 
 use bevy::prelude::*;
 use gigavoxels::example::ExampleArgs;
-use gigavoxels::plugin::VoxelCamera;
+use gigavoxels::components::VoxelCamera;
 use gigavoxels::scene::builtin::{self, MENGER_ZOOM_LEVELS, menger_zoom};
 
 /// Levels of 3 per second along the zoom path.

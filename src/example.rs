@@ -13,7 +13,7 @@ use std::process::ExitCode;
 
 use bevy::prelude::*;
 
-use crate::plugin::Residency;
+use crate::components::Residency;
 use crate::headless::{GpuOptions, HeadlessSession};
 use crate::scene::SceneDesc;
 

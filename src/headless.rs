@@ -19,9 +19,10 @@ use bevy::render::settings::{Backends, RenderCreation, WgpuSettings};
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
 use bevy::window::ExitCondition;
 
-use crate::render::device::{GpuError, find_adapter};
-use crate::plugin::{GigaVoxelsPlugin, Residency, VolumeWorkingSet, VoxelCamera, VoxelVolume};
+use crate::components::{Residency, VolumeWorkingSet, VoxelCamera, VoxelVolume};
+use crate::plugin::GigaVoxelsPlugin;
 use crate::reference::image::{Image as GvImage, srgb_to_linear};
+use crate::render::device::{GpuError, find_adapter};
 use crate::scene::SceneDesc;
 use crate::streaming::{StreamStats, VolumeStream};
 
@@ -210,7 +211,7 @@ impl HeadlessSession {
         let mut target = bevy::image::Image::new_target_texture(w, h, TextureFormat::Rgba8UnormSrgb, None);
         target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
         let target = app.world_mut().resource_mut::<Assets<bevy::image::Image>>().add(target);
-        let (projection, transform) = crate::plugin::bevy_camera(&desc.camera, w, h);
+        let (projection, transform) = crate::components::bevy_camera(&desc.camera, w, h);
         let bg = desc.settings.background;
         let s = &desc.settings;
         let camera = app
@@ -270,7 +271,7 @@ impl HeadlessSession {
         feedback: crate::cache::FeedbackMode,
     ) {
         let (w, h) = self.size;
-        let (projection, transform) = crate::plugin::bevy_camera(camera, w, h);
+        let (projection, transform) = crate::components::bevy_camera(camera, w, h);
         let mut e = self.app.world_mut().entity_mut(self.camera);
         *e.get_mut::<Projection>().expect("the session's camera has a projection") = Projection::Perspective(projection);
         *e.get_mut::<Transform>().expect("the session's camera has a transform") = transform;

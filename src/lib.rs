@@ -11,6 +11,7 @@
 
 pub mod bench;
 pub mod cache;
+pub mod components;
 pub mod example;
 pub mod headless;
 pub mod materials;

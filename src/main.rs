@@ -366,12 +366,12 @@ fn render(args: &RenderArgs) -> Result<(), String> {
 
 fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavoxels::headless::GpuOptions {
     let residency = match args.residency {
-        ResidencyArg::Streaming => gigavoxels::plugin::Residency::Streaming(gigavoxels::cache::StreamingConfig {
+        ResidencyArg::Streaming => gigavoxels::components::Residency::Streaming(gigavoxels::cache::StreamingConfig {
             exact: args.exact || desc.streaming.exact,
             gpu_producers: args.gpu_producers || desc.streaming.gpu_producers,
             ..desc.streaming
         }),
-        ResidencyArg::Preload => gigavoxels::plugin::Residency::Preload,
+        ResidencyArg::Preload => gigavoxels::components::Residency::Preload,
     };
     let feedback = match args.feedback {
         FeedbackArg::UsageStamps => gigavoxels::cache::FeedbackMode::UsageStamps,

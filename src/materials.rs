@@ -16,7 +16,7 @@ use bevy::asset::io::Reader;
 use bevy::asset::{AssetLoadFailedEvent, AssetLoader, LoadContext};
 use bevy::prelude::*;
 
-use crate::plugin::{VolumeError, VoxelVolume};
+use crate::components::{VolumeError, VoxelVolume};
 use crate::production::hypertexture::HypertextureMaterial;
 use crate::scene::{MaterialRef, ProducerDesc};
 

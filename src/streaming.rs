@@ -20,36 +20,24 @@ use std::sync::Arc;
 
 use bevy::asset::RenderAssetUsages;
 use bevy::diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic};
+use bevy::math::Affine3A;
 use bevy::prelude::*;
 use bevy::render::gpu_readback::{Readback, ReadbackComplete};
 use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderBuffer;
+use bevy::render::{ExtractSchedule, MainWorld, RenderApp};
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
-use crate::cache::{Insert, ProducedTile, StreamedVolume, StreamingConfig, produce_children_on};
-use crate::plugin::{GigaVoxelsSystems, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
+use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
+use crate::components::{GigaVoxelsSystems, Residency, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
 use crate::reference::instance::VolumeInstance;
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PoolLayout, PoolLimits, brick_texels, layout_volumes};
+use crate::render::pass::ExtractedStreams;
 use crate::render::shader_defs::COMPACT_HEADER;
 use crate::scene::load::make_producer;
 use crate::structure::VoxelKind;
-
-/// How volumes get their data on the GPU.
-#[derive(Resource, Clone, Debug, PartialEq)]
-pub enum Residency {
-    /// Each volume's tree is built once down to the camera's LOD and uploaded whole.
-    Preload,
-    /// Ray-guided streaming into fixed pools (the default).
-    Streaming(StreamingConfig),
-}
-
-impl Default for Residency {
-    fn default() -> Self {
-        Residency::Streaming(StreamingConfig::default())
-    }
-}
 
 /// A volume's streaming state (main world).
 #[derive(Component)]
@@ -173,6 +161,36 @@ impl Plugin for StreamingPlugin {
                 )
                     .run_if(streaming),
             );
+        // The render world's side (`crate::render::pass`) reads the hand-off this layer fills.
+        if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
+            render_app.add_systems(ExtractSchedule, extract_streams);
+        }
+    }
+}
+
+/// Hands this frame's layout, transforms, uploads, clock and readback buffer to the render
+/// world (the pass's [`ExtractedStreams`]); with preloaded residency it stays empty.
+fn extract_streams(mut main: ResMut<MainWorld>, out: Option<ResMut<ExtractedStreams>>) {
+    let Some(mut out) = out else { return }; // no ray-cast pass in this app
+    let Some(layout) = main.get_resource::<StreamLayout>().cloned() else { return };
+    let streaming = matches!(main.get_resource::<Residency>(), Some(Residency::Streaming(_)));
+    if !streaming || layout.layout.is_none() {
+        out.layout = None;
+        return;
+    }
+    out.generation = layout.generation;
+    out.layout = layout.layout.clone();
+    out.transforms = layout
+        .key
+        .iter()
+        .map(|(e, _)| main.get::<GlobalTransform>(*e).map_or(Affine3A::IDENTITY, |xf| xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5))))
+        .collect();
+    out.uploads = std::mem::take(&mut main.resource_mut::<StreamUploads>().0);
+    out.frame = main.resource::<StreamClock>().0 as u32;
+    out.exact = main.resource::<StreamStats>().0.exact;
+    if let Some(rb) = main.get_resource::<FeedbackReadback>() {
+        out.readback = Some(rb.buffer.clone());
+        out.readback_words = rb.capacity_words;
     }
 }
 
@@ -261,9 +279,6 @@ fn read_feedback(
         }
     }
 }
-
-/// Frames of use that protect data in node-list mode (its slices rotate over 4 frames).
-pub const NODE_LIST_WINDOW: u64 = 4;
 
 fn update_lru(
     clock: Res<StreamClock>,

@@ -6,7 +6,8 @@
 use bevy::input::mouse::AccumulatedMouseMotion;
 use bevy::prelude::*;
 
-use crate::plugin::{GigaVoxelsPlugin, VoxelCamera, VoxelVolume};
+use crate::plugin::GigaVoxelsPlugin;
+use crate::components::{VoxelCamera, VoxelVolume};
 use crate::scene::SceneDesc;
 use crate::scene::load::read_scene;
 
@@ -36,11 +37,11 @@ pub fn windowed_app(desc: &SceneDesc, title: &str) -> Result<App, String> {
             .set(crate::materials::asset_plugin(true)),
         GigaVoxelsPlugin,
     ));
-    app.insert_resource(crate::plugin::Residency::Streaming(desc.streaming.clone()));
+    app.insert_resource(crate::components::Residency::Streaming(desc.streaming.clone()));
     let cam = desc.camera;
     let bg = desc.settings.background;
     // The window's size sets the aspect ratio once it opens; the preload uses the live camera.
-    let (projection, transform) = crate::plugin::bevy_camera(&cam, desc.settings.width, desc.settings.height);
+    let (projection, transform) = crate::components::bevy_camera(&cam, desc.settings.width, desc.settings.height);
     let (yaw, pitch, _) = transform.rotation.to_euler(EulerRot::YXZ);
     app.world_mut().spawn((
         Camera { clear_color: bevy::camera::ClearColorConfig::Custom(Color::linear_rgb(bg[0], bg[1], bg[2])), ..default() },

@@ -3,7 +3,7 @@
 //! view is red where rays still ask for data early in streaming and all green once converged.
 
 use gigavoxels::cache::StreamingConfig;
-use gigavoxels::plugin::Residency;
+use gigavoxels::components::Residency;
 use gigavoxels::reference::debug_view::{DebugView, MISSING, RESIDENT, render_debug_cpu};
 use gigavoxels::reference::image::Image;
 use gigavoxels::headless::{GpuOptions, render_gpu_opts};

@@ -139,7 +139,7 @@ fn decode_splits_volumes_by_offsets() {
 #[test]
 fn list_compaction_kernel_equals_cpu_twin() {
     use gigavoxels::render::feedback::compact_lists;
-    use gigavoxels::render::shader_defs::LIST_LEN;
+    use gigavoxels::cache::LIST_LEN;
     let (_, device, queue) = gpu::device();
     let mut rng = common::Rng(11);
     let (w, h) = (37u32, 9u32);

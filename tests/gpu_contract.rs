@@ -22,7 +22,8 @@ use gigavoxels::reference::raycast::{Accum, LocalRay, RayStats, Visit, unit_box_
 use gigavoxels::reference::settings::RenderSettings;
 use gigavoxels::reference::transfer::TransferFunction;
 use gigavoxels::render::gpu_types::*;
-use gigavoxels::render::pack::{pack_scene, quantize_bricks_f16};
+use gigavoxels::render::pack::pack_scene;
+use gigavoxels::structure::f16::quantize_bricks_f16;
 use gigavoxels::render::shader_defs::{CONTRACT_MAX_VISITS, CONTRACT_WORKGROUP};
 use gigavoxels::structure::{UpToLevel, VolumeTree};
 use wgpu::util::DeviceExt;
@@ -87,7 +88,7 @@ fn gpu_traversal_visits_the_same_nodes_as_the_cpu_mirror() {
     println!("adapter: {}", adapter.get_info().name);
     let volumes = scene();
     let settings = RenderSettings { opacity_threshold: 1.0, ..RenderSettings::default() };
-    let params = GpuRayParams::new(&gigavoxels::plugin::VoxelCamera::from(&settings), volumes.len() as u32);
+    let params = GpuRayParams::new(&gigavoxels::components::VoxelCamera::from(&settings), volumes.len() as u32);
     let mut rng = Rng(99);
     let batch = rays(&mut rng, volumes.len());
 
@@ -232,7 +233,7 @@ fn camera_contract(name: &str) -> (usize, f32, f32) {
             }
         }
     }
-    let params = GpuRayParams::new(&gigavoxels::plugin::VoxelCamera::from(&s), volumes.len() as u32);
+    let params = GpuRayParams::new(&gigavoxels::components::VoxelCamera::from(&s), volumes.len() as u32);
     let (_, _, results) = run_contract(&device, &queue, gpu::pool_limits(&adapter), &volumes, &batch, params);
     let (mut worst_t, mut worst_c, mut mismatched) = (0f32, 0f32, 0);
     for (i, (vol, ray)) in batch.iter().enumerate() {
@@ -293,7 +294,7 @@ fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     desc.settings.height = h;
     let scene = gigavoxels::scene::load::build_scene(desc, std::path::Path::new(".")).unwrap();
     let cam = scene.desc.camera;
-    let (projection, transform) = gigavoxels::plugin::bevy_camera(&cam, w, h);
+    let (projection, transform) = gigavoxels::components::bevy_camera(&cam, w, h);
     let view = gigavoxels::render::pass::view_params(
         projection.get_clip_from_view(),
         transform.compute_affine(),

@@ -179,7 +179,7 @@ fn hdr_cameras_render_the_same_picture() {
     // An Hdr camera renders into Rgba16Float; the pass specialises on the view's format.
     let desc = small("cloud");
     let hdr = render_gpu_with(&desc, 0, false, |world| {
-        let mut q = world.query_filtered::<bevy::prelude::Entity, bevy::prelude::With<gigavoxels::plugin::VoxelCamera>>();
+        let mut q = world.query_filtered::<bevy::prelude::Entity, bevy::prelude::With<gigavoxels::components::VoxelCamera>>();
         let cams: Vec<_> = q.iter(world).collect();
         for e in cams {
             world.entity_mut(e).insert(bevy::camera::Hdr);

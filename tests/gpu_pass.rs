@@ -22,7 +22,7 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
     let volumes: Vec<_> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
     let s = scene.desc.settings;
     let cam = scene.desc.camera;
-    let (projection, transform) = gigavoxels::plugin::bevy_camera(&cam, size, size);
+    let (projection, transform) = gigavoxels::components::bevy_camera(&cam, size, size);
     let view = gigavoxels::render::pass::view_params(
         projection.get_clip_from_view(),
         transform.compute_affine(),
@@ -30,7 +30,7 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
         bevy::math::UVec2::new(size, size),
     );
     let packed = pack_scene(&volumes, gpu::pool_limits(&adapter)).unwrap();
-    let params = GpuRayParams::new(&gigavoxels::plugin::VoxelCamera::from(&s), volumes.len() as u32);
+    let params = GpuRayParams::new(&gigavoxels::components::VoxelCamera::from(&s), volumes.len() as u32);
     let module = gpu::compose("raycast.wgsl", &[]).unwrap();
     // Compiled as Bevy compiles shaders by default: no runtime checks (no bounds checks, no
     // forced loop bounding). Unbounded loops once miscompiled here on llvmpipe: every loop

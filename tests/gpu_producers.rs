@@ -10,7 +10,7 @@ mod producer_gpu;
 use gigavoxels::production::gpu_noise::{self, GpuBrickJob, GpuNoiseParams};
 use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::render::gpu_producer::{GpuProducer, NoiseBatch};
-use gigavoxels::render::pack::{f16_bits_to_f32, f32_to_f16_bits};
+use gigavoxels::structure::f16::{f16_bits_to_f32, f32_to_f16_bits};
 use gigavoxels::structure::NodeKey;
 use gigavoxels::structure::addressing::cells_per_axis;
 use producer_gpu::{Agreement, Gpu, cpu_brick, is_empty, surface_keys, ulps_f16, ulps_f32};
@@ -277,7 +277,7 @@ fn f16_rounding_equals_the_engine_packer() {
         // and the result is an f16 value: converts back without change
         assert_eq!(f16_bits_to_f32(f32_to_f16_bits(want)).to_bits(), want.to_bits());
     }
-    println!("f16_rounded equals the engine packer (pack::f32_to_f16_bits) on {} f32 values", bits.len());
+    println!("f16_rounded equals the engine packer (structure::f16::f32_to_f16_bits) on {} f32 values", bits.len());
 }
 
 /// Reports whether the driver fuses `a * b + c` (WGSL has no way to forbid it; the

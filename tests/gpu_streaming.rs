@@ -9,7 +9,7 @@ mod common;
 use bevy::prelude::*;
 use common::flip;
 use gigavoxels::cache::{FeedbackMode, StreamingConfig};
-use gigavoxels::plugin::Residency;
+use gigavoxels::components::Residency;
 use gigavoxels::reference::render::render_cpu;
 use gigavoxels::headless::{GpuFrame, GpuOptions, render_gpu_opts};
 use gigavoxels::scene::load::build_scene;

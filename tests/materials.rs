@@ -8,7 +8,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use gigavoxels::materials::{AwaitingMaterial, MaterialReloads};
-use gigavoxels::plugin::Residency;
+use gigavoxels::components::Residency;
 use gigavoxels::production::hypertexture::{Ball, HypertextureMaterial, SdfShape};
 use gigavoxels::reference::image::Image;
 use gigavoxels::reference::render::render_cpu;
@@ -149,7 +149,7 @@ fn a_volume_whose_material_starts_broken_appears_once_the_file_is_fixed() {
     assert!(errors[0].contains("late.hypertexture.ron"), "{}", errors[0]);
     let count = |s: &mut HeadlessSession| {
         let w = s.app_mut().world_mut();
-        let errors = w.query_filtered::<(), bevy::prelude::With<gigavoxels::plugin::VolumeError>>().iter(w).count();
+        let errors = w.query_filtered::<(), bevy::prelude::With<gigavoxels::components::VolumeError>>().iter(w).count();
         let streams = w.query_filtered::<(), bevy::prelude::With<gigavoxels::streaming::VolumeStream>>().iter(w).count();
         (errors, streams)
     };

@@ -41,7 +41,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::cache::FeedbackMode;
-use crate::plugin::Residency;
+use crate::components::Residency;
 use crate::reference::image::Image;
 use crate::headless::{GpuOptions, HeadlessSession};
 use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};

@@ -11,5 +11,5 @@ pub mod stream;
 pub mod volume_cache;
 
 pub use lru::Lru;
-pub use stream::{FeedbackMode, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
+pub use stream::{FeedbackMode, LIST_LEN, NODE_LIST_WINDOW, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
 pub use volume_cache::{Insert, ProducedTile, VolumeCache, produce_children, produce_children_on};

@@ -25,7 +25,6 @@ use crate::reference::raycast::{Accum, NO_SLOT, RayStats};
 use crate::reference::render::{for_each_pixel, trace_volume, volume_hits};
 use crate::reference::settings::RenderSettings;
 use crate::reference::transfer::{PreIntegratedTable, TransferFunction};
-use crate::render::shader_defs::LIST_LEN;
 use crate::structure::{NodeKey, TreeError, TreeLimits};
 
 /// How much a frame may change.
@@ -117,6 +116,13 @@ pub enum FeedbackMode {
     /// rays of a 2×2 package recording different slices of what they traverse.
     NodeLists,
 }
+
+/// Entries of a ray's node list in node-list feedback (3 Rgba32Uint targets × 4). Shared
+/// by this twin, the GPU pass (shader def `GV_LIST_LEN`) and the list compaction.
+pub const LIST_LEN: u32 = 12;
+
+/// Frames of use that protect data in node-list mode (its slices rotate over 4 frames).
+pub const NODE_LIST_WINDOW: u64 = 4;
 
 /// Which slice of its visits the ray of pixel `(x, y)` records in node-list mode at `frame`
 /// (the 2×2 package position, rotated every frame: a temporal window of 4 frames).
@@ -251,7 +257,7 @@ pub fn screen_score(frame: &CameraFrame, world_from_volume: &Affine3A, n: u32, k
 /// changes as the upload would.
 /// `frame_no` is the frame the feedback was rendered in, `now` the frame being built, `window`
 /// how many recent frames of use protect data (1 for usage stamps,
-/// [`crate::streaming::NODE_LIST_WINDOW`] for node lists).
+/// [`NODE_LIST_WINDOW`] for node lists).
 pub fn apply_feedback(
     volumes: &mut [StreamedVolume],
     feedback: &[VolumeFeedback],
@@ -335,7 +341,7 @@ pub fn stream_cpu(
         queue.push_back((f, fb));
         if queue.len() > latency {
             let (ff, fb) = queue.pop_front().unwrap();
-            let window = if mode == FeedbackMode::NodeLists { crate::streaming::NODE_LIST_WINDOW } else { 1 };
+            let window = if mode == FeedbackMode::NodeLists { NODE_LIST_WINDOW } else { 1 };
             reports.push(apply_feedback(volumes, &fb, ff, f, window, &frame, config));
         }
     }

@@ -24,60 +24,13 @@ pub mod perlin;
 pub mod shapes;
 pub mod volume_file;
 
-use crate::structure::addressing::{NodeKey, cells_per_axis};
-use crate::structure::{APRON, Voxel, VoxelKind};
+pub mod build;
 
-/// What a producer says about one node.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum NodeContent {
-    /// Nothing here, at any depth below.
-    Empty,
-    /// The whole subtree is this one value (stored as an RGBA8 constant, integrated in
-    /// closed form).
-    Constant(Voxel),
-    /// Detail: the brick buffer was filled.
-    Brick,
-}
-
-/// A producer's answer for one node.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Produced {
-    pub content: NodeContent,
-    /// No finer data exists below this node (always true for empty and constant nodes).
-    pub terminal: bool,
-}
-
-/// Fixed properties of a producer's volume.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct VolumeInfo {
-    /// Tree arity per axis (2 = octree, 3 = 27-tree).
-    pub n: u32,
-    /// Interior voxels per brick axis.
-    pub m: u32,
-    /// Deepest level the producer has data for (nodes there are terminal).
-    pub max_level: u32,
-    pub kind: VoxelKind,
-    /// Extinction that maps to 255 in an RGBA8 constant (materials).
-    pub sigma_scale: f32,
-    /// Materials: σ is per unit of the node's size, not of local length, so every level of
-    /// detail looks alike however deep the camera goes (the Menger deep zoom: a 2^-40 cube
-    /// is as opaque as the whole sponge). The traversal multiplies a level-L sample by N^L.
-    pub scale_free: bool,
-}
-
-impl VolumeInfo {
-    /// Stored voxels per brick axis, `M + 2·APRON`.
-    pub fn brick_side(&self) -> u32 {
-        self.m + 2 * APRON
-    }
-    pub fn brick_len(&self) -> usize {
-        (self.brick_side() as usize).pow(3)
-    }
-    /// Voxels per axis of the lattice at `level`, `M·N^L` (saturating).
-    pub fn voxels_per_axis(&self, level: u32) -> u64 {
-        cells_per_axis(self.n, level).saturating_mul(self.m as u64)
-    }
-}
+// The volume description and a producer's answers are data of the tree (`structure`),
+// re-exported here next to the trait that produces them.
+use crate::structure::addressing::NodeKey;
+pub use crate::structure::content::{NodeContent, Produced, VolumeInfo};
+use crate::structure::{APRON, Voxel};
 
 /// Fills volumes' bricks on demand. Deterministic and thread-safe.
 pub trait BrickProducer: Send + Sync {

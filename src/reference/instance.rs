@@ -65,7 +65,7 @@ impl VolumeInstance {
     /// `Rgba16Float` atlas holds them: the CPU twin of a GPU frame reads the same voxels.
     pub fn with_gpu_bricks(mut self) -> Self {
         let mut tree = (*self.tree).clone();
-        crate::render::pack::quantize_bricks_f16(&mut tree);
+        crate::structure::f16::quantize_bricks_f16(&mut tree);
         self.tree = Arc::new(tree);
         self
     }

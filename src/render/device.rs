@@ -19,4 +19,3 @@ pub fn find_adapter() -> Result<String, GpuError> {
     let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| GpuError::NoAdapter(e.to_string()))?;
     Ok(adapter.get_info().name)
 }
-

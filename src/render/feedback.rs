@@ -12,7 +12,8 @@
 //! ```
 
 use super::gpu_types::GpuVolume;
-use super::shader_defs::{COMPACT_HEADER, LIST_LEN};
+use super::shader_defs::COMPACT_HEADER;
+use crate::cache::LIST_LEN;
 use crate::cache::VolumeFeedback;
 
 /// Kinds of compact entries (top two bits).

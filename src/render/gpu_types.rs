@@ -85,7 +85,7 @@ pub struct GpuRayParams {
 
 impl GpuRayParams {
     /// The traversal settings of a voxel camera drawing `volume_count` volumes.
-    pub fn new(camera: &crate::plugin::VoxelCamera, volume_count: u32) -> Self {
+    pub fn new(camera: &crate::components::VoxelCamera, volume_count: u32) -> Self {
         GpuRayParams {
             light_dir: camera.light_dir.to_array(),
             step: camera.step,

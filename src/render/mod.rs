@@ -1,4 +1,8 @@
-//! HOW it is drawn: GPU mirror structs, shader defs, pool packing, and the Bevy ray-cast pass.
+//! HOW it is drawn: the render world. The CPU side of what the GPU reads and writes (the
+//! `Gpu*` mirror structs, shader defs, pool packing, the compaction kernels' twins and the
+//! feedback decoding), the GPU producers, and the Bevy ray-cast pass, one file per phase
+//! ([`pass`]). Below it sit the data, the producers, the CPU twin, the cache and the public
+//! ECS types; above it the Bevy glue that feeds it (`crate::streaming`, `crate::plugin`).
 
 pub mod device;
 pub mod feedback;

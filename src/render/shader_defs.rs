@@ -2,6 +2,7 @@
 //! Float constants travel as their bit patterns (`bitcast<f32>(#{NAME_BITS}u)`), so the
 //! GPU uses exactly the CPU's value.
 
+use crate::cache::LIST_LEN;
 use crate::reference::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS};
 use crate::reference::raycast::{MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
 use crate::structure::APRON;
@@ -18,9 +19,6 @@ pub const MAX_VIEW_VOLUMES: u32 = 8;
 pub const COMPACT_WORKGROUP: u32 = 256;
 /// u32 words before the entries of the compact feedback list.
 pub const COMPACT_HEADER: u32 = 8;
-
-/// Entries of a ray's node list in node-list feedback (3 Rgba32Uint targets × 4).
-pub const LIST_LEN: u32 = 12;
 
 /// `(name, value)` of every unsigned shader def the WGSL libraries use.
 pub fn shader_defs() -> Vec<(&'static str, u32)> {

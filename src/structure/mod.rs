@@ -20,10 +20,15 @@
 //! * [`node_pool`]: tiles of `N^3` sibling nodes.
 //! * [`brick_pool`]: slots of `(M + 2·APRON)^3` voxels, their atlas placement, trilinear sampling.
 //! * [`voxel`]: what a voxel holds (extinction-weighted colour, or a scalar for a transfer function).
-//! * [`tree`]: the CPU mirror of one volume's tree (paper §3), built from a producer.
+//! * [`f16`]: the atlas's binary16 rounding, shared by the GPU packer and the CPU twin.
+//! * [`content`]: what a volume is ([`VolumeInfo`]) and what a node holds ([`NodeContent`]).
+//! * [`tree`]: the CPU mirror of one volume's tree (paper §3); `crate::production::build`
+//!   builds one from a producer.
 
 pub mod addressing;
 pub mod brick_pool;
+pub mod content;
+pub mod f16;
 pub mod node;
 pub mod node_pool;
 pub mod tree;
@@ -31,6 +36,7 @@ pub mod voxel;
 
 pub use addressing::NodeKey;
 pub use brick_pool::{APRON, BrickPool};
+pub use content::{NodeContent, Produced, VolumeInfo};
 pub use node::GpuNode;
 pub use node_pool::NodePool;
 pub use tree::{RefinePolicy, TreeError, TreeLimits, UpToLevel, VolumeTree};

@@ -1,0 +1,50 @@
+# Sourced by scripts/render.sh and scripts/test.sh: the software Vulkan driver and the
+# shared build directory. Idempotent; prints only what it changes.
+#
+# Without a GPU driver the GPU path runs on Mesa's lavapipe. On Debian bookworm the
+# bookworm-backports suite serves Mesa 25.0.7, about 3.7x faster per frame here than
+# bookworm's 22.3.6 and without 22.3's per-frame memory growth, so it is preferred; where
+# that suite cannot be reached, bookworm's own driver is installed instead. A vendor driver
+# (an NVIDIA ICD) is left alone.
+
+gv_has_vendor_icd() {
+  ls /usr/share/vulkan/icd.d/nvidia*.json /etc/vulkan/icd.d/nvidia*.json >/dev/null 2>&1
+}
+
+gv_mesa_version() {
+  dpkg-query -W -f='${Status} ${Version}\n' mesa-vulkan-drivers 2>/dev/null | awk '$3 == "installed" { print $4 }'
+}
+
+gv_install_lavapipe() {
+  command -v apt-get >/dev/null 2>&1 || { echo "setup: install Mesa's Vulkan drivers (lavapipe) to run the GPU path" >&2; return 0; }
+  local have
+  have="$(gv_mesa_version)"
+  # Mesa 25 or newer is what we want; a vendor driver needs nothing.
+  if gv_has_vendor_icd || { [ -n "$have" ] && dpkg --compare-versions "$have" ge 25; }; then
+    return 0
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  if grep -qs '^VERSION_CODENAME=bookworm' /etc/os-release; then
+    local list=/etc/apt/sources.list.d/gigavoxels-bookworm-backports.sources
+    if ! grep -rqs 'bookworm-backports' /etc/apt/sources.list /etc/apt/sources.list.d/; then
+      printf 'Types: deb\nURIs: http://deb.debian.org/debian\nSuites: bookworm-backports\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' >"$list"
+    fi
+    if apt-get update -qq >/dev/null 2>&1 && apt-get install -y -qq -t bookworm-backports mesa-vulkan-drivers >/dev/null 2>&1; then
+      echo "setup: installed Mesa $(gv_mesa_version) lavapipe from bookworm-backports" >&2
+      return 0
+    fi
+    echo "setup: bookworm-backports not reachable; using bookworm's Mesa" >&2
+  fi
+  if [ -z "$have" ]; then
+    { apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers; } >/dev/null 2>&1 ||
+      echo "setup: could not install mesa-vulkan-drivers; GPU tests will fail without an adapter" >&2
+    [ -n "$(gv_mesa_version)" ] && echo "setup: installed Mesa $(gv_mesa_version) lavapipe" >&2
+  fi
+  return 0
+}
+
+gv_install_lavapipe
+export WGPU_BACKEND="${WGPU_BACKEND:-vulkan}"
+# Compiled dependencies are reused across clones (CI builds in a fresh clone). Both README
+# commands build the same targets in the same profile with one feature set (Cargo.toml).
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gigavoxels/target}"

@@ -1,0 +1,151 @@
+//! The engine's public ECS types, owned here and imported from here by every other module:
+//! the components a user puts on entities ([`VoxelVolume`] on a volume, [`VoxelCamera`] on a
+//! camera), the resources that choose how data reaches the GPU ([`Residency`],
+//! [`GigaVoxelsLimits`]), the chained stage set users order their systems against
+//! ([`GigaVoxelsSystems`]), and the conversions between a Bevy camera and the CPU twin's
+//! camera frame. The main-world stages (`crate::plugin`, `crate::streaming`) and the render
+//! world (`crate::render`) both read them, so they sit below both.
+
+use bevy::camera::Projection;
+use bevy::prelude::*;
+
+use crate::cache::StreamingConfig;
+use crate::reference::camera::CameraFrame;
+use crate::reference::instance::VolumeInstance;
+use crate::scene::ProducerDesc;
+use crate::structure::tree::TreeLimits;
+
+/// A volume in the scene: the unit cube centred on its `Transform`, filled by a producer.
+#[derive(Component, Clone)]
+#[require(Transform, Visibility)]
+pub struct VoxelVolume {
+    /// What fills the volume.
+    pub producer: ProducerDesc,
+}
+
+/// The tree a volume currently draws from (the preload's working set).
+#[derive(Component, Clone)]
+pub struct VolumeWorkingSet(pub VolumeInstance);
+
+/// Marks a camera that ray-casts volumes, with its settings. Requires `Msaa::Off` (the pass
+/// reads the depth buffer as a single-sampled texture; an MSAA camera gets one logged error
+/// and no volumes).
+#[derive(Component, Clone, Copy, Debug)]
+#[require(Camera3d)]
+pub struct VoxelCamera {
+    /// Cone scale: a voxel may cover `lod_bias` pixels. Default 1.
+    pub lod_bias: f32,
+    /// Ray-march step in footprints. Default 0.5.
+    pub step: f32,
+    /// Early ray termination opacity. Default 0.99.
+    pub opacity_threshold: f32,
+    /// Gradient shading. Default true.
+    pub shading: bool,
+    /// Quadrilinear mip filtering. Default true.
+    pub mip_filtering: bool,
+    /// Pre-integrated transfer functions (off: one classified point sample per step). Default true.
+    pub preintegration: bool,
+    /// Direction towards the light (world). Default (0.4, 0.8, 0.5).
+    pub light_dir: Vec3,
+    /// kd-restart iteration cap per ray and volume. Default 4096.
+    pub max_iterations: u32,
+    /// How this camera's rays report what they use and need when streaming. Default usage stamps.
+    pub feedback: crate::cache::FeedbackMode,
+    /// Colour pixels by tree level or residency instead of the volumes. Default off.
+    pub debug: crate::reference::debug_view::DebugView,
+    /// The eye in f64 world coordinates, for the volumes' rays, in place of the transform's
+    /// f32 translation: a deep zoom (2^40) places the eye where f32 cannot. Keep the
+    /// transform's translation near it (meshes are drawn from there). Default none.
+    pub eye: Option<bevy::math::DVec3>,
+}
+
+impl Default for VoxelCamera {
+    fn default() -> Self {
+        VoxelCamera::from(&crate::reference::settings::RenderSettings::default())
+    }
+}
+
+/// The GPU camera of a scene's render settings (the CPU renderer's settings, same meaning).
+impl From<&crate::reference::settings::RenderSettings> for VoxelCamera {
+    fn from(s: &crate::reference::settings::RenderSettings) -> Self {
+        VoxelCamera {
+            lod_bias: s.lod_bias,
+            step: s.step,
+            opacity_threshold: s.opacity_threshold,
+            shading: s.shading,
+            mip_filtering: s.mip_filtering,
+            preintegration: s.preintegration,
+            light_dir: Vec3::from(s.light_dir),
+            max_iterations: s.max_iterations,
+            feedback: crate::cache::FeedbackMode::default(),
+            debug: Default::default(),
+            eye: None,
+        }
+    }
+}
+
+/// Pool capacities per volume for the preload (their VRAM cost: [`TreeLimits`]).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct GigaVoxelsLimits(pub TreeLimits);
+
+/// The engine's main-world stages in `PostUpdate`, chained in this order after transform
+/// propagation; order your systems against them (timeline: [`crate::streaming`]).
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum GigaVoxelsSystems {
+    /// Builds each new volume's working set for the voxel camera ([`Residency::Preload`]).
+    Preload,
+    /// Streaming: new volumes get an empty cache; compact feedback lists that arrived are decoded.
+    ReadFeedback,
+    /// Streaming: used tiles and bricks are stamped; subdivision requests collected.
+    UpdateLru,
+    /// Streaming: requests deduplicated, ordered, capped, handed to producer tasks.
+    Request,
+    /// Streaming: finished tasks collected without blocking and inserted (LRU eviction).
+    Produce,
+    /// Streaming: changed tiles and bricks prepared for the render world.
+    Upload,
+}
+
+/// Why a volume could not be prepared; logged once per volume.
+#[derive(Component, Debug)]
+pub struct VolumeError(pub String);
+
+/// How volumes get their data on the GPU.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub enum Residency {
+    /// Each volume's tree is built once down to the camera's LOD and uploaded whole.
+    Preload,
+    /// Ray-guided streaming into fixed pools (the default).
+    Streaming(StreamingConfig),
+}
+
+impl Default for Residency {
+    fn default() -> Self {
+        Residency::Streaming(StreamingConfig::default())
+    }
+}
+
+/// The Bevy projection and transform of a scene camera rendering `width × height`.
+pub fn bevy_camera(cam: &crate::reference::camera::Camera, width: u32, height: u32) -> (PerspectiveProjection, Transform) {
+    let projection =
+        PerspectiveProjection { fov: cam.fov_y_degrees.to_radians(), near: cam.near, far: 1000.0, aspect_ratio: width as f32 / height as f32, ..default() };
+    // The view direction in f64: far from the origin (or 2^-40 from a surface) the f32
+    // difference of the two points would be off by their ulps.
+    let forward = (bevy::math::DVec3::from(cam.look_at) - bevy::math::DVec3::from(cam.position)).as_vec3();
+    let transform = Transform::from_translation(Vec3::from(cam.position.map(|x| x as f32))).looking_to(forward, Vec3::from(cam.up));
+    (projection, transform)
+}
+
+/// The CPU camera frame of a Bevy camera (perspective only), at `eye` when given (f64).
+pub fn camera_frame(transform: &GlobalTransform, projection: &Projection, eye: Option<bevy::math::DVec3>) -> Option<CameraFrame> {
+    let Projection::Perspective(p) = projection else { return None };
+    let (_, rotation, position) = transform.to_scale_rotation_translation();
+    Some(CameraFrame {
+        position: eye.unwrap_or(position.as_dvec3()),
+        forward: rotation * Vec3::NEG_Z,
+        right: rotation * Vec3::X,
+        up: rotation * Vec3::Y,
+        tan_half: (p.fov * 0.5).tan(),
+        near: p.near,
+    })
+}

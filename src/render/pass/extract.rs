@@ -1,0 +1,60 @@
+//! Extraction: this frame's visible volumes (their working sets placed by their transforms)
+//! and the voxel cameras' settings, copied from the main world; the streaming hand-off
+//! ([`ExtractedStreams`]) is filled by `crate::streaming`.
+
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+use bevy::render::Extract;
+use bevy::render::storage::ShaderBuffer;
+use bevy::render::sync_world::RenderEntity;
+
+use crate::components::{VolumeWorkingSet, VoxelCamera};
+use crate::reference::instance::VolumeInstance;
+use crate::render::feedback::VolumeUpload;
+use crate::render::pack::PoolLayout;
+
+/// This frame's volumes, in entity order.
+#[derive(Resource, Default)]
+pub(super) struct ExtractedVolumes {
+    pub(super) volumes: Vec<(Entity, VolumeInstance)>,
+}
+
+pub(super) fn extract_volumes(mut out: ResMut<ExtractedVolumes>, volumes: Extract<Query<(Entity, &VolumeWorkingSet, &GlobalTransform, &InheritedVisibility)>>) {
+    out.volumes.clear();
+    for (e, ws, xf, vis) in &volumes {
+        if !vis.get() {
+            continue; // hidden volumes are not drawn
+        }
+        let mut instance = ws.0.clone();
+        instance.world_from_volume = xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5));
+        out.volumes.push((e, instance));
+    }
+    out.volumes.sort_by_key(|(e, _)| *e);
+}
+
+/// Settings of a voxel camera in the render world.
+#[derive(Component, Clone, Copy)]
+pub(super) struct ExtractedVoxelCamera(pub(super) VoxelCamera);
+
+pub(super) fn extract_voxel_cameras(mut commands: Commands, cameras: Extract<Query<(RenderEntity, &VoxelCamera)>>) {
+    for (e, settings) in &cameras {
+        commands.entity(e).insert(ExtractedVoxelCamera(*settings));
+    }
+}
+
+/// What the streaming stages hand the render world each frame. `crate::streaming` (the
+/// layer above, which owns the main-world side) extracts into it; without streaming it stays
+/// empty and the pools are the preload's.
+#[derive(Resource, Default)]
+pub struct ExtractedStreams {
+    pub generation: u64,
+    pub layout: Option<std::sync::Arc<PoolLayout>>,
+    /// `world_from_volume` of each laid-out volume.
+    pub transforms: Vec<Affine3A>,
+    pub uploads: Vec<VolumeUpload>,
+    pub frame: u32,
+    pub readback: Option<Handle<ShaderBuffer>>,
+    pub readback_words: u32,
+    /// The exact mode stops rays this frame.
+    pub exact: bool,
+}
