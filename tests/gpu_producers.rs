@@ -203,7 +203,7 @@ fn integer_helpers_equal_rust() {
         "{} cases on {}: mul_wide, mul_lo, shr, shl, low_bits, RNE (single and through f64) all equal Rust; \
          {double_rounding_differs} cases where single rounding ≠ rounding through f64 (a ≥ 2^54)",
         cases.len(),
-        gpu.adapter_name()
+        gpu.adapter_details()
     );
 }
 
@@ -280,6 +280,25 @@ fn f16_rounding_equals_the_engine_packer() {
     println!("f16_rounded equals the engine packer (pack::f32_to_f16_bits) on {} f32 values", bits.len());
 }
 
+/// The library's harness returns wgpu's errors instead of panicking in its handler: a shader
+/// that does not compile, a bind group that does not fit the layout, a readback of a buffer
+/// without `COPY_SRC`.
+#[test]
+fn device_errors_are_returned() {
+    let gpu = Gpu::new();
+    let device: &gigavoxels::render::device::GpuDevice = &gpu;
+    assert!(device.compute_pipeline("fn broken(", "probe_fma").is_err());
+    let pipeline = gpu.pipeline(&helper_source(), "probe_fma");
+    assert!(device.bind(&pipeline, &[]).is_err());
+    let input = gpu.buffer(&[0; 16], wgpu::BufferUsages::STORAGE);
+    assert!(device.read_buffer(&input).is_err());
+    // and the device still works afterwards
+    let out = gpu.zeroed(16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+    let group = gpu.bind(&pipeline, &[(15, input.as_entire_binding()), (16, out.as_entire_binding())]);
+    gpu.dispatch(&pipeline, &group, [1, 1, 1]);
+    assert_eq!(gpu.read_buffer(&out).len(), 16);
+}
+
 /// Reports whether the driver fuses `a * b + c` (WGSL has no way to forbid it; the
 /// producer's `rounded` fence does), on inputs where a fused result differs.
 #[test]
@@ -297,7 +316,7 @@ fn probe_driver_contraction() {
     assert_ne!(unfused, fused);
     println!(
         "{}: a*b + c = {:e} ({}), fma = {:e}, fenced = {:e}, c + b*a = {:e}; CPU unfused {unfused:e}, fused {fused:e}",
-        gpu.adapter_name(),
+        gpu.adapter_details(),
         got[0],
         if got[0] == fused { "FUSED" } else { "not fused" },
         got[1],
@@ -451,7 +470,7 @@ fn pipelines(gpu: &Gpu) -> Pipelines {
 fn cumulus_gpu_equals_cpu_twin() {
     let gpu = Gpu::new();
     let t = run_scene(&gpu, &pipelines(&gpu), &cumulus(), "cumulus", 6);
-    println!("adapter: {}", gpu.adapter_name());
+    println!("adapter: {}", gpu.adapter_details());
     assert!(t.shipped.values > 0);
     assert_eq!(t.atlas.equal, t.atlas.values, "atlas differs from the engine's f16 packing of the CPU voxels");
     assert_eq!(t.shipped.equal, t.shipped.values, "GPU voxels differ from the CPU twin");
@@ -462,7 +481,7 @@ fn bunny_gpu_equals_cpu_twin() {
     let gpu = Gpu::new();
     let ht = bunny();
     let t = run_scene(&gpu, &pipelines(&gpu), &ht, "bunny", 8);
-    println!("adapter: {}", gpu.adapter_name());
+    println!("adapter: {}", gpu.adapter_details());
     assert!(t.shipped.values > 0);
     assert_eq!(t.atlas.equal, t.atlas.values, "atlas differs from the engine's f16 packing of the CPU voxels");
     assert_eq!(t.shipped.equal, t.shipped.values, "GPU voxels differ from the CPU twin");
@@ -589,7 +608,7 @@ fn sqrt_against_rust() {
         }
     }
     println!("sqrt_rn from estimates −7..=7 ulp off ({} values each): checked", mixed.len());
-    println!("adapter: {}", gpu.adapter_name());
+    println!("adapter: {}", gpu.adapter_details());
     assert!(failures.is_empty(), "sqrt_rn differs from f32::sqrt on {failures:?}");
 }
 
@@ -722,7 +741,7 @@ fn gpu_menger_equals_cpu_twin() {
     }
     println!("TOTAL buffer (f32): {all32}");
     println!("TOTAL atlas (f16 vs the engine's packing): {all16}");
-    println!("adapter: {}", gpu.adapter_name());
+    println!("adapter: {}", gpu.adapter_details());
     assert_eq!(all32.equal, all32.values, "GPU Menger bricks differ from the CPU twin");
     assert_eq!(all16.equal, all16.values, "GPU Menger atlas differs from the engine's f16 packing");
 }

@@ -98,7 +98,7 @@ pub fn measure(bricks: usize, m: u32, level: u32, rounds: usize) -> Result<Produ
     let batch = NoiseBatch::new(&cloud, level, &keys)
         .ok_or_else(|| format!("M = {m}, level {level}: the GPU producer cannot reproduce this lattice (needs M·2^L a power of two)"))?;
     let gpu = GpuProducer::new().map_err(|e| e.to_string())?;
-    let prepared = gpu.prepare_atlas(&batch);
+    let prepared = gpu.prepare_atlas(&batch).map_err(|e| e.to_string())?;
     gpu.dispatch(&gpu.atlas_pipeline, &prepared).map_err(|e| e.to_string())?;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let (mut g, mut a, mut o) = (Vec::new(), Vec::new(), Vec::new());

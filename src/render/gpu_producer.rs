@@ -1,13 +1,15 @@
 //! Running the GPU brick producers. [`GpuProducer`]: the noise kernel
-//! (`shaders/produce_noise.wgsl`, host side in [`crate::production::gpu_noise`]) on a wgpu
-//! device of its own, for the tests and the bench; [`AtlasProducer`]: the noise and
+//! (`shaders/produce_noise.wgsl`, host side in [`crate::production::gpu_noise`]) on a
+//! [`GpuDevice`] of its own, for the tests and the bench; [`Job`] and the `*_entry`
+//! functions: any producer kernel's buffer and atlas entries on such a device (the tests run
+//! the hypertexture and Menger kernels through them); [`AtlasProducer`]: the noise and
 //! hypertexture kernels on the render device, for streaming. One dispatch fills a batch
 //! of one level's bricks, into a storage buffer (f32, the contract tests' view) or into an
 //! `Rgba16Float` 3D texture laid out like the engine's brick atlas. The tests compare both
 //! with the CPU twin (`NoiseCloud::voxel`), and `gigavoxels bench-producers` times the
 //! dispatch against the CPU producer on every thread, side by side.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use wgpu::util::DeviceExt;
 
@@ -16,32 +18,101 @@ use crate::production::gpu_hypertexture;
 use crate::production::gpu_noise::{self, GpuBrickJob, GpuNoiseParams};
 use crate::production::hypertexture::{Hypertexture, SdfField};
 use crate::production::noise::NoiseCloud;
-use crate::render::device::GpuError;
+use crate::render::device::{GpuDevice, GpuError, compute_pipeline};
 use crate::structure::{NodeKey, Voxel};
 
-/// The compute pipeline of `entry` in the WGSL `source` (bind group layouts from the shader).
-fn compute_pipeline(device: &wgpu::Device, source: &str, entry: &str) -> wgpu::ComputePipeline {
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(entry), source: wgpu::ShaderSource::Wgsl(source.into()) });
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(entry),
-        layout: None,
-        module: &module,
-        entry_point: Some(entry),
-        compilation_options: Default::default(),
-        cache: None,
-    })
+/// One dispatch of a producer entry: its uniform and brick jobs as bytes, storage buffers
+/// bound beyond the shared ones (a hypertexture's grid at 4), `bricks` bricks of `side`.
+pub struct Job<'a> {
+    pub uniform: &'a [u8],
+    pub jobs: &'a [u8],
+    pub extra: &'a [(u32, &'a wgpu::Buffer)],
+    pub bricks: usize,
+    pub side: u32,
 }
 
-/// A device on the system's adapter with the producer's two pipelines.
-pub struct GpuProducer {
-    pub adapter: wgpu::Adapter,
-    pub device: wgpu::Device,
-    pub queue: wgpu::Queue,
-    pub buffer_pipeline: wgpu::ComputePipeline,
-    pub atlas_pipeline: wgpu::ComputePipeline,
+/// A batch's resources, bound and ready to dispatch (repeatedly, for timing).
+pub struct Prepared {
+    pub group: wgpu::BindGroup,
+    pub workgroups: [u32; 3],
+    pub out: Option<wgpu::Buffer>,
+    pub atlas: Option<wgpu::Texture>,
 }
 
-/// One level's bricks of one cloud, with atlas slots on a cubic grid.
+/// The smallest cube of slots holding `bricks` bricks.
+fn grid(bricks: usize) -> u32 {
+    (1..).find(|g: &u32| (g * g * g) as usize >= bricks).unwrap_or(1)
+}
+
+/// Atlas slots (texel origins) for `bricks` bricks of `side` on a cubic grid, x fastest,
+/// and the atlas size that holds them.
+pub fn slots(bricks: usize, side: u32) -> (Vec<[u32; 3]>, [u32; 3]) {
+    let g = grid(bricks);
+    let s = (0..bricks as u32).map(|i| [i % g * side, i / g % g * side, i / (g * g) * side]).collect();
+    (s, [g * side, g * side, (bricks as u32).div_ceil(g * g) * side])
+}
+
+/// The uniform (binding 0), jobs (1) and extra bindings of `j`, with `output` at its binding.
+fn prepare(gpu: &GpuDevice, pipeline: &wgpu::ComputePipeline, j: &Job, output: (u32, wgpu::BindingResource)) -> Result<wgpu::BindGroup, GpuError> {
+    let params = gpu.buffer(j.uniform, wgpu::BufferUsages::UNIFORM)?;
+    let jobs = gpu.buffer(j.jobs, wgpu::BufferUsages::STORAGE)?;
+    let mut res = vec![(0, params.as_entire_binding()), (1, jobs.as_entire_binding()), output];
+    res.extend(j.extra.iter().map(|(b, buf)| (*b, buf.as_entire_binding())));
+    gpu.bind(pipeline, &res)
+}
+
+/// A buffer entry's resources for `j`: the f32 voxels go to a storage buffer at binding 2.
+pub fn prepare_buffer_entry(gpu: &GpuDevice, pipeline: &wgpu::ComputePipeline, j: &Job) -> Result<Prepared, GpuError> {
+    let out = gpu.zeroed(j.bricks as u64 * (j.side as u64).pow(3) * 16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC)?;
+    let group = prepare(gpu, pipeline, j, (2, out.as_entire_binding()))?;
+    Ok(Prepared { group, workgroups: gpu_noise::workgroups(j.side, j.bricks as u32), out: Some(out), atlas: None })
+}
+
+/// An atlas entry's resources for `j`: an `Rgba16Float` 3D storage texture of `size` at
+/// binding 3 (the jobs carry their slots).
+pub fn prepare_atlas_entry(gpu: &GpuDevice, pipeline: &wgpu::ComputePipeline, j: &Job, size: [u32; 3]) -> Result<Prepared, GpuError> {
+    let atlas = gpu.storage_texture("producer atlas", size, wgpu::TextureFormat::Rgba16Float)?;
+    let view = atlas.create_view(&Default::default());
+    let group = prepare(gpu, pipeline, j, (3, wgpu::BindingResource::TextureView(&view)))?;
+    Ok(Prepared { group, workgroups: gpu_noise::workgroups(j.side, j.bricks as u32), out: None, atlas: Some(atlas) })
+}
+
+/// Runs a buffer entry once: per job, its stored voxels (x fastest).
+pub fn run_buffer_entry(gpu: &GpuDevice, pipeline: &wgpu::ComputePipeline, j: &Job) -> Result<Vec<Vec<Voxel>>, GpuError> {
+    let p = prepare_buffer_entry(gpu, pipeline, j)?;
+    gpu.dispatch(pipeline, &p.group, p.workgroups)?;
+    let out = p.out.as_ref().ok_or_else(|| GpuError::Failed("no output buffer".into()))?;
+    // Collected, not cast: the staging bytes need not be aligned for f32.
+    let all: Vec<Voxel> = bytemuck::pod_collect_to_vec(&gpu.read_buffer(out)?);
+    Ok(all.chunks((j.side as usize).pow(3)).map(|c| c.to_vec()).collect())
+}
+
+/// Runs an atlas entry once (the jobs' slots are `slots`, the atlas `size`): per job, its
+/// stored voxels as f16 bits read from its slot (x fastest).
+pub fn run_atlas_entry(gpu: &GpuDevice, pipeline: &wgpu::ComputePipeline, j: &Job, slots: &[[u32; 3]], size: [u32; 3]) -> Result<Vec<Vec<[u16; 4]>>, GpuError> {
+    let p = prepare_atlas_entry(gpu, pipeline, j, size)?;
+    gpu.dispatch(pipeline, &p.group, p.workgroups)?;
+    let atlas = p.atlas.as_ref().ok_or_else(|| GpuError::Failed("no atlas".into()))?;
+    let texels: Vec<[u16; 4]> = bytemuck::pod_collect_to_vec(&gpu.read_texture(atlas)?);
+    let [w, h, _] = size;
+    let s = j.side;
+    Ok(slots
+        .iter()
+        .map(|slot| {
+            let mut v = Vec::with_capacity((s * s * s) as usize);
+            for z in 0..s {
+                for y in 0..s {
+                    for x in 0..s {
+                        v.push(texels[(((slot[2] + z) * h + slot[1] + y) * w + slot[0] + x) as usize]);
+                    }
+                }
+            }
+            v
+        })
+        .collect())
+}
+
+/// One level's bricks of one cloud, with atlas slots on a cubic grid ([`slots`]).
 pub struct NoiseBatch {
     pub params: GpuNoiseParams,
     pub jobs: Vec<GpuBrickJob>,
@@ -53,177 +124,65 @@ impl NoiseBatch {
     pub fn new(cloud: &NoiseCloud, level: u32, keys: &[NodeKey]) -> Option<NoiseBatch> {
         let side = gpu_noise::brick_side(cloud.m);
         let params = gpu_noise::level_params(cloud, level, keys.len() as u32)?;
-        let g = grid(keys.len());
-        let jobs = keys
-            .iter()
-            .enumerate()
-            .map(|(i, &key)| {
-                let i = i as u32;
-                gpu_noise::job(cloud, key, [i % g * side, i / g % g * side, i / (g * g) * side])
-            })
-            .collect();
+        let (slot, _) = slots(keys.len(), side);
+        let jobs = keys.iter().zip(slot).map(|(&key, s)| gpu_noise::job(cloud, key, s)).collect();
         keys.iter().all(|k| k.level == level).then_some(NoiseBatch { params, jobs, side })
     }
 
     /// Texels of the atlas the batch's slots fill.
     pub fn atlas_size(&self) -> [u32; 3] {
-        let g = grid(self.jobs.len());
-        [g * self.side, g * self.side, (self.jobs.len() as u32).div_ceil(g * g) * self.side]
+        slots(self.jobs.len(), self.side).1
+    }
+
+    /// The batch as a producer entry's dispatch.
+    fn job(&self) -> Job<'_> {
+        Job { uniform: bytemuck::bytes_of(&self.params), jobs: bytemuck::cast_slice(&self.jobs), extra: &[], bricks: self.jobs.len(), side: self.side }
     }
 }
 
-fn grid(jobs: usize) -> u32 {
-    (1..).find(|g: &u32| (g * g * g) as usize >= jobs).unwrap_or(1)
-}
-
-/// A batch's resources, bound and ready to dispatch (repeatedly, for timing).
-pub struct Prepared {
-    pub group: wgpu::BindGroup,
-    pub workgroups: [u32; 3],
-    pub out: Option<wgpu::Buffer>,
-    pub atlas: Option<wgpu::Texture>,
+/// The noise kernel's two pipelines on a [`GpuDevice`] of their own.
+pub struct GpuProducer {
+    pub gpu: GpuDevice,
+    pub buffer_pipeline: wgpu::ComputePipeline,
+    pub atlas_pipeline: wgpu::ComputePipeline,
 }
 
 impl GpuProducer {
     pub fn new() -> Result<GpuProducer, GpuError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-            backends: wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN),
-            ..wgpu::InstanceDescriptor::new_without_display_handle()
-        });
-        let adapter =
-            bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| GpuError::NoAdapter(e.to_string()))?;
-        let (device, queue) =
-            bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("gigavoxels producer"), ..Default::default() }))
-                .map_err(|e| GpuError::Failed(format!("device: {e}")))?;
-        let (buffer_pipeline, atlas_pipeline) =
-            (compute_pipeline(&device, gpu_noise::SHADER, "produce_noise_buffer"), compute_pipeline(&device, gpu_noise::SHADER, "produce_noise_atlas"));
-        Ok(GpuProducer { adapter, device, queue, buffer_pipeline, atlas_pipeline })
+        let gpu = GpuDevice::new("gigavoxels producer")?;
+        let buffer_pipeline = gpu.compute_pipeline(gpu_noise::SHADER, "produce_noise_buffer")?;
+        let atlas_pipeline = gpu.compute_pipeline(gpu_noise::SHADER, "produce_noise_atlas")?;
+        Ok(GpuProducer { gpu, buffer_pipeline, atlas_pipeline })
     }
 
     pub fn adapter_name(&self) -> String {
-        self.adapter.get_info().name
-    }
-
-    fn init(&self, bytes: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
-        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: bytes, usage })
-    }
-
-    fn zeroed(&self, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
-        self.device.create_buffer(&wgpu::BufferDescriptor { label: None, size, usage, mapped_at_creation: false })
-    }
-
-    fn bind(&self, pipeline: &wgpu::ComputePipeline, resources: &[(u32, wgpu::BindingResource)]) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry> = resources.iter().map(|(b, r)| wgpu::BindGroupEntry { binding: *b, resource: r.clone() }).collect();
-        self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: None, layout: &pipeline.get_bind_group_layout(0), entries: &entries })
+        self.gpu.adapter_name()
     }
 
     /// The buffer entry's resources for `batch`.
-    pub fn prepare_buffer(&self, batch: &NoiseBatch) -> Prepared {
-        let params = self.init(bytemuck::bytes_of(&batch.params), wgpu::BufferUsages::UNIFORM);
-        let jobs = self.init(bytemuck::cast_slice(&batch.jobs), wgpu::BufferUsages::STORAGE);
-        let voxels = batch.jobs.len() as u64 * (batch.side as u64).pow(3);
-        let out = self.zeroed(voxels * 16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
-        let group = self.bind(&self.buffer_pipeline, &[(0, params.as_entire_binding()), (1, jobs.as_entire_binding()), (2, out.as_entire_binding())]);
-        Prepared { group, workgroups: gpu_noise::workgroups(batch.side, batch.jobs.len() as u32), out: Some(out), atlas: None }
+    pub fn prepare_buffer(&self, batch: &NoiseBatch) -> Result<Prepared, GpuError> {
+        prepare_buffer_entry(&self.gpu, &self.buffer_pipeline, &batch.job())
     }
 
     /// The atlas entry's resources for `batch` (an `Rgba16Float` 3D storage texture).
-    pub fn prepare_atlas(&self, batch: &NoiseBatch) -> Prepared {
-        let params = self.init(bytemuck::bytes_of(&batch.params), wgpu::BufferUsages::UNIFORM);
-        let jobs = self.init(bytemuck::cast_slice(&batch.jobs), wgpu::BufferUsages::STORAGE);
-        let [w, h, d] = batch.atlas_size();
-        let atlas = self.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("producer atlas"),
-            size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: d },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba16Float,
-            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let view = atlas.create_view(&Default::default());
-        let group =
-            self.bind(&self.atlas_pipeline, &[(0, params.as_entire_binding()), (1, jobs.as_entire_binding()), (3, wgpu::BindingResource::TextureView(&view))]);
-        Prepared { group, workgroups: gpu_noise::workgroups(batch.side, batch.jobs.len() as u32), out: None, atlas: Some(atlas) }
+    pub fn prepare_atlas(&self, batch: &NoiseBatch) -> Result<Prepared, GpuError> {
+        prepare_atlas_entry(&self.gpu, &self.atlas_pipeline, &batch.job(), batch.atlas_size())
     }
 
     /// Submits one dispatch and waits for it; the wall time of submit + wait.
     pub fn dispatch(&self, pipeline: &wgpu::ComputePipeline, p: &Prepared) -> Result<Duration, GpuError> {
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &p.group, &[]);
-            pass.dispatch_workgroups(p.workgroups[0], p.workgroups[1], p.workgroups[2]);
-        }
-        let commands = encoder.finish();
-        let t = Instant::now();
-        self.queue.submit([commands]);
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("poll: {e}")))?;
-        Ok(t.elapsed())
-    }
-
-    fn map(&self, staging: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
-        staging.slice(..).map_async(wgpu::MapMode::Read, |_| {});
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("poll: {e}")))?;
-        let bytes = staging.slice(..).get_mapped_range().to_vec();
-        Ok(bytes)
+        self.gpu.dispatch(pipeline, &p.group, p.workgroups)
     }
 
     /// Runs the buffer entry once: per job, its stored voxels (x fastest).
     pub fn run_buffer(&self, batch: &NoiseBatch) -> Result<Vec<Vec<Voxel>>, GpuError> {
-        let p = self.prepare_buffer(batch);
-        self.dispatch(&self.buffer_pipeline, &p)?;
-        let out = p.out.as_ref().ok_or_else(|| GpuError::Failed("no output buffer".into()))?;
-        let staging = self.zeroed(out.size(), wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(out, 0, &staging, 0, out.size());
-        self.queue.submit([encoder.finish()]);
-        let bytes = self.map(&staging)?;
-        let all: &[Voxel] = bytemuck::cast_slice(&bytes);
-        Ok(all.chunks((batch.side as usize).pow(3)).map(|c| c.to_vec()).collect())
+        run_buffer_entry(&self.gpu, &self.buffer_pipeline, &batch.job())
     }
 
     /// Runs the atlas entry once: per job, its stored voxels as f16 bits read from its slot.
     pub fn run_atlas(&self, batch: &NoiseBatch) -> Result<Vec<Vec<[u16; 4]>>, GpuError> {
-        let p = self.prepare_atlas(batch);
-        self.dispatch(&self.atlas_pipeline, &p)?;
-        let texture = p.atlas.as_ref().ok_or_else(|| GpuError::Failed("no atlas".into()))?;
-        let s = texture.size();
-        let row = (s.width * 8).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let staging = self.zeroed((row * s.height * s.depth_or_array_layers) as u64, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &staging,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(s.height) },
-            },
-            s,
-        );
-        self.queue.submit([encoder.finish()]);
-        let bytes = self.map(&staging)?;
-        let texel = |x: u32, y: u32, z: u32| -> [u16; 4] {
-            let at = ((z * s.height + y) * row + x * 8) as usize;
-            bytemuck::pod_read_unaligned(&bytes[at..at + 8])
-        };
-        let side = batch.side;
-        Ok(batch
-            .jobs
-            .iter()
-            .map(|j| {
-                let mut v = Vec::with_capacity((side * side * side) as usize);
-                for z in 0..side {
-                    for y in 0..side {
-                        for x in 0..side {
-                            v.push(texel(j.slot[0] + x, j.slot[1] + y, j.slot[2] + z));
-                        }
-                    }
-                }
-                v
-            })
-            .collect())
+        let slots: Vec<[u32; 3]> = batch.jobs.iter().map(|j| j.slot).collect();
+        run_atlas_entry(&self.gpu, &self.atlas_pipeline, &batch.job(), &slots, batch.atlas_size())
     }
 }
 
