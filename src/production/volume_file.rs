@@ -13,7 +13,11 @@
 //! NIfTI `scl_slope`/`scl_inter` are ignored: they are an affine map of the stored values,
 //! which `min..max` normalisation absorbs, and `u8` keeps its exact `v/255` rule. Spacing is
 //! `|pixdim[1..=3]|` (a zero or non-finite entry reads as 1). Everything a user can get wrong
-//! is a [`VolumeError`] that names the file; nothing here panics on user data.
+//! is a [`VolumeError`] that names the file; nothing here panics on user data, and no header
+//! value sizes an allocation on its own: a NIfTI header is checked against the bytes the file
+//! actually holds (decompressed, for `.nii.gz`, no further than the header asks) — dims,
+//! `bitpix` against the datatype, every extension's size — before the `nifti` crate, which
+//! reserves what the header declares, reads it; raw dims are checked before the file is read.
 
 use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
@@ -159,22 +163,32 @@ pub fn load_nifti(path: &Path) -> Result<ScalarGrid, VolumeError> {
     guarded.unwrap_or_else(|_| Err(VolumeError::Nifti { path: path.to_path_buf(), message: "the NIfTI reader failed".into() }))
 }
 
+/// Bytes of a NIfTI-1 header (348) and its extender (4): where the extensions start, and
+/// the samples when there are none.
+const NIFTI_PREAMBLE: u64 = 352;
+
 fn load_nifti_inner(path: &Path) -> Result<ScalarGrid, VolumeError> {
-    use nifti::{NiftiObject, NiftiType, NiftiVolume, ReaderOptions};
-    let nerr = |e: nifti::NiftiError| match e {
-        nifti::NiftiError::Io(e) => match e.kind() {
-            ErrorKind::UnexpectedEof | ErrorKind::InvalidInput | ErrorKind::InvalidData => {
-                VolumeError::Nifti { path: path.to_path_buf(), message: format!("truncated or corrupt data ({e})") }
-            }
-            _ => io_error(path, e),
-        },
-        nifti::NiftiError::IncompatibleLength(got, want) => {
-            VolumeError::Nifti { path: path.to_path_buf(), message: format!("truncated: {got} of {want} bytes of samples") }
-        }
-        e => VolumeError::Nifti { path: path.to_path_buf(), message: e.to_string() },
+    use nifti::{InMemNiftiObject, NiftiHeader, NiftiObject, NiftiType, NiftiVolume};
+    use std::io::{BufReader, Read};
+    let corrupt = |message: String| VolumeError::Nifti { path: path.to_path_buf(), message };
+    let read_err = |e: std::io::Error| match e.kind() {
+        ErrorKind::UnexpectedEof | ErrorKind::InvalidInput | ErrorKind::InvalidData => corrupt(format!("truncated or corrupt data ({e})")),
+        _ => io_error(path, e),
     };
-    // Header first: reject bad dimensions and datatypes before the volume is allocated.
-    let header = nifti::NiftiHeader::from_file(path).map_err(nerr)?;
+    let nerr = |e: nifti::NiftiError| match e {
+        nifti::NiftiError::Io(e) => read_err(e),
+        nifti::NiftiError::IncompatibleLength(got, want) => corrupt(format!("truncated: {got} of {want} bytes of samples")),
+        e => corrupt(e.to_string()),
+    };
+    // One pass over the (decompressed) stream: the header first, then only as many bytes as
+    // the header says the file holds, so no header value sizes an allocation on its own.
+    let file = std::fs::File::open(path).map_err(|e| io_error(path, e))?;
+    let file_len = file.metadata().map_err(|e| io_error(path, e))?.len();
+    let gz = path.file_name().is_some_and(|n| n.to_string_lossy().to_lowercase().ends_with(".gz"));
+    let mut stream: Box<dyn Read> = if gz { Box::new(flate2::read::GzDecoder::new(BufReader::new(file))) } else { Box::new(BufReader::new(file)) };
+    let mut bytes = Vec::new();
+    stream.by_ref().take(348).read_to_end(&mut bytes).map_err(read_err)?;
+    let header = NiftiHeader::from_reader(&bytes[..]).map_err(nerr)?;
     let nd = header.dim[0] as usize;
     if !(1..=7).contains(&nd) {
         return Err(VolumeError::BadDimensions { path: path.to_path_buf(), reason: format!("dim[0] = {nd}") });
@@ -187,14 +201,38 @@ fn load_nifti_inner(path: &Path) -> Result<ScalarGrid, VolumeError> {
     let dims = check_dims(path, &axes[..3].iter().map(|&d| d as u64).collect::<Vec<_>>())?;
     let datatype = header.data_type().map_err(nerr)?;
     let unsupported = || VolumeError::UnsupportedDatatype { path: path.to_path_buf(), datatype: format!("{datatype:?}") };
-    if !matches!(datatype, NiftiType::Uint8 | NiftiType::Uint16 | NiftiType::Int16 | NiftiType::Float32) {
-        return Err(unsupported());
+    let sample_size = match datatype {
+        NiftiType::Uint8 => 1,
+        NiftiType::Uint16 | NiftiType::Int16 => 2,
+        NiftiType::Float32 => 4,
+        _ => return Err(unsupported()),
+    };
+    // The reader sizes the samples by bitpix, we by the datatype: they must agree.
+    if header.bitpix as i64 != 8 * sample_size as i64 {
+        return Err(corrupt(format!("bitpix = {} does not match datatype {datatype:?} ({} bits)", header.bitpix, 8 * sample_size)));
     }
-    let spacing = spacing_from([header.pixdim[1], header.pixdim[2], header.pixdim[3]]);
-    let volume = ReaderOptions::new().read_file(path).map_err(nerr)?.into_volume();
+    // At most 8192³ voxels of 4 bytes: no overflow in u64.
+    let expected = dims.iter().map(|&d| d as u64).product::<u64>() * sample_size;
+    let what = if gz { "decompressed file" } else { "file" };
+    let truncated =
+        |start: u64, end: u64| corrupt(format!("truncated: the header asks for {expected} bytes of samples from byte {start}, the {what} ends at byte {end}"));
+    if !gz && file_len < NIFTI_PREAMBLE + expected {
+        return Err(truncated(NIFTI_PREAMBLE, file_len));
+    }
+    // Extensions fill the bytes between the preamble and vox_offset (computed as the reader does).
+    let ext_space = (header.vox_offset as u64).saturating_sub(NIFTI_PREAMBLE);
+    let cap = (NIFTI_PREAMBLE + expected).saturating_add(ext_space);
+    stream.take(cap - bytes.len() as u64).read_to_end(&mut bytes).map_err(read_err)?;
+    let start = nifti_sample_start(path, &header, &bytes, ext_space)?;
+    if (bytes.len() as u64) < start + expected {
+        return Err(truncated(start, bytes.len() as u64));
+    }
+    let volume = InMemNiftiObject::from_reader(&bytes[..]).map_err(nerr)?.into_volume();
+    drop(bytes);
     if volume.data_type() != datatype {
         return Err(unsupported());
     }
+    let spacing = spacing_from([header.pixdim[1], header.pixdim[2], header.pixdim[3]]);
     let data = match datatype {
         NiftiType::Uint8 => normalise_u8(&volume.into_nifti_typed_data::<u8>().map_err(nerr)?),
         NiftiType::Uint16 => {
@@ -216,6 +254,39 @@ fn load_nifti_inner(path: &Path) -> Result<ScalarGrid, VolumeError> {
         return Err(VolumeError::SizeMismatch { path: path.to_path_buf(), expected, actual: data.len() as u64 });
     }
     Ok(ScalarGrid { dims, spacing, data })
+}
+
+/// Where the samples start in `bytes` (header, extender, extensions, samples), walking the
+/// extensions exactly as the `nifti` reader does — only when the extender's first byte is set,
+/// while their total is below `ext_space` — and checking each: a size of at least 8 (its own
+/// size and code fields) that ends inside the data and before vox_offset. The reader reserves
+/// each extension's size before reading it, so an unchecked size is an allocation of up to 2 GiB.
+fn nifti_sample_start(path: &Path, header: &nifti::NiftiHeader, bytes: &[u8], ext_space: u64) -> Result<u64, VolumeError> {
+    let mut start = NIFTI_PREAMBLE;
+    if bytes.get(348).is_none_or(|&flag| flag == 0) {
+        return Ok(start);
+    }
+    while start - NIFTI_PREAMBLE < ext_space {
+        let at = start as usize;
+        let Some(&[a, b, c, d]) = bytes.get(at..at + 4) else {
+            let message = format!("truncated: extension at byte {start} runs past the end of the data ({} bytes)", bytes.len());
+            return Err(VolumeError::Nifti { path: path.to_path_buf(), message });
+        };
+        let esize = match header.endianness {
+            nifti::Endianness::Little => i32::from_le_bytes([a, b, c, d]),
+            nifti::Endianness::Big => i32::from_be_bytes([a, b, c, d]),
+        };
+        let end = start as i64 + esize as i64;
+        if esize < 8 || end > bytes.len() as i64 || end as u64 > NIFTI_PREAMBLE.saturating_add(ext_space) {
+            let message = format!(
+                "extension at byte {start} has size {esize} (needs at least 8, and to end inside the data and before vox_offset {})",
+                header.vox_offset
+            );
+            return Err(VolumeError::Nifti { path: path.to_path_buf(), message });
+        }
+        start = end as u64;
+    }
+    Ok(start)
 }
 
 /// Loads a headerless raw volume described by `spec`. The file's size must be exactly
