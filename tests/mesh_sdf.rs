@@ -125,16 +125,123 @@ fn malformed_obj_gives_the_right_error_and_line() {
     assert!(matches!(&missing, MeshError::Io { path, .. } if path == "/nonexistent/x.obj"), "{missing}");
 }
 
-#[test]
-fn parser_never_panics_on_garbage() {
-    let pieces = ["v", "f", "vt", "1", "-1", "0", "2/", "/3", "1//2", "-9999999999999999999", "1e400", "nan", "#", " ", "\t", "\n", "é", "\r\n"];
-    let mut rng = Rng(11);
-    for _ in 0..3000 {
-        let text: String = (0..40).map(|_| pieces[(rng.next() * pieces.len() as f64) as usize % pieces.len()]).collect::<Vec<_>>().join(" ");
-        if let Ok(mesh) = parse_obj(&text, "fuzz.obj") {
-            assert!(mesh.triangles.iter().flatten().all(|&i| (i as usize) < mesh.positions.len()));
+/// A generated OBJ file with the mesh it must parse to.
+struct ObjCase {
+    lines: Vec<String>,
+    positions: Vec<[f64; 3]>,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl Rng {
+    fn below(&mut self, n: usize) -> usize {
+        ((self.next() * n as f64) as usize).min(n - 1)
+    }
+    fn pick<'a>(&mut self, items: &[&'a str]) -> &'a str {
+        items[self.below(items.len())]
+    }
+}
+
+/// Structurally valid OBJ: 3–24 vertices (`v x y z [w]`, coordinates printed so they parse back
+/// exactly) interleaved with 1+ faces of 3–6 corners naming only vertices defined above, in every
+/// corner form (`i`, `-k`, `i/t`, `i//n`, `i/t/n`), among the lines the parser ignores.
+fn valid_obj(rng: &mut Rng) -> ObjCase {
+    let ignored = ["vn 0 0 1", "vt 0.5 0.25", "o part", "g group", "s off", "usemtl m", "mtllib m.mtl", "# a comment", "", "  \t "];
+    let target = 3 + rng.below(22);
+    let mut case = ObjCase { lines: Vec::new(), positions: Vec::new(), triangles: Vec::new() };
+    while case.positions.len() < target || case.triangles.is_empty() {
+        let count = case.positions.len();
+        let r = rng.next();
+        if r < 0.15 {
+            case.lines.push(rng.pick(&ignored).to_string());
+        } else if count < 3 || (r < 0.6 && count < target) {
+            let p = rng.point(-10.0, 10.0).map(|c| if rng.next() < 0.2 { c.round() } else { c });
+            let coord = |rng: &mut Rng, c: f64| if rng.next() < 0.3 { format!("{c:e}") } else { format!("{c}") };
+            let (x, y, z) = (coord(rng, p[0]), coord(rng, p[1]), coord(rng, p[2]));
+            let w = if rng.next() < 0.2 { " 1.0" } else { "" };
+            let sep = rng.pick(&[" ", "  ", "\t"]);
+            let tail = rng.pick(&["", "", " # vertex"]);
+            case.lines.push(format!("v{sep}{x}{sep}{y}{sep}{z}{w}{tail}"));
+            case.positions.push(p);
+        } else {
+            let corners: Vec<u32> = (0..3 + rng.below(4)).map(|_| rng.below(count) as u32).collect();
+            let text: Vec<String> = corners
+                .iter()
+                .map(|&i| {
+                    let index = if rng.next() < 0.3 { format!("-{}", count - i as usize) } else { format!("{}", i + 1) };
+                    format!("{index}{}", rng.pick(&["", "/1", "//1", "/1/1"]))
+                })
+                .collect();
+            case.lines.push(format!("f {}", text.join(" ")));
+            case.triangles.extend(corners.windows(2).skip(1).map(|w| [corners[0], w[0], w[1]]));
         }
     }
+    case
+}
+
+/// The OBJ text of `lines`, with `\n` or `\r\n` line ends.
+fn obj_text(lines: &[String], rng: &mut Rng) -> String {
+    let end = rng.pick(&["\n", "\r\n"]);
+    lines.iter().map(|l| format!("{l}{end}")).collect()
+}
+
+/// A valid case with one defective line inserted: it must fail at that line with this error.
+fn defective_obj(rng: &mut Rng) -> (String, usize, fn(&MeshError) -> bool) {
+    let case = valid_obj(rng);
+    let at = rng.below(case.lines.len() + 1);
+    let count = case.lines[..at].iter().filter(|l| l.starts_with('v') && !l.starts_with("vn") && !l.starts_with("vt")).count();
+    let (line, check): (String, fn(&MeshError) -> bool) = match rng.below(7) {
+        0 => ("v 1 2 x".into(), |e| matches!(e, MeshError::Parse { .. })),
+        1 => ("v 1 2".into(), |e| matches!(e, MeshError::Parse { .. })),
+        2 => ((if count >= 2 { "f 1 -1" } else { "f" }).into(), |e| matches!(e, MeshError::Parse { .. })),
+        3 => (format!("v 1 {} 2", rng.pick(&["nan", "inf", "1e400", "-inf"])), |e| matches!(e, MeshError::NonFinite { .. })),
+        4 => (format!("f 1 1 {}", count + 1), |e| matches!(e, MeshError::BadIndex { .. })),
+        5 => ("f 0 1 1".into(), |e| matches!(e, MeshError::BadIndex { index: 0, .. })),
+        _ => (format!("f -{} -1 -1", count + 1), |e| matches!(e, MeshError::BadIndex { .. })),
+    };
+    let mut lines = case.lines;
+    lines.insert(at, line);
+    (obj_text(&lines, rng), at + 1, check)
+}
+
+/// A third of the inputs are valid OBJ and must parse to exactly the generated mesh (a parser
+/// that always errors fails here); a third carry one defect and must give that error at its line;
+/// a third are token soup, which must not panic and, where it parses, name defined vertices only.
+#[test]
+fn parser_reads_valid_obj_and_rejects_malformed_without_panicking() {
+    let pieces = ["v", "f", "vt", "1", "-1", "0", "2/", "/3", "1//2", "-9999999999999999999", "1e400", "nan", "#", " ", "\t", "\n", "é", "\r\n"];
+    let mut rng = Rng(11);
+    let (mut parsed, mut soup_parsed, mut total) = (0, 0, 0);
+    for i in 0..3000 {
+        total += 1;
+        match i % 3 {
+            0 => {
+                let case = valid_obj(&mut rng);
+                let text = obj_text(&case.lines, &mut rng);
+                let mesh = parse_obj(&text, "gen.obj").unwrap_or_else(|e| panic!("valid OBJ rejected: {e}\n{text}"));
+                assert_eq!(mesh.positions, case.positions, "{text}");
+                assert_eq!(mesh.triangles, case.triangles, "{text}");
+                parsed += 1;
+            }
+            1 => {
+                let (text, line, check) = defective_obj(&mut rng);
+                let e = parse_obj(&text, "bad.obj").expect_err(&text);
+                let at = match &e {
+                    MeshError::Parse { line, .. } | MeshError::BadIndex { line, .. } | MeshError::NonFinite { line, .. } => *line,
+                    _ => 0,
+                };
+                assert!(check(&e) && at == line, "expected the error at line {line}, got {e}\n{text}");
+            }
+            _ => {
+                let text: String = (0..40).map(|_| rng.pick(&pieces)).collect::<Vec<_>>().join(" ");
+                if let Ok(mesh) = parse_obj(&text, "fuzz.obj") {
+                    assert!(mesh.triangles.iter().flatten().all(|&i| (i as usize) < mesh.positions.len()));
+                    soup_parsed += 1;
+                    parsed += 1;
+                }
+            }
+        }
+    }
+    assert!(3 * parsed >= total, "only {parsed} of {total} inputs parsed ({soup_parsed} of them soup)");
 }
 
 #[test]
