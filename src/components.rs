@@ -106,6 +106,12 @@ pub enum GigaVoxelsSystems {
     Upload,
 }
 
+/// A volume's own fixed streaming pools, in place of [`Residency::Streaming`]'s
+/// `StreamingConfig::pool` (volumes of one scene can need very different pools: a brick slot
+/// of M = 27 costs 25× one of M = 8). Optional; read when the volume's stream starts.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct VolumePool(pub TreeLimits);
+
 /// Why a volume could not be prepared; logged once per volume.
 #[derive(Component, Debug)]
 pub struct VolumeError(pub String);

@@ -41,6 +41,9 @@ pub struct GpuFrame {
     pub stream: Vec<crate::streaming::StreamFrameStats>,
     /// Streaming: the frame whose feedback first requested nothing after the last change.
     pub converged_at: Option<u64>,
+    /// Streaming: the frame from which the pools refused what the rays asked for
+    /// ([`Convergence::pool_limited_at`]).
+    pub pool_limited_at: Option<u64>,
 }
 
 /// How a headless GPU render runs.
@@ -111,6 +114,7 @@ pub fn render_gpu_opts(desc: &SceneDesc, opts: &GpuOptions, setup: impl FnOnce(&
         working_sets: session.working_sets(),
         stream: session.stream.clone(),
         converged_at: converged.converged_at,
+        pool_limited_at: converged.pool_limited_at,
     })
 }
 
@@ -151,7 +155,17 @@ pub struct Convergence {
     /// Streaming: the frame whose feedback first requested nothing after the last change;
     /// `None` if it stopped at the frame limit first.
     pub converged_at: Option<u64>,
+    /// Streaming: the frame from which the pools held only current data and refused the
+    /// rest ([`POOL_LIMITED_FRAMES`] updates in a row inserted and evicted nothing): the
+    /// picture can no longer change, so the loop stops there instead of at the frame limit.
+    pub pool_limited_at: Option<u64>,
 }
+
+/// Updates in a row that must refuse insertions (pools full of current data) while
+/// inserting and evicting nothing before [`HeadlessSession::converge`] calls the state
+/// terminal: longer than the feedback's round trip (readback 2–3 frames, then a producer
+/// task), so a brick that could still be inserted has arrived by then.
+pub const POOL_LIMITED_FRAMES: u32 = 12;
 
 /// A headless Bevy app kept alive across renders: the bench moves its camera and changes
 /// its settings and volumes between measurements instead of starting a new app each time.
@@ -251,7 +265,11 @@ impl HeadlessSession {
             self.app.world_mut().despawn(e);
         }
         for v in volumes {
-            let e = self.app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform())).id();
+            let mut e = self.app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
+            if let Some(pool) = v.pool {
+                e.insert(crate::components::VolumePool(pool));
+            }
+            let e = e.id();
             self.volumes.push(e);
         }
     }
@@ -306,6 +324,7 @@ impl HeadlessSession {
         // Feedback counts only from a frame after this call began (and after the last change).
         let mut last_change = self.stream.last().map_or(0, |s| s.frame);
         let mut wall_ms = Vec::new();
+        let (mut stuck, mut stuck_since) = (0u32, 0u64);
         for frame in 0..max_frames.max(1) {
             let sample = self.step()?;
             wall_ms.push(sample.wall_ms);
@@ -319,10 +338,21 @@ impl HeadlessSession {
                 }
                 // A truncated list may have lost uses (never requests, which come first), but
                 // do not call it converged on incomplete feedback.
+                if st.pool_full > 0 && st.produced == 0 && st.evicted == 0 && !awaiting {
+                    if stuck == 0 {
+                        stuck_since = st.frame;
+                    }
+                    stuck += 1;
+                    if stuck >= POOL_LIMITED_FRAMES {
+                        return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: None, pool_limited_at: Some(stuck_since) });
+                    }
+                } else {
+                    stuck = 0;
+                }
                 if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {
                     last_change = st.frame;
                 } else if st.feedback_frame > last_change {
-                    return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: Some(st.feedback_frame) });
+                    return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: Some(st.feedback_frame), pool_limited_at: None });
                 }
                 false
             } else {
@@ -331,10 +361,10 @@ impl HeadlessSession {
                 q.iter(world).count() == self.volumes.len()
             };
             if ready && frame >= 2 {
-                return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: None });
+                return Ok(Convergence { frames: frame + 1, wall_ms, ..Default::default() });
             }
         }
-        Ok(Convergence { frames: max_frames, wall_ms, converged_at: None })
+        Ok(Convergence { frames: max_frames, wall_ms, ..Default::default() })
     }
 
     /// Captures the next rendered frame (a few updates: the copy is mapped asynchronously).

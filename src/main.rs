@@ -259,13 +259,22 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     let build_ms = build_start.elapsed().as_secs_f64() * 1e3;
     let mut adapter = None;
     let mut streaming = None;
+    // Counters a renderer does not collect are reported as unknown (null), never as zero.
+    let mut uncollected: &[&str] = &[];
     let (image, mut stats) = match args.renderer {
         Renderer::Gpu => match gigavoxels::headless::render_gpu_opts(&scene.desc, &gpu_options(args, &scene.desc), |_| {}) {
             Ok(frame) => {
                 if args.residency == ResidencyArg::Streaming {
                     streaming = Some(serde_json::json!({
                         "feedback": if args.feedback == FeedbackArg::NodeLists { "node_lists" } else { "usage_stamps" },
-                        "frames_to_converge": frame.converged_at,
+                        "frames_to_converge": frame.converged_at.or(frame.pool_limited_at),
+                        // "complete": the rays ask for nothing more; "pool_limited": the pools
+                        // hold only current data and refuse the rest; null: the frame limit.
+                        "converged": match (frame.converged_at, frame.pool_limited_at) {
+                            (Some(_), _) => Some("complete"),
+                            (None, Some(_)) => Some("pool_limited"),
+                            _ => None,
+                        },
                         "per_frame": frame.stream,
                     }));
                 }
@@ -278,6 +287,8 @@ fn render(args: &RenderArgs) -> Result<(), String> {
                 st.rays = frame.image.width as u64 * frame.image.height as u64;
                 st.time_ms = frame.frame_ms;
                 st.rays_per_second = st.rays as f64 / (frame.frame_ms / 1e3);
+                // The pass keeps no per-ray counters.
+                uncollected = &["nodes_visited", "node_fetches", "samples", "iteration_cap_hits", "threads"];
                 adapter = Some(frame.adapter);
                 (frame.image, st)
             }
@@ -297,6 +308,9 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             let mut st = gigavoxels::reference::render::FrameStats { renderer: "cpu".into(), width: image.width, height: image.height, ..Default::default() };
             st.rays = image.width as u64 * image.height as u64;
             st.time_ms = start.elapsed().as_secs_f64() * 1e3;
+            st.rays_per_second = st.rays as f64 / (st.time_ms / 1e3);
+            // Its passes resume stopped rays: no per-ray counters of one picture.
+            uncollected = &["nodes_visited", "node_fetches", "samples", "iteration_cap_hits", "threads"];
             (image, st)
         }
         Renderer::Cpu if args.residency == ResidencyArg::Streaming => {
@@ -307,9 +321,22 @@ fn render(args: &RenderArgs) -> Result<(), String> {
                 gigavoxels::cache::stream::stream_cpu(&mut volumes, &d.camera, &d.settings, &d.streaming, gpu_options(args, d).feedback, args.max_frames, 2);
             let converged = frames.iter().rposition(|f| f.requests > 0).map_or(frames.first().map(|f| f.frame), |i| frames.get(i + 1).map(|f| f.frame));
             streaming = Some(serde_json::json!({ "feedback": "cpu_twin", "frames_to_converge": converged, "per_frame": frames }));
-            let mut st = gigavoxels::reference::render::FrameStats { renderer: "cpu".into(), width: image.width, height: image.height, ..Default::default() };
+            // The counters of the last frame reported (its rays cast the final picture's data).
+            let last = frames.last().copied().unwrap_or_default();
+            let mut st = gigavoxels::reference::render::FrameStats {
+                renderer: "cpu".into(),
+                width: image.width,
+                height: image.height,
+                nodes_visited: last.nodes_visited,
+                node_fetches: last.node_fetches,
+                samples: last.samples,
+                iteration_cap_hits: last.iteration_cap_hits,
+                threads: last.threads,
+                ..Default::default()
+            };
             st.rays = image.width as u64 * image.height as u64;
             st.time_ms = start.elapsed().as_secs_f64() * 1e3 / frames.len().max(1) as f64;
+            st.rays_per_second = if last.render_ms > 0.0 { st.rays as f64 / (last.render_ms / 1e3) } else { f64::NAN };
             (image, st)
         }
         Renderer::Cpu if args.debug_view.is_some() => {
@@ -349,11 +376,11 @@ fn render(args: &RenderArgs) -> Result<(), String> {
         })
         .collect();
     let mut frame = serde_json::to_value(&stats).map_err(|e| e.to_string())?;
-    if stats.renderer == "gpu" {
-        // The pass keeps no per-ray counters: report them as unknown, not as zero.
-        for key in ["nodes_visited", "node_fetches", "samples", "iteration_cap_hits", "threads"] {
-            frame[key] = serde_json::Value::Null;
-        }
+    for key in uncollected {
+        frame[*key] = serde_json::Value::Null;
+    }
+    if !stats.rays_per_second.is_finite() {
+        frame["rays_per_second"] = serde_json::Value::Null;
     }
     let json = serde_json::json!({ "scene": args.scene, "frame": frame, "build_ms": build_ms, "volumes": volumes, "adapter": adapter, "streaming": streaming });
     println!("{}", serde_json::to_string_pretty(&json).unwrap());

@@ -30,7 +30,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
-use crate::components::{GigaVoxelsSystems, Residency, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
+use crate::components::{GigaVoxelsSystems, Residency, VolumePool, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
 use crate::reference::instance::VolumeInstance;
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PoolLayout, PoolLimits, brick_texels, layout_volumes};
@@ -209,7 +209,7 @@ fn setup_readback(mut commands: Commands, mut buffers: ResMut<Assets<ShaderBuffe
 fn init_streams(
     mut commands: Commands,
     residency: Res<Residency>,
-    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeStream>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>)>,
+    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform, Option<&VolumePool>), (Without<VolumeStream>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>)>,
     changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeStream>)>,
     mut next_id: Local<u64>,
 ) {
@@ -218,12 +218,12 @@ fn init_streams(
     for entity in &changed {
         commands.entity(entity).remove::<VolumeStream>();
     }
-    for (entity, volume, xf) in &volumes {
+    for (entity, volume, xf, pool) in &volumes {
         let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
             let world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
             let kind = producer.info().kind;
             config.validate()?;
-            let mut v = StreamedVolume::new(producer, world_from_volume, config.pool).map_err(|e| e.to_string())?;
+            let mut v = StreamedVolume::new(producer, world_from_volume, pool.map_or(config.pool, |p| p.0)).map_err(|e| e.to_string())?;
             if kind == VoxelKind::Scalar {
                 v.transfer = VolumeInstance::with_transfer_table(tf.unwrap_or_else(crate::reference::transfer::TransferFunction::default_scan));
             }

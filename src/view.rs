@@ -52,7 +52,10 @@ pub fn windowed_app(desc: &SceneDesc, title: &str) -> Result<App, String> {
         FlyCamera { speed: 1.0, yaw, pitch },
     ));
     for v in &desc.volumes {
-        app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
+        let mut e = app.world_mut().spawn((VoxelVolume { producer: v.producer.clone() }, v.transform()));
+        if let Some(pool) = v.pool {
+            e.insert(crate::components::VolumePool(pool));
+        }
     }
     app.add_systems(Update, (fly_camera, debug_keys, stream_overlay));
     Ok(app)

@@ -161,9 +161,9 @@ pub fn render_with_feedback(
     settings: &RenderSettings,
     mode: FeedbackMode,
     frame_no: u64,
-) -> (Image, Vec<VolumeFeedback>) {
+) -> (Image, Vec<VolumeFeedback>, RayStats, usize) {
     let sets: Vec<Mutex<FeedbackSets>> = volumes.iter().map(|_| Mutex::new(FeedbackSets::default())).collect();
-    let (image, _, _) = for_each_pixel(frame, settings, |pixel, ray| {
+    let (image, ray_stats, threads) = for_each_pixel(frame, settings, |pixel, ray| {
         let mut acc = Accum::default();
         let mut stats = RayStats::default();
         let slice = list_slice(pixel % settings.width, pixel / settings.width, frame_no);
@@ -222,7 +222,7 @@ pub fn render_with_feedback(
             }
         })
         .collect();
-    (image, feedback)
+    (image, feedback, ray_stats, threads)
 }
 
 /// Counters of one streaming frame (summed over volumes).
@@ -240,6 +240,16 @@ pub struct StreamFrame {
     pub resident_bricks: u64,
     /// Insertions refused because the pools held only current data.
     pub pool_full: u64,
+    /// The rays of the frame this feedback came from (`frame`): nodes integrated, node
+    /// fetches, samples and iteration-cap hits, summed over all rays, and the CPU threads
+    /// that cast them.
+    pub nodes_visited: u64,
+    pub node_fetches: u64,
+    pub samples: u64,
+    pub iteration_cap_hits: u64,
+    pub threads: usize,
+    /// Wall time of that frame's render, milliseconds.
+    pub render_ms: f64,
 }
 
 /// A request's distance to the screen centre (radians off the view axis), the second key
@@ -330,19 +340,29 @@ pub fn stream_cpu(
     latency: usize,
 ) -> (Image, Vec<StreamFrame>) {
     let frame = camera.frame().expect("valid camera");
-    let mut queue: std::collections::VecDeque<(u64, Vec<VolumeFeedback>)> = std::collections::VecDeque::new();
+    let mut queue: std::collections::VecDeque<(u64, Vec<VolumeFeedback>, RayStats, usize, f64)> = std::collections::VecDeque::new();
     let mut reports = Vec::new();
     let mut image = Image::new(settings.width, settings.height);
     for f in 1..=frames as u64 {
+        let start = std::time::Instant::now();
         let instances: Vec<VolumeInstance> = volumes.iter().map(|v| v.instance()).collect();
-        let (img, fb) = render_with_feedback(&instances, &frame, settings, mode, f);
+        let (img, fb, stats, threads) = render_with_feedback(&instances, &frame, settings, mode, f);
         drop(instances);
         image = img;
-        queue.push_back((f, fb));
+        queue.push_back((f, fb, stats, threads, start.elapsed().as_secs_f64() * 1e3));
         if queue.len() > latency {
-            let (ff, fb) = queue.pop_front().unwrap();
+            let (ff, fb, stats, threads, render_ms) = queue.pop_front().unwrap();
             let window = if mode == FeedbackMode::NodeLists { NODE_LIST_WINDOW } else { 1 };
-            reports.push(apply_feedback(volumes, &fb, ff, f, window, &frame, config));
+            let report = apply_feedback(volumes, &fb, ff, f, window, &frame, config);
+            reports.push(StreamFrame {
+                nodes_visited: stats.nodes,
+                node_fetches: stats.fetches,
+                samples: stats.samples,
+                iteration_cap_hits: stats.cap_hits,
+                threads,
+                render_ms,
+                ..report
+            });
         }
     }
     (image, reports)

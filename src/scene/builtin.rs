@@ -20,6 +20,7 @@ use crate::production::menger::Menger;
 use crate::production::noise::NoiseCloud;
 use crate::production::shapes::{Geometry, Shape};
 use crate::reference::camera::Camera;
+use crate::structure::TreeLimits;
 
 /// Names of the built-in scenes.
 pub const NAMES: &[&str] = &["default", "sphere", "slab", "menger", "cloud", "brain", "scan", "bunny", "cumulus", "menger_zoom"];
@@ -60,14 +61,24 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
     match name {
         "default" => {
             s.camera = camera([0.4, 0.9, 2.6]);
+            // Pools sized for this view at the default 256²: the cloud's rays use 8977 bricks
+            // of M = 8 there (measured on the cloud alone, streaming to convergence), so 12288
+            // slots (96 MiB); the sponge is one instanced brick of M = 27 and a few tiles, so
+            // 64 slots (12 MiB) instead of the default 2048 (400 MiB).
             s.volumes = vec![
                 VolumeDesc {
                     producer: ProducerDesc::Menger(Menger { max_level: 3, ..Menger::default() }),
                     translation: [-0.6, 0.0, 0.0],
                     rotation_degrees: [0.0, 25.0, 0.0],
+                    pool: Some(TreeLimits { node_tiles: 1024, brick_slots: 64 }),
                     ..VolumeDesc::default()
                 },
-                VolumeDesc { producer: ProducerDesc::Noise(NoiseCloud::default()), translation: [0.6, 0.0, 0.0], ..VolumeDesc::default() },
+                VolumeDesc {
+                    producer: ProducerDesc::Noise(NoiseCloud::default()),
+                    translation: [0.6, 0.0, 0.0],
+                    pool: Some(TreeLimits { node_tiles: 12288, brick_slots: 12288 }),
+                    ..VolumeDesc::default()
+                },
             ];
         }
         "sphere" => {

@@ -69,6 +69,10 @@ pub struct VolumeDesc {
     pub rotation_degrees: [f32; 3],
     /// Edge lengths of the cube. Default (1, 1, 1).
     pub scale: [f32; 3],
+    /// This volume's fixed streaming pools, in place of the scene's `streaming.pool`: the
+    /// volumes of one scene can need very different pools (a brick slot of M = 27 costs 25×
+    /// one of M = 8). Default none (the scene's).
+    pub pool: Option<crate::structure::TreeLimits>,
 }
 
 impl VolumeDesc {
@@ -86,7 +90,7 @@ impl VolumeDesc {
 
 impl Default for VolumeDesc {
     fn default() -> Self {
-        VolumeDesc { producer: ProducerDesc::Shape(Shape::default()), translation: [0.0; 3], rotation_degrees: [0.0; 3], scale: [1.0; 3] }
+        VolumeDesc { producer: ProducerDesc::Shape(Shape::default()), translation: [0.0; 3], rotation_degrees: [0.0; 3], scale: [1.0; 3], pool: None }
     }
 }
 
