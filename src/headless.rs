@@ -430,6 +430,16 @@ impl HeadlessSession {
         v.into_iter().map(|(_, s)| s).collect()
     }
 
+    /// Checks every streamed volume's cache invariants (`VolumeCache::check`); the first
+    /// broken one, naming the volume entity.
+    pub fn check_caches(&mut self) -> Result<(), String> {
+        let world = self.app.world_mut();
+        for (e, s) in world.query::<(Entity, &VolumeStream)>().iter(world) {
+            s.volume.cache.check().map_err(|why| format!("volume {e}: {why}"))?;
+        }
+        Ok(())
+    }
+
     /// The app, for tests and tools that reach into the world.
     pub fn app_mut(&mut self) -> &mut App {
         &mut self.app

@@ -20,6 +20,7 @@ pub mod production;
 pub mod reference;
 pub mod render;
 pub mod scene;
+pub mod soak;
 pub mod streaming;
 pub mod structure;
 pub mod view;

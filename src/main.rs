@@ -42,12 +42,39 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Reliability: a camera path (orbit, dolly, jumps, inside and out) over every built-in
+    /// scene with tiny pools and one tile of uploads per frame; cache invariants and pixels
+    /// checked after every frame, the end picture against a preload, memory at start and end.
+    /// Exits 1 on the first broken check.
+    Soak {
+        /// The CPU twin (default) or the Bevy stages on the GPU.
+        #[arg(long, value_enum, default_value = "cpu")]
+        renderer: SoakRenderer,
+        /// Path frames per scene (the CPU default covers 10,000 frames over the 10 scenes).
+        #[arg(long, default_value_t = 1000)]
+        frames: u32,
+        /// Picture size (square).
+        #[arg(long, default_value_t = 32)]
+        size: u32,
+        /// Comma-separated built-in scenes (default: all).
+        #[arg(long, value_delimiter = ',')]
+        scenes: Vec<String>,
+        /// Also write the JSON report here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
         #[arg(long, default_value = "default")]
         scene: String,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum SoakRenderer {
+    Cpu,
+    Gpu,
 }
 
 #[derive(clap::Args)]
@@ -425,6 +452,51 @@ fn bench_producers(bricks: usize, m: u32, level: u32, rounds: usize, out: Option
     Ok(())
 }
 
+fn soak(renderer: SoakRenderer, frames: u32, size: u32, scenes: &[String], out: Option<&std::path::Path>) -> Result<(), String> {
+    let names: Vec<String> = if scenes.is_empty() { gigavoxels::scene::builtin::NAMES.iter().map(|s| s.to_string()).collect() } else { scenes.to_vec() };
+    let start = std::time::Instant::now();
+    let rss_start = gigavoxels::soak::rss_bytes();
+    let mut reports = Vec::new();
+    for name in &names {
+        let r = match renderer {
+            SoakRenderer::Cpu => gigavoxels::soak::soak_cpu(name, frames, size),
+            SoakRenderer::Gpu => gigavoxels::soak::soak_gpu(name, frames, size),
+        }
+        .map_err(|e| e.to_string())?;
+        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+        eprintln!(
+            "{name}: {} frames, {} tiles evicted, {} bricks produced, max {} bricks resident, end converged after {:?} frames, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB",
+            r.frames,
+            r.evicted,
+            r.produced,
+            r.max_resident_bricks,
+            r.end_converged_after,
+            r.end_flip.0,
+            r.end_flip.1,
+            mib(r.rss_start),
+            mib(r.rss_end)
+        );
+        if r.end_flip.0 > gigavoxels::soak::END_FLIP {
+            return Err(format!("{name}: the end picture differs from the preload (FLIP mean {:.4} > {})", r.end_flip.0, gigavoxels::soak::END_FLIP));
+        }
+        reports.push(r);
+    }
+    let json = serde_json::json!({
+        "renderer": if renderer == SoakRenderer::Gpu { "gpu" } else { "cpu" },
+        "frames_per_scene": frames,
+        "size": size,
+        "seconds": start.elapsed().as_secs_f64(),
+        "rss_start": rss_start,
+        "rss_end": gigavoxels::soak::rss_bytes(),
+        "scenes": reports,
+    });
+    println!("{}", serde_json::to_string_pretty(&json).unwrap());
+    if let Some(path) = out {
+        std::fs::write(path, serde_json::to_string_pretty(&json).unwrap()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -432,6 +504,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(args)) => bench(args),
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
+        Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),
         None => render(&RenderArgs::default()),
     };
     match result {

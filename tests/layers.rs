@@ -23,6 +23,7 @@ const LAYERS: &[&str] = &[
     "view",       // apps: the windowed viewer
     "example",    // apps: the examples' runner
     "bench",      // apps: speed against error
+    "soak",       // apps: the long camera path with tiny pools (uses the bench's metrics)
 ];
 
 /// The crate root and the binary, which may import anything.
