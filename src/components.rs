@@ -112,6 +112,43 @@ pub enum GigaVoxelsSystems {
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct VolumePool(pub TreeLimits);
 
+/// Streaming pools that did not fit the adapter (fault F6): a pool allocation that failed
+/// (out of memory) or a layout over the adapter's limits halves every volume's pools and
+/// restarts their streams, until they fit; the user is told once. Set by the engine.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct PoolShrink {
+    /// Halvings applied to every volume's configured pools (0: as configured).
+    pub halvings: u32,
+    /// The layout generation whose allocation the render world reported failed.
+    pub failed_generation: Option<u64>,
+    /// The user was told (once).
+    told: bool,
+}
+
+impl PoolShrink {
+    /// Most halvings (1/256 of the configured pools) before the failure is an error.
+    pub const MAX_HALVINGS: u32 = 8;
+
+    /// Records one more halving for `why`; false when [`Self::MAX_HALVINGS`] are used up.
+    /// Logs a warning the first time.
+    pub fn halve(&mut self, why: &str) -> bool {
+        if self.halvings >= Self::MAX_HALVINGS {
+            return false;
+        }
+        self.halvings += 1;
+        if !self.told {
+            warn!("gigavoxels: the streaming pools do not fit the adapter ({why}); halving every volume's pools until they fit");
+            self.told = true;
+        }
+        true
+    }
+
+    /// `limits` after the halvings (at least 2 tiles and 1 slot).
+    pub fn apply(&self, limits: TreeLimits) -> TreeLimits {
+        TreeLimits { node_tiles: (limits.node_tiles >> self.halvings).max(2), brick_slots: (limits.brick_slots >> self.halvings).max(1) }
+    }
+}
+
 /// Why a volume could not be prepared; logged once per volume.
 #[derive(Component, Debug)]
 pub struct VolumeError(pub String);

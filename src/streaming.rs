@@ -30,10 +30,10 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
-use crate::components::{GigaVoxelsSystems, Residency, VolumePool, VolumeError, VoxelCamera, VoxelVolume, camera_frame};
+use crate::components::{GigaVoxelsSystems, PoolShrink, Residency, VolumeError, VolumePool, VoxelCamera, VoxelVolume, camera_frame};
 use crate::reference::instance::VolumeInstance;
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
-use crate::render::pack::{LayoutVolume, PoolLayout, PoolLimits, brick_texels, layout_volumes};
+use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick_texels, layout_volumes};
 use crate::render::pass::ExtractedStreams;
 use crate::render::shader_defs::COMPACT_HEADER;
 use crate::scene::load::make_producer;
@@ -149,11 +149,12 @@ impl Plugin for StreamingPlugin {
             .init_resource::<StreamLayout>()
             .init_resource::<StreamUploads>()
             .init_resource::<StreamStats>()
+            .init_resource::<PoolShrink>()
             .add_systems(Startup, setup_readback)
             .add_systems(
                 PostUpdate,
                 (
-                    (init_streams, read_feedback).chain().in_set(ReadFeedback),
+                    (shrink_pools, init_streams, read_feedback).chain().in_set(ReadFeedback),
                     update_lru.in_set(UpdateLru),
                     request_production.in_set(Request),
                     collect_production.in_set(Produce),
@@ -192,6 +193,38 @@ fn extract_streams(mut main: ResMut<MainWorld>, out: Option<ResMut<ExtractedStre
         out.readback = Some(rb.buffer.clone());
         out.readback_words = rb.capacity_words;
     }
+    if let Some(g) = out.allocation_failed.filter(|g| *g == layout.generation) {
+        main.resource_mut::<PoolShrink>().failed_generation = Some(g);
+    }
+}
+
+/// Fault F6: the render world could not allocate the current layout's pools. Every volume's
+/// pools are halved and its stream restarts (from the root) with them next frame; past
+/// `PoolShrink::MAX_HALVINGS` the volumes get an error instead.
+fn shrink_pools(mut commands: Commands, mut shrink: ResMut<PoolShrink>, mut layout: ResMut<StreamLayout>, streams: Query<Entity, With<VolumeStream>>) {
+    let Some(generation) = shrink.failed_generation.take() else { return };
+    if generation != layout.generation || layout.layout.is_none() {
+        return; // already handled
+    }
+    let bytes = layout.layout.as_ref().map_or(0, |l| l.gpu_bytes());
+    restart_smaller(&mut commands, &mut shrink, &mut layout, streams.iter(), &format!("{} MiB could not be allocated", bytes >> 20));
+}
+
+/// Halves the pools (or gives up with an error on every volume) and restarts the streams.
+fn restart_smaller(commands: &mut Commands, shrink: &mut PoolShrink, layout: &mut StreamLayout, volumes: impl Iterator<Item = Entity>, why: &str) {
+    let halved = shrink.halve(why);
+    if !halved {
+        error!("gigavoxels: the streaming pools do not fit the adapter even at 1/{} of their size ({why})", 1u32 << PoolShrink::MAX_HALVINGS);
+    }
+    for e in volumes {
+        let mut e = commands.entity(e);
+        e.remove::<VolumeStream>();
+        if !halved {
+            e.insert(VolumeError(format!("streaming pools do not fit the adapter ({why})")));
+        }
+    }
+    layout.layout = None;
+    layout.key.clear();
 }
 
 fn setup_readback(mut commands: Commands, mut buffers: ResMut<Assets<ShaderBuffer>>) {
@@ -209,7 +242,11 @@ fn setup_readback(mut commands: Commands, mut buffers: ResMut<Assets<ShaderBuffe
 fn init_streams(
     mut commands: Commands,
     residency: Res<Residency>,
-    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform, Option<&VolumePool>), (Without<VolumeStream>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>)>,
+    volumes: Query<
+        (Entity, &VoxelVolume, &GlobalTransform, Option<&VolumePool>),
+        (Without<VolumeStream>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>),
+    >,
+    shrink: Res<PoolShrink>,
     changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeStream>)>,
     mut next_id: Local<u64>,
 ) {
@@ -223,7 +260,7 @@ fn init_streams(
             let world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
             let kind = producer.info().kind;
             config.validate()?;
-            let mut v = StreamedVolume::new(producer, world_from_volume, pool.map_or(config.pool, |p| p.0)).map_err(|e| e.to_string())?;
+            let mut v = StreamedVolume::new(producer, world_from_volume, shrink.apply(pool.map_or(config.pool, |p| p.0))).map_err(|e| e.to_string())?;
             if kind == VoxelKind::Scalar {
                 v.transfer = VolumeInstance::with_transfer_table(tf.unwrap_or_else(crate::reference::transfer::TransferFunction::default_scan));
             }
@@ -393,6 +430,7 @@ fn upload(
     mut diagnostics: Diagnostics,
     residency: Res<Residency>,
     mut exact_off: Local<ExactOff>,
+    mut shrink: ResMut<PoolShrink>,
 ) {
     let mut visible: Vec<(Entity, u64)> = streams.iter().filter(|(_, _, v)| v.get()).map(|(e, s, _)| (e, s.id)).collect();
     visible.sort();
@@ -420,6 +458,11 @@ fn upload(
                 for (e, _) in &visible {
                     streams.get_mut(*e).unwrap().1.volume.cache.mark_all_dirty();
                 }
+            }
+            // Over the adapter's limits: smaller pools may fit (fault F6).
+            Err(e @ (PackError::AtlasTooDeep { .. } | PackError::NodePoolTooLarge { .. })) => {
+                restart_smaller(&mut commands, &mut shrink, &mut layout, visible.iter().map(|(e, _)| *e), &e.to_string());
+                return;
             }
             Err(e) => {
                 error!("gigavoxels: streaming pools: {e}");

@@ -73,6 +73,13 @@ pub struct PoolLayout {
     pub tf_table: Vec<[f32; 4]>,
 }
 
+impl PoolLayout {
+    /// GPU bytes of the pools: the Rgba16Float atlas and the node buffer.
+    pub fn gpu_bytes(&self) -> u64 {
+        self.atlas_size.iter().map(|&d| d as u64).product::<u64>() * 8 + self.nodes as u64 * 8
+    }
+}
+
 /// Lays out `volumes` in one node buffer, one atlas and one transfer table within the
 /// adapter's `limits`: per volume, `node_offset` / `tile_offset` / `brick_offset` and the
 /// brick packing.

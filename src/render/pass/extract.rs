@@ -55,6 +55,9 @@ pub struct ExtractedStreams {
     pub frame: u32,
     pub readback: Option<Handle<ShaderBuffer>>,
     pub readback_words: u32,
+    /// The layout generation whose pools could not be allocated (out of memory, or over the
+    /// adapter's limits): handed back to the main world, which shrinks the pools.
+    pub allocation_failed: Option<u64>,
     /// The exact mode stops rays this frame.
     pub exact: bool,
 }

@@ -161,6 +161,14 @@ pub(super) fn prepare_stream_pools(
             write_stream_frame(&mut p, &queue, &mut streams, &layout);
         }
         _ => {
+            if streams.allocation_failed == Some(streams.generation) {
+                return; // this layout did not fit; the main world shrinks it (fault F6)
+            }
+            // Out-of-memory and validation errors (a texture over the adapter's limits) are
+            // caught here instead of reaching Bevy's handler, which quits the app on OOM.
+            let wgpu_device = device.wgpu_device();
+            let oom = wgpu_device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+            let invalid = wgpu_device.push_error_scope(wgpu::ErrorFilter::Validation);
             let zeroed = |label: &str, bytes: u64, usage: BufferUsages| {
                 device.create_buffer(&BufferDescriptor {
                     label: Some(label),
@@ -196,6 +204,12 @@ pub(super) fn prepare_stream_pools(
                 sampler: brick_sampler(&device),
                 tf,
             };
+            let failed = bevy::tasks::block_on(invalid.pop()).or(bevy::tasks::block_on(oom.pop()));
+            if let Some(e) = failed {
+                debug!("gigavoxels: streaming pools of layout {}: {e}", streams.generation);
+                streams.allocation_failed = Some(streams.generation);
+                return;
+            }
             // The main world re-sent every tile and brick with the new layout.
             produce_on_gpu(&fresh, &device, &queue, &streams, &layout, &mut producer);
             write_stream_frame(&mut fresh, &queue, &mut streams, &layout);
