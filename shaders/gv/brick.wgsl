@@ -17,9 +17,18 @@ fn slot_origin(p: BrickPacking, slot: u32) -> vec3<u32> {
     return vec3<u32>(p.side * (slot % p.per_x), p.side * ((slot / p.per_x) % p.per_y), p.origin_z + p.side * (slot / layer));
 }
 
-// Normalised atlas coordinate of node-local u ∈ [0,1]^3 in `slot`: texel APRON + u·M
-// (texel centres at +0.5), the twin of BrickPool::sample's index arithmetic.
+// Node-local bounds of a fetch: the centres of the outermost apron texels (src/structure/
+// brick_pool.rs `apron_bounds`), so gradient samples ½ voxel past a face read the apron
+// (testing.md H12) and no fetch reaches a neighbouring slot.
+fn apron_bounds(m: u32) -> vec2<f32> {
+    let a = (f32(APRON) - 0.5) / f32(m);
+    return vec2<f32>(-a, 1.0 + a);
+}
+
+// Normalised atlas coordinate of node-local u in `slot`: texel APRON + u·M (texel centres
+// at +0.5), u clamped to apron_bounds; the twin of BrickPool::sample's index arithmetic.
 fn atlas_uvw(p: BrickPacking, m: u32, slot: u32, u: vec3<f32>, atlas_size: vec3<f32>) -> vec3<f32> {
-    let texel = vec3<f32>(slot_origin(p, slot)) + f32(APRON) + clamp(u, vec3(0.0), vec3(1.0)) * f32(m);
+    let b = apron_bounds(m);
+    let texel = vec3<f32>(slot_origin(p, slot)) + f32(APRON) + clamp(u, vec3(b.x), vec3(b.y)) * f32(m);
     return texel / atlas_size;
 }

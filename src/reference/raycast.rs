@@ -437,7 +437,14 @@ fn march_brick(
 /// voxel (stays inside the one-voxel apron, testing.md H12), per unit of the brick's node
 /// (`e.scale` times smaller than per unit of local length; [`shade`] takes both).
 fn gradient(tree: &VolumeTree, e: &QueueEntry, dir: Vec3, t: f32, ch: usize) -> Vec3 {
+    brick_gradient(tree, e.slot, e.rel + dir * (t * e.scale), ch)
+}
+
+/// The shading gradient of channel `ch` at node-local brick coordinate `u` of brick `slot`:
+/// central differences of ½ voxel (the same samples as [`sample_entry`] at `u ± h`), per
+/// unit of the brick's node. Public for the H12 tests.
+pub fn brick_gradient(tree: &VolumeTree, slot: u32, u: Vec3, ch: usize) -> Vec3 {
     let h = 0.5 / tree.info.m as f32; // brick units
-    let s = |du: Vec3| sample_entry(tree, e, dir, t, du)[ch];
+    let s = |du: Vec3| tree.bricks.sample(slot, (u + du).to_array())[ch];
     Vec3::new(s(Vec3::X * h) - s(-Vec3::X * h), s(Vec3::Y * h) - s(-Vec3::Y * h), s(Vec3::Z * h) - s(-Vec3::Z * h)) / (2.0 * h)
 }

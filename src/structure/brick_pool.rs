@@ -20,6 +20,14 @@ use super::voxel::Voxel;
 /// Voxels of apron on each side of a brick.
 pub const APRON: u32 = 1;
 
+/// The node-local range of a brick fetch: `u` whose texel `APRON + u·M` lies between the
+/// centres of the first and the last stored voxel, `[(½ − APRON)/M, 1 + (APRON − ½)/M]`
+/// (shaders/gv/brick.wgsl `atlas_uvw` clamps to the same bounds).
+pub fn apron_bounds(m: u32) -> (f32, f32) {
+    let a = (APRON as f32 - 0.5) / m as f32;
+    (-a, 1.0 + a)
+}
+
 /// Slots of `(M + 2·APRON)^3` voxels.
 #[derive(Clone, Debug)]
 pub struct BrickPool {
@@ -90,17 +98,21 @@ impl BrickPool {
         self.voxels[slot as usize * self.slot_len() + x as usize + s * (y as usize + s * z as usize)]
     }
 
-    /// Trilinear sample at node-local `u ∈ [0,1]^3` (clamped), the twin of the GPU's
-    /// hardware-filtered fetch at texel coordinate `APRON + u·M`.
+    /// Trilinear sample at node-local `u`, the twin of the GPU's hardware-filtered fetch at
+    /// texel coordinate `APRON + u·M`. `u` is clamped to [`apron_bounds`], the centres of
+    /// the outermost apron voxels, not to `[0,1]`: the shading gradient's ±½-voxel samples
+    /// at a brick face must read the apron (testing.md H12; clamping at the face halved the
+    /// gradient across it, 20° off a sphere's normal), while no fetch reaches another slot.
     pub fn sample(&self, slot: u32, u: [f32; 3]) -> Voxel {
         let m = self.m as f32;
         let side = self.side() as usize;
         let base = slot as usize * self.slot_len();
+        let (lo, hi) = apron_bounds(self.m);
         let mut i0 = [0usize; 3];
         let mut f = [0f32; 3];
         for a in 0..3 {
             // Texel-space position of the sample, relative to stored voxel centres.
-            let x = APRON as f32 + u[a].clamp(0.0, 1.0) * m - 0.5;
+            let x = APRON as f32 + u[a].clamp(lo, hi) * m - 0.5;
             let fl = x.floor().clamp(0.0, (side - 2) as f32);
             i0[a] = fl as usize;
             f[a] = (x - fl).clamp(0.0, 1.0);

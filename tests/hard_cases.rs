@@ -1,0 +1,192 @@
+//! T0/T2: the hard cases of testing.md that `tests/numerics.rs` does not cover — H5's
+//! translation invariance, H8 (early ray termination), H10 (mip blending and LOD choice),
+//! H12 (normals at brick borders) and watertightness (CPU mirror and the WGSL kernel).
+//! Each test states its tolerance and where it came from in its doc comment.
+
+mod common;
+mod gpu;
+
+use bevy::math::{DVec3, Mat3, Vec3};
+use common::{Rng, tree};
+use gigavoxels::production::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick, voxel_centre};
+use gigavoxels::reference::raycast::{Accum, LocalRay, RayStats, VolumeMaterial, brick_gradient, raycast_volume, unit_box_interval};
+use gigavoxels::reference::shading::{ShadeParams, shade};
+use gigavoxels::structure::voxel::material;
+use gigavoxels::structure::{NodeKey, VolumeTree, Voxel, VoxelKind};
+
+// ---------------------------------------------------------------------------------------
+// H12: normals at brick borders.
+
+/// The sphere field `σ(p) = σ0·(1 − |p − c|²)`, c = the cube's centre: positive everywhere
+/// in the cube, its normal `−∇σ/|∇σ|` is radial, and `∇σ = 0` at the centre. Trilinear
+/// interpolation of a quadratic sampled on the lattice has *exact* ½-voxel central
+/// differences (per axis the interpolant is piecewise linear and the mean slope over one
+/// voxel is the derivative at its centre), so any angular error is the implementation's:
+/// a seam, a missing apron, a half-texel shift.
+struct SphereField {
+    m: u32,
+    max_level: u32,
+    sigma0: f32,
+}
+
+const CENTRE: DVec3 = DVec3::splat(0.5);
+
+impl SphereField {
+    fn field(&self, p: [f64; 3]) -> f64 {
+        self.sigma0 as f64 * (1.0 - (DVec3::from(p) - CENTRE).length_squared())
+    }
+}
+
+impl BrickProducer for SphereField {
+    fn info(&self) -> VolumeInfo {
+        VolumeInfo { n: 2, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma0, scale_free: false }
+    }
+    fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
+        let info = self.info();
+        fill_brick(&info, key, brick, |g| material([1.0; 3], self.field(voxel_centre(&info, key.level, g)) as f32));
+        Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
+    }
+    fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
+        let s = self.field(p);
+        [s, s, s, s]
+    }
+    fn name(&self) -> String {
+        "sphere field".into()
+    }
+}
+
+/// A tree refined (down to the producer's depth) only around `points`: nodes within one of
+/// their sizes of a point get children.
+fn refined_around(producer: &dyn BrickProducer, points: &[DVec3]) -> VolumeTree {
+    let n = producer.info().n;
+    let policy = |key: NodeKey| {
+        let lo = DVec3::from(key.min_corner(n));
+        let s = key.size(n);
+        points.iter().any(|q| (*q - q.clamp(lo, lo + DVec3::splat(s))).length() <= s)
+    };
+    tree(producer, &policy)
+}
+
+fn angle_deg(a: Vec3, b: DVec3) -> f64 {
+    let a = a.as_dvec3().normalize();
+    a.dot(b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// Worst angular error (degrees) of the mirror's shading gradient (`brick_gradient`, the
+/// function `march_brick` shades with) at brick-border samples of every brick node of
+/// `tree`, and the number of samples: points within ½ voxel of an interior brick face, edge
+/// or corner (so the ±½-voxel differences read the apron), farther than `r_min` voxels from
+/// the centre.
+fn border_gradient_error(tree: &VolumeTree, rng: &mut Rng, r_min: f64) -> (f64, usize, NodeKey) {
+    let (m, n) = (tree.info.m, tree.info.n);
+    let h = 0.5 / m as f64;
+    let (mut worst, mut count, mut worst_key) = (0f64, 0usize, NodeKey::ROOT);
+    for (i, key) in tree.keys.iter().enumerate() {
+        if !(i == 0 || i >= tree.nodes.tile_len() as usize) {
+            continue;
+        }
+        let Some(slot) = tree.nodes.get(i as u32).brick_slot() else { continue };
+        let cells = gigavoxels::structure::addressing::cells_per_axis(n, key.level);
+        let (lo, size) = (DVec3::from(key.min_corner(n)), key.size(n));
+        let voxel = size / m as f64;
+        for _ in 0..24 {
+            // 1, 2 or 3 border axes, each on an interior face (not the cube's boundary,
+            // whose clamp-to-edge apron is no neighbour); exactly on the face a quarter of
+            // the time.
+            let borders = 1 + rng.below(3) as usize;
+            let first = rng.below(3) as usize;
+            // The other axes keep both ±½-voxel samples between interior voxel centres.
+            let mut u = DVec3::new(2.0 * h + (1.0 - 4.0 * h) * rng.f64(), 2.0 * h + (1.0 - 4.0 * h) * rng.f64(), 2.0 * h + (1.0 - 4.0 * h) * rng.f64());
+            let mut ok = true;
+            for k in 0..borders {
+                let a = (first + k) % 3;
+                let upper = rng.below(2) == 1;
+                if (upper && key.coord[a] + 1 == cells) || (!upper && key.coord[a] == 0) {
+                    ok = false;
+                }
+                let d = if rng.below(4) == 0 { 0.0 } else { h * rng.f64() };
+                u[a] = if upper { 1.0 - d } else { d };
+            }
+            let p = lo + u * size;
+            if !ok || (p - CENTRE).length() < r_min * voxel {
+                continue;
+            }
+            let g = brick_gradient(tree, slot, u.as_vec3(), 3);
+            let err = angle_deg(-g, p - CENTRE);
+            count += 1;
+            if err > worst {
+                worst = err;
+                worst_key = *key;
+            }
+        }
+    }
+    (worst, count, worst_key)
+}
+
+/// H12: the sphere field of [`SphereField`] at levels 0..=8 (M = 8, f32 bricks as the
+/// mirror holds them): the shading gradient at brick-border samples is within 2° of the
+/// analytic normal (testing.md's tolerance), and at the centre, where ∇σ = 0 (a corner of
+/// a brick at every level), the gradient is ~0 and shading stays finite (unlit).
+/// Samples within 4 voxels (of their level) of the centre are left out of the angle: there
+/// the ½-voxel difference of σ is `2σ0·r·voxel` ≤ 8σ0·voxel², at level 8 ≈ 8e-6·σ0, while
+/// the f32 samples of σ ≈ σ0 carry ~2^-24·σ0 each: about 1/k rad of direction at k voxels
+/// (measured on the mirror: 2.10° at 2 voxels, 1.40° at 4, level 8). What they must give
+/// there is a finite colour. Before the fix in `BrickPool::sample` (fetches clamped to the
+/// brick's faces, so the +½ voxel sample past a face never read the apron) the worst
+/// border sample was 19.9° off.
+/// The same bricks through f16 (the GPU's `Rgba16Float` atlas) are reported, not gated:
+/// f16 keeps 11 bits of σ, far too few for the gradient of a smooth field at depth.
+#[test]
+fn h12_gradients_at_brick_borders_follow_the_sphere_normal() {
+    let field = SphereField { m: 8, max_level: 8, sigma0: 4.0 };
+    let points = [CENTRE, DVec3::new(0.31, 0.62, 0.45), DVec3::new(0.625, 0.25, 0.75)];
+    let tree = refined_around(&field, &points);
+    let (worst, count, key) = border_gradient_error(&tree, &mut Rng(12), 4.0);
+    let (worst_far, count_far, _) = border_gradient_error(&tree, &mut Rng(12), 16.0);
+    let mut half = tree.clone();
+    gigavoxels::structure::f16::quantize_bricks_f16(&mut half);
+    let (worst16, _, key16) = border_gradient_error(&half, &mut Rng(12), 4.0);
+    let (worst16_far, _, _) = border_gradient_error(&half, &mut Rng(12), 16.0);
+    println!(
+        "H12: {count} border samples in {} bricks (levels 0..={}): worst angle {worst:.4}° at {key:?} (r ≥ 4 voxels), {worst_far:.4}° over the \
+         {count_far} at r ≥ 16 voxels; f16 bricks: {worst16:.3}° at {key16:?}, {worst16_far:.3}° at r ≥ 16 voxels",
+        tree.bricks.slots(),
+        tree.depth()
+    );
+    assert!(count > 10_000, "{count} samples");
+    assert!(worst <= 2.0, "H12: gradient {worst}° off the sphere normal at a brick border ({key:?})");
+
+    // The centre: a corner of 8 bricks at every level; ∇σ = 0 there.
+    let shading = ShadeParams { enabled: true, light: Vec3::new(0.4, 0.8, 0.5).normalize(), view: Vec3::Z, normal_from_local: Mat3::IDENTITY };
+    let mut centre_bricks = 0;
+    for (i, key) in tree.keys.iter().enumerate() {
+        let Some(slot) = tree.nodes.get(i as u32).brick_slot() else { continue };
+        if !(i == 0 || i >= tree.nodes.tile_len() as usize) {
+            continue;
+        }
+        let (lo, size) = (DVec3::from(key.min_corner(2)), key.size(2));
+        let u = (CENTRE - lo) / size;
+        if u.min_element() < 0.0 || u.max_element() > 1.0 || !(u.x.fract() == 0.0 && u.y.fract() == 0.0 && u.z.fract() == 0.0) {
+            continue;
+        }
+        centre_bricks += 1;
+        let g = brick_gradient(&tree, slot, u.as_vec3(), 3);
+        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, || g);
+        assert!(g.is_finite() && lit.is_finite(), "{key:?}: gradient {g:?}, lit {lit:?}");
+        assert!(g.length() <= 1e-5 * field.sigma0, "{key:?}: gradient {g:?} at the centre");
+    }
+    assert!(centre_bricks >= 8 * 8, "{centre_bricks} bricks meet at the centre");
+    // Shaded rays through the centre: finite colour, no NaN anywhere on the way.
+    let mat = VolumeMaterial { kind: VoxelKind::Material, transfer: None, shade: shading, preintegrated: true };
+    for d in [Vec3::X, Vec3::NEG_Y, Vec3::ONE, Vec3::new(0.3, -0.7, 0.2), Vec3::new(-1.0, 1.0, 0.0)] {
+        let d = d.normalize();
+        let origin = CENTRE - d.as_dvec3() * 0.7;
+        let (t0, t1) = unit_box_interval(origin, d);
+        let ray = LocalRay { origin, dir: d, t_start: t0.max(0.0), t_end: t1, t_near: 0.0, slope: 0.0 };
+        for step in [0.5f32, 0.37] {
+            let (mut acc, mut stats) = (Accum::default(), RayStats::default());
+            raycast_volume(&tree, &mat, &ray, step, true, 1.0, 1 << 20, &mut acc, &mut stats, |_| true);
+            assert!(acc.colour.is_finite() && acc.transmittance.is_finite() && stats.samples > 0, "dir {d:?}: {acc:?}");
+        }
+    }
+}
