@@ -190,3 +190,127 @@ fn h12_gradients_at_brick_borders_follow_the_sphere_normal() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// H8: early ray termination.
+
+use gigavoxels::production::shapes::{Geometry, Shape};
+use gigavoxels::reference::camera::Camera;
+use gigavoxels::reference::image::Image;
+use gigavoxels::reference::render::render_cpu;
+use gigavoxels::scene::load::build_scene;
+use gigavoxels::scene::{ProducerDesc, SceneDesc, VolumeDesc};
+
+/// A homogeneous cube of optical depth `sd` along a local axis (ray-marched bricks, or one
+/// constant node integrated in closed form).
+fn slab_cube(sd: f32, colour: [f32; 3], force_bricks: bool) -> ProducerDesc {
+    ProducerDesc::Shape(Shape { geometry: Geometry::Slab { axis: 2, lo: 0.0, hi: 1.0 }, sigma: sd, colour, n: 2, m: 8, max_level: 2, force_bricks })
+}
+
+/// The H8 scene: a cube of optical depth `sd` (the front; world z ∈ [0, 2]) filling the
+/// view, optionally an opaque cube behind it (z ∈ [−2, 0]) of colour `back`, background
+/// `bg`, unshaded (every radiance is an albedo, so L_max is the largest albedo or
+/// background channel).
+fn h8_scene(sd: f32, force_bricks: bool, back: Option<[f32; 3]>, bg: [f32; 3], tau: f32) -> SceneDesc {
+    let mut d = SceneDesc::default();
+    d.camera = Camera { position: [0.1, 0.2, 3.5], look_at: [0.0, 0.0, 0.0], fov_y_degrees: 40.0, ..Camera::default() };
+    d.settings.width = 48;
+    d.settings.height = 48;
+    d.settings.shading = false;
+    d.settings.background = bg;
+    d.settings.opacity_threshold = tau;
+    d.volumes.push(VolumeDesc {
+        producer: slab_cube(sd, [0.2, 0.3, 0.4], force_bricks),
+        translation: [0.0, 0.0, 1.0],
+        scale: [2.0; 3],
+        ..VolumeDesc::default()
+    });
+    if let Some(c) = back {
+        d.volumes.push(VolumeDesc { producer: slab_cube(60.0, c, force_bricks), translation: [0.0, 0.0, -1.0], scale: [2.0; 3], ..VolumeDesc::default() });
+    }
+    d
+}
+
+fn render(desc: &SceneDesc) -> Image {
+    let scene = build_scene(desc.clone(), std::path::Path::new(".")).unwrap();
+    render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).unwrap().0
+}
+
+fn max_abs(a: &Image, b: &Image) -> f32 {
+    a.pixels.iter().zip(&b.pixels).map(|(p, q)| (0..3).map(|c| (p[c] - q[c]).abs()).fold(0.0, f32::max)).fold(0.0, f32::max)
+}
+
+/// H8: stopping at opacity τ loses at most (1−τ)·L_max: for τ ∈ {0.5, 0.9, 0.99, 0.999},
+/// a front of opacity 1 − e^{−k·ln(1/(1−τ))·ℓ}, k ∈ {0.85, 0.95, 1, 1.05}, ℓ ∈ [1, 1.12]
+/// (α around τ across the view), marched or closed-form, in front of (a) the bright
+/// background, (b) a dark opaque cube (where the loss is nearly the whole bound) and (c) a
+/// bright opaque cube over a dark background: every channel within (1−τ)·L_max + 1e-4 of
+/// the τ = 1 render (testing.md's tolerance). And the compositor does not snap α to 1:
+/// where rays stopped, the pixel's α is 1 − T ∈ [τ, 1), and the background still adds
+/// exactly T·bg (renders with bg and with a black background differ by (1 − α)·bg).
+#[test]
+fn h8_early_termination_loses_at_most_the_remaining_transmittance() {
+    let bright = [0.9, 0.95, 1.0];
+    let cases: [(&str, Option<[f32; 3]>, [f32; 3]); 3] =
+        [("bright background", None, bright), ("dark cube behind", Some([0.02, 0.01, 0.0]), bright), ("bright cube behind", Some([1.0, 0.9, 0.8]), [0.05; 3])];
+    let mut worst_ratio = 0f32;
+    for tau in [0.5f32, 0.9, 0.99, 0.999] {
+        let depth = -(1.0 - tau).ln();
+        for (name, back, bg) in cases {
+            let l_max = back.unwrap_or([0.0; 3]).into_iter().chain(bg).chain([0.2, 0.3, 0.4]).fold(0.0, f32::max);
+            let bound = (1.0 - tau) * l_max + 1e-4;
+            for k in [0.85f32, 0.95, 1.0, 1.05] {
+                for bricks in [true, false] {
+                    let desc = h8_scene(k * depth, bricks, back, bg, tau);
+                    let stopped = render(&desc);
+                    let full = render(&h8_scene(k * depth, bricks, back, bg, 1.0));
+                    let err = max_abs(&stopped, &full);
+                    worst_ratio = worst_ratio.max((err - 1e-4).max(0.0) / ((1.0 - tau) * l_max));
+                    assert!(err <= bound, "τ={tau} {name} k={k} bricks={bricks}: error {err} > (1−τ)·L_max + 1e-4 = {bound}");
+                    // The loss is real (the test is not vacuous) where a dark cube hides behind.
+                    if back == Some([0.02, 0.01, 0.0]) && k >= 1.0 {
+                        assert!(err >= 0.3 * (1.0 - tau) * l_max, "τ={tau} k={k}: no ray stopped early ({err})");
+                    }
+                    // No snapping: α = 1 − T < 1, and the background adds T·bg.
+                    let mut black = desc.clone();
+                    black.settings.background = [0.0; 3];
+                    let dark = render(&black);
+                    for ((p, q), f) in stopped.pixels.iter().zip(&dark.pixels).zip(&full.pixels) {
+                        if p[3] != f[3] {
+                            assert!(p[3] >= tau && p[3] < 1.0, "τ={tau} {name}: a stopped ray's α is {}", p[3]);
+                        }
+                        for c in 0..3 {
+                            let shown = p[c] - q[c];
+                            assert!((shown - (1.0 - p[3]) * bg[c]).abs() <= 1e-6, "τ={tau} {name}: background adds {shown}, T·bg = {}", (1.0 - p[3]) * bg[c]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    println!("H8: worst (error − 1e-4) / ((1−τ)·L_max) = {worst_ratio:.4} over 96 configurations (48² px each)");
+}
+
+/// H8 on the GPU pass (headless Bevy app on the system adapter): τ = 0.9 with a dark opaque
+/// cube behind the front, where a compositor that snapped a stopped ray's α to 1 would drop
+/// the background's T·bg ≈ 0.1 (linear). The GPU picture equals the mirror's (f16 bricks)
+/// within 2/255 per sRGB channel (8-bit target; calibrated on llvmpipe: see the output).
+#[test]
+fn h8_gpu_pass_keeps_the_background_behind_stopped_rays() {
+    let depth = -(0.1f32).ln();
+    let desc = h8_scene(1.05 * depth, true, Some([0.02, 0.01, 0.0]), [0.9, 0.95, 1.0], 0.9);
+    let gpu = gigavoxels::headless::render_gpu(&desc, 0, false).unwrap_or_else(|e| panic!("GPU: {e}"));
+    let scene = build_scene(desc.clone(), std::path::Path::new(".")).unwrap();
+    let volumes: Vec<_> = scene.volumes.into_iter().map(|v| v.with_gpu_bricks()).collect();
+    let cpu = render_cpu(&volumes, &scene.desc.camera, &scene.desc.settings).unwrap().0;
+    let (a, b) = (cpu.to_srgb8(), gpu.image.to_srgb8());
+    let worst = a.iter().zip(&b).map(|(x, y)| (*x as i32 - *y as i32).abs()).max().unwrap();
+    // What snapping would look like: the stopped mirror picture without the background.
+    let mut black = desc.clone();
+    black.settings.background = [0.0; 3];
+    let snapped = render(&black).to_srgb8();
+    let snap_gap = snapped.iter().zip(&a).map(|(x, y)| (*x as i32 - *y as i32).abs()).max().unwrap();
+    println!("H8 GPU ({}): worst |Δ| {worst}/255 sRGB vs the mirror; a snapped α would differ by {snap_gap}/255", gpu.adapter);
+    assert!(snap_gap > 20, "the check must be able to see snapping");
+    assert!(worst <= 2, "GPU differs from the mirror by {worst}/255 (snapped α or lost background?)");
+}
