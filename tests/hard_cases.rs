@@ -314,3 +314,244 @@ fn h8_gpu_pass_keeps_the_background_behind_stopped_rays() {
     assert!(snap_gap > 20, "the check must be able to see snapping");
     assert!(worst <= 2, "GPU differs from the mirror by {worst}/255 (snapped α or lost background?)");
 }
+
+// ---------------------------------------------------------------------------------------
+// Watertightness: a closed voxel shell, rays from inside.
+
+use gigavoxels::reference::origin::{ORIGIN_LEVELS, OriginLevel, origin_table};
+use gigavoxels::reference::raycast::Visit;
+use gigavoxels::reference::settings::RenderSettings;
+use gigavoxels::render::gpu_types::{GpuContractRay, GpuContractResult, GpuRayParams};
+
+/// The shell of a box of level-`level` cells: the cells of `[lo − 1, lo + k + 1)^3` not in
+/// the inner box `[lo, lo + k)^3`, as constant nodes of extinction `sigma` (1 per cell, so
+/// the transmittance says how much shell a ray crossed: ℓ = −ln T cells, and never
+/// underflows to 0 on the ≤ 12 cells a ray can cross); every other node is empty or, where
+/// it straddles the shell, a brick node refined further.
+struct ShellBox {
+    level: u32,
+    lo: [u64; 3],
+    k: u64,
+    sigma: f32,
+}
+
+impl ShellBox {
+    fn new(level: u32, lo: [u64; 3], k: u64) -> Self {
+        ShellBox { level, lo, k, sigma: (1u64 << level) as f32 }
+    }
+    fn in_shell(&self, c: [u64; 3]) -> bool {
+        let outer = (0..3).all(|a| c[a] + 1 >= self.lo[a] && c[a] < self.lo[a] + self.k + 1);
+        let inner = (0..3).all(|a| c[a] >= self.lo[a] && c[a] < self.lo[a] + self.k);
+        outer && !inner
+    }
+    /// Local bounds of the inner and the outer box.
+    fn boxes(&self) -> ((DVec3, DVec3), (DVec3, DVec3)) {
+        let cell = 1.0 / (1u64 << self.level) as f64;
+        let lo = DVec3::from_array(self.lo.map(|x| x as f64)) * cell;
+        let hi = lo + DVec3::splat(self.k as f64 * cell);
+        ((lo, hi), (lo - DVec3::splat(cell), hi + DVec3::splat(cell)))
+    }
+}
+
+impl BrickProducer for ShellBox {
+    fn info(&self) -> VolumeInfo {
+        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: false }
+    }
+    fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
+        let span = 1u64 << (self.level - key.level);
+        let (c0, c1) = (key.coord.map(|c| c * span), key.coord.map(|c| (c + 1) * span)); // [c0, c1) in level cells
+        let disjoint = (0..3).any(|a| c1[a] < self.lo[a] || c0[a] >= self.lo[a] + self.k + 1);
+        let inside = (0..3).all(|a| c0[a] >= self.lo[a] && c1[a] <= self.lo[a] + self.k);
+        if disjoint || inside {
+            return Produced { content: NodeContent::Empty, terminal: true };
+        }
+        if key.level == self.level {
+            return Produced { content: NodeContent::Constant(material([1.0; 3], self.sigma)), terminal: true };
+        }
+        // A coarser view of the shell (never sampled by the zero-footprint rays here).
+        let info = self.info();
+        let r = (1u64 << self.level) as f64;
+        fill_brick(&info, key, brick, |g| {
+            let p = voxel_centre(&info, key.level, g);
+            material([1.0; 3], if self.in_shell(p.map(|x| (x * r) as u64)) { self.sigma } else { 0.0 })
+        });
+        Produced { content: NodeContent::Brick, terminal: false }
+    }
+    fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
+        let r = (1u64 << self.level) as f64;
+        let s = if self.in_shell(p.map(|x| (x * r) as u64)) { self.sigma as f64 } else { 0.0 };
+        [s; 4]
+    }
+    fn name(&self) -> String {
+        format!("shell at L{}", self.level)
+    }
+}
+
+/// Exit parameter of the ray from inside the box `[lo, hi]` (f64).
+fn exit_t(o: DVec3, d: DVec3, (lo, hi): (DVec3, DVec3)) -> f64 {
+    (0..3).filter(|&a| d[a] != 0.0).map(|a| ((if d[a] > 0.0 { hi[a] } else { lo[a] }) - o[a]) / d[a]).fold(f64::INFINITY, f64::min)
+}
+
+/// Rays from inside the inner box of `shell`: `origins` origins (random points, interior
+/// lattice vertices, edge and face centres), each with `per_origin` directions (random,
+/// axis-aligned, in-plane, diagonal, and a third aimed at vertices of the shell's inner or
+/// outer surface: its voxel corners). Returns the origins and `(origin index, ray)` pairs.
+fn shell_rays(shell: &ShellBox, rng: &mut Rng, origins: usize, per_origin: usize) -> (Vec<DVec3>, Vec<(usize, LocalRay)>) {
+    let cell = 1.0 / (1u64 << shell.level) as f64;
+    let lo = DVec3::from_array(shell.lo.map(|x| x as f64));
+    let k = shell.k as f64;
+    let mut os = Vec::with_capacity(origins);
+    for i in 0..origins {
+        // In cells, relative to the inner box's corner.
+        let mut c = DVec3::new(rng.f64(), rng.f64(), rng.f64()) * k;
+        if i % 2 == 1 {
+            // A lattice vertex strictly inside, then half a cell off on 0..2 axes.
+            c = DVec3::new((1 + rng.below(shell.k - 1)) as f64, (1 + rng.below(shell.k - 1)) as f64, (1 + rng.below(shell.k - 1)) as f64);
+            for a in 0..rng.below(3) as usize {
+                c[a] += if c[a] + 0.5 < k { 0.5 } else { -0.5 };
+            }
+        }
+        os.push((lo + c) * cell);
+    }
+    let mut rays = Vec::with_capacity(origins * per_origin);
+    for (oi, &o) in os.iter().enumerate() {
+        for j in 0..per_origin {
+            let d: DVec3 = match j % 6 {
+                0 | 1 => {
+                    // A voxel corner of the shell: a lattice vertex on the inner or outer surface.
+                    let (off, size) = if rng.below(2) == 0 { (0.0, k) } else { (-1.0, k + 2.0) };
+                    let mut v = DVec3::new(rng.below(size as u64 + 1) as f64, rng.below(size as u64 + 1) as f64, rng.below(size as u64 + 1) as f64);
+                    v[rng.below(3) as usize] = if rng.below(2) == 0 { 0.0 } else { size };
+                    (lo + DVec3::splat(off) + v) * cell - o
+                }
+                2 => {
+                    let mut d = DVec3::ZERO;
+                    d[rng.below(3) as usize] = if rng.below(2) == 0 { 1.0 } else { -1.0 };
+                    d
+                }
+                3 => {
+                    let mut d = DVec3::new(rng.f64() - 0.5, rng.f64() - 0.5, rng.f64() - 0.5);
+                    d[rng.below(3) as usize] = 0.0;
+                    d
+                }
+                4 => DVec3::new(
+                    if rng.below(2) == 0 { 1.0 } else { -1.0 },
+                    if rng.below(2) == 0 { 1.0 } else { -1.0 },
+                    if rng.below(2) == 0 { 1.0 } else { -1.0 },
+                ),
+                _ => DVec3::new(rng.f64() - 0.5, rng.f64() - 0.5, rng.f64() - 0.5),
+            };
+            if d.length() < 1e-12 {
+                continue;
+            }
+            let dir = d.normalize().as_vec3();
+            let (_, t1) = unit_box_interval(o, dir);
+            rays.push((oi, LocalRay { origin: o, dir, t_start: 0.0, t_end: t1, t_near: 0.0, slope: 0.0 }));
+        }
+    }
+    (os, rays)
+}
+
+/// The shells of the watertightness tests: per level, a box of 4 cells centred on the
+/// cube's centre (its faces on the planes of every level) and a box of 5 shifted off it.
+fn shells(level: u32, rng: &mut Rng) -> [ShellBox; 2] {
+    let h = 1u64 << (level - 1);
+    let shift = |rng: &mut Rng| h - 3 + rng.below(4);
+    [ShellBox::new(level, [h - 2; 3], 4), ShellBox::new(level, [shift(rng), shift(rng), shift(rng)], 5)]
+}
+
+const SHELL_LEVELS: std::ops::RangeInclusive<u32> = 4..=20;
+/// Rays per shell: 2 shells × 17 levels × 29 500 ≈ 10^6.
+const SHELL_ORIGINS: usize = 295;
+const SHELL_DIRS: usize = 100;
+
+/// A ray misses (leaks) when the shell it integrated, `−ln T` cells, falls short of the f64
+/// chord through the shell (≥ 1 cell) by more than this many cells. f32 `1 − α` per
+/// segment keeps `−ln T` to ~1e-2 cell over the longest chords (12 cells, T ≈ 6e-6).
+const MISS_CELLS: f64 = 0.05;
+
+/// The f64 chord (cells) through the shell of a ray from inside its inner box.
+fn shell_chord(shell: &ShellBox, ray: &LocalRay) -> f64 {
+    let (inner, outer) = shell.boxes();
+    let (o, d) = (ray.origin, ray.dir.as_dvec3());
+    (exit_t(o, d, outer) - exit_t(o, d, inner)) * (1u64 << shell.level) as f64
+}
+
+/// The ray leaked: it integrated less shell than its chord by more than [`MISS_CELLS`].
+fn leaked(shell: &ShellBox, ray: &LocalRay, transmittance: f32) -> bool {
+    !(-(transmittance as f64).ln() >= shell_chord(shell, ray) - MISS_CELLS)
+}
+
+/// Watertightness on the mirror: a closed shell of constant level-L cells for L = 4..20 (two
+/// boxes per level) and ~10^6 rays from inside (a third aimed at the shell's voxel corners,
+/// origins on lattice vertices, edge and face centres, axis-aligned and in-plane
+/// directions): no ray misses (testing.md: none; a miss integrates less shell than its f64
+/// chord by > [`MISS_CELLS`]), no cap hit, and the length each ray spends in shell cells
+/// (its visits' t intervals) is the f64 chord within 1e-4 cell (f32 t of a ray ≤ 12 cells
+/// long: a few ulp(t)). Runs on all cores.
+#[test]
+fn watertight_shells_on_the_mirror() {
+    let start = std::time::Instant::now();
+    let mut rng = Rng(2024);
+    let (mut total, mut misses, mut worst_gap) = (0usize, 0usize, 0f64);
+    for level in SHELL_LEVELS {
+        for shell in shells(level, &mut rng) {
+            let t = tree(&shell, &|_: NodeKey| true);
+            let (_, rays) = shell_rays(&shell, &mut rng, SHELL_ORIGINS, SHELL_DIRS);
+            let cell = 1.0 / (1u64 << level) as f64;
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let chunk = rays.len().div_ceil(threads);
+            let results: Vec<(usize, f64, Option<String>)> = std::thread::scope(|s| {
+                let handles: Vec<_> = rays
+                    .chunks(chunk)
+                    .map(|part| {
+                        let (t, shell) = (&t, &shell);
+                        s.spawn(move || {
+                            let (mut miss, mut gap, mut first) = (0usize, 0f64, None);
+                            for (_, ray) in part {
+                                let (mut acc, mut stats, mut len) = (Accum::default(), RayStats::default(), 0f64);
+                                raycast_volume(t, &common::unlit(), ray, 0.5, true, 1.0, 4096, &mut acc, &mut stats, |v: Visit| {
+                                    if v.key.level == shell.level && shell.in_shell(v.key.coord) {
+                                        len += (v.t1 - v.t0) as f64;
+                                    }
+                                    true
+                                });
+                                assert_eq!(stats.cap_hits, 0, "{ray:?}");
+                                let chord = shell_chord(shell, ray);
+                                let g = (chord - len / cell).abs();
+                                gap = gap.max(g);
+                                let leak = leaked(shell, ray, acc.transmittance);
+                                if leak || g > 1e-4 {
+                                    miss += leak as usize;
+                                    first.get_or_insert(format!(
+                                        "L{} {ray:?}: T {}, shell visits {} cells, f64 chord {chord} cells",
+                                        shell.level,
+                                        acc.transmittance,
+                                        len / cell
+                                    ));
+                                }
+                            }
+                            (miss, gap, first)
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap()).collect()
+            });
+            total += rays.len();
+            for (m, g, first) in results {
+                misses += m;
+                worst_gap = worst_gap.max(g);
+                if let Some(f) = first {
+                    println!("{f}");
+                }
+            }
+        }
+    }
+    println!(
+        "watertight (mirror): {total} rays, L 4..20, {misses} misses, worst |shell length − f64 chord| {worst_gap:.2e} cell, {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert!(total >= 1_000_000, "{total} rays");
+    assert_eq!(misses, 0, "rays leaked through the shell");
+    assert!(worst_gap <= 1e-4, "shell length off the f64 chord by {worst_gap} cell");
+}

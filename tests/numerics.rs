@@ -1,5 +1,5 @@
 //! T0: the hard numerical cases of testing.md on the CPU mirror — H1 (zero direction
-//! components), H3 (faces, edges, corners), H4 (kd-restart progress), H5 (deep levels and
+//! components), H3 (faces, edges, corners; 10^5 rays to level 16), H4 (kd-restart progress), H5 (deep levels and
 //! the precision cliff), H6 (camera inside), H13 (NaN/Inf input).
 
 mod common;
@@ -9,7 +9,7 @@ use std::collections::HashSet;
 use bevy::math::{DVec3, Vec3};
 use common::{Rng, parallel_ray, trace, tree};
 use gigavoxels::production::shapes::{Geometry, Shape};
-use gigavoxels::reference::raycast::{LocalRay, MIN_DIR, ON_PLANE_ULPS, Visit};
+use gigavoxels::reference::raycast::{LocalRay, MIN_DIR, Visit, unit_box_interval};
 use gigavoxels::structure::addressing::cells_per_axis;
 use gigavoxels::structure::{NodeKey, UpToLevel, VolumeTree};
 
@@ -69,111 +69,256 @@ fn h1_zero_and_tiny_direction_components_give_identical_traversals() {
     }
 }
 
-/// Leaf cells at `level` crossed by the ray, in f64 (the reference of H3): split the
-/// interval at every plane crossing, and name each piece by its midpoint's cell.
-fn reference_cells(ray: &LocalRay, n: u32, level: u32) -> Vec<[u64; 3]> {
-    let r = cells_per_axis(n, level) as f64;
-    let (o, d) = (ray.origin, ray.dir.as_dvec3());
-    let (t0, t1) = (ray.t_start as f64, ray.t_end as f64);
-    let mut ts = vec![t0, t1];
-    for a in 0..3 {
-        if d[a] != 0.0 {
-            for k in 0..=r as u64 {
-                let t = (k as f64 / r - o[a]) / d[a];
-                if t > t0 && t < t1 {
-                    ts.push(t);
+/// The ray's direction as the traversal sees it (H1): every component of magnitude below
+/// `MIN_DIR` clamped to ±`MIN_DIR`, the side decided by `d < 0` (so ±0 moves up).
+fn effective_dir(d: Vec3) -> DVec3 {
+    DVec3::from_array(d.to_array().map(|x| if x < 0.0 { x.min(-MIN_DIR) } else { x.max(MIN_DIR) } as f64))
+}
+
+/// The f64 reference of H3: the leaves of `tree` the ray crosses with positive length, as
+/// (key, pool index, entry t, exit t) in order — slab tests of the leaf boxes (f64 corners
+/// `k/N^L`) along the effective direction, found by descending only into nodes the ray
+/// crosses. Independent of the traversal's algorithm: no restarts, no tie rule (every
+/// component moves, so a piece of positive length lies in exactly one leaf).
+fn reference_pieces(tree: &VolumeTree, ray: &LocalRay) -> Vec<(NodeKey, u32, f64, f64)> {
+    let n = tree.info.n;
+    let (o, inv) = (ray.origin, DVec3::ONE / effective_dir(ray.dir));
+    let (t_in, t_out) = (ray.t_start as f64, ray.t_end as f64);
+    let mut out = Vec::new();
+    let mut stack = vec![0u32];
+    while let Some(i) = stack.pop() {
+        let key = tree.keys[i as usize];
+        let lo = DVec3::from(key.min_corner(n));
+        let hi = DVec3::from_array(key.coord.map(|c| (c + 1) as f64)) / cells_per_axis(n, key.level) as f64;
+        let (a, b) = ((lo - o) * inv, (hi - o) * inv);
+        let (e, x) = (a.min(b).max_element().max(t_in), a.max(b).min_element().min(t_out));
+        if !(x > e) {
+            continue;
+        }
+        let tile = tree.nodes.get(i).child_tile();
+        if tile == 0 {
+            out.push((key, i, e, x));
+        } else {
+            stack.extend((0..n * n * n).map(|c| tile * n * n * n + c));
+        }
+    }
+    out.sort_by(|p, q| p.2.total_cmp(&q.2));
+    out
+}
+
+fn ulp32(t: f64) -> f64 {
+    let t = (t.abs() as f32).max(f32::MIN_POSITIVE);
+    (f32::from_bits(t.to_bits() + 1) - t) as f64
+}
+
+/// H3 worst numbers of a batch of rays: (rays, endpoint error in ulp(t), segments compared).
+#[derive(Default)]
+struct H3Stats {
+    rays: usize,
+    worst_ulps: f64,
+    segments: usize,
+    slivers: usize,
+}
+
+/// What the f64 origin itself leaves open, in t: it is the nearest f64 to a vertex (N = 3
+/// vertices are not f64 numbers), up to 2^-53 off, and along an in-plane axis the
+/// traversal moves at `MIN_DIR` = 2^-23 (H1), so which side of the plane the ray starts on
+/// is decided within 2^-53 / 2^-23 ≈ 1e-9 of t = 0.
+const ORIGIN_T: f64 = 1e-9;
+
+/// Traces `ray` through `tree` and checks it against [`reference_pieces`]: no cap hit, no node
+/// twice, the segments tile [t_in, t_out] (each starts where the last ended, within 4 ulp(t)),
+/// and the same node sequence as the reference. Pieces shorter than 8 ulp(t) (+ ORIGIN_T/10)
+/// on either side are slivers at an edge or corner and are left out; pieces up to 64
+/// ulp(t) + ORIGIN_T may be missing on one side (where a sliver's end rounds); longer ones
+/// must match, and their ends must agree with the f64 entry and exit within 4 ulp(t)
+/// (beyond ORIGIN_T).
+fn check_h3_ray(tree: &VolumeTree, ray: &LocalRay, stats: &mut H3Stats) -> Result<(), String> {
+    let (_, rs, visits, _) = trace(tree, ray, 0.5, 1.0);
+    if rs.cap_hits != 0 {
+        return Err("cap hit".into());
+    }
+    let mut seen = HashSet::new();
+    for v in &visits {
+        if !seen.insert(v.index) {
+            return Err(format!("node {:?} visited twice", v.key));
+        }
+    }
+    let tol = |t: f64| 4.0 * ulp32(t);
+    let (first, last) = (visits.first().ok_or("no visit")?, visits.last().unwrap());
+    if (first.t0 as f64 - ray.t_start as f64).abs() > tol(ray.t_start as f64) || (last.t1 as f64 - ray.t_end as f64).abs() > tol(ray.t_end as f64) {
+        return Err(format!("segments [{}, {}] do not cover [{}, {}]", first.t0, last.t1, ray.t_start, ray.t_end));
+    }
+    for w in visits.windows(2) {
+        if (w[1].t0 as f64 - w[0].t1 as f64).abs() > tol(w[0].t1 as f64) || w[0].t1 < w[0].t0 {
+            return Err(format!("gap or overlap between {:?} [{}, {}] and {:?} [{}, {}]", w[0].key, w[0].t0, w[0].t1, w[1].key, w[1].t0, w[1].t1));
+        }
+    }
+    let reference = reference_pieces(tree, ray);
+    let keep = |len: f64, t: f64| len > 8.0 * ulp32(t) + 0.1 * ORIGIN_T;
+    let must = |len: f64, t: f64| len > 64.0 * ulp32(t) + ORIGIN_T;
+    let m: Vec<&Visit> = visits.iter().filter(|v| keep((v.t1 - v.t0) as f64, v.t1 as f64)).collect();
+    let r: Vec<&(NodeKey, u32, f64, f64)> = reference.iter().filter(|p| keep(p.3 - p.2, p.3)).collect();
+    let (mut i, mut j) = (0, 0);
+    while i < m.len() || j < r.len() {
+        if i < m.len() && j < r.len() && m[i].index == r[j].1 {
+            let (v, p) = (m[i], r[j]);
+            if must(p.3 - p.2, p.3) {
+                let off = |a: f64, b: f64| ((a - b).abs() - ORIGIN_T).max(0.0) / ulp32(b);
+                let err = off(v.t0 as f64, p.2).max(off(v.t1 as f64, p.3));
+                stats.worst_ulps = stats.worst_ulps.max(err);
+                stats.segments += 1;
+                if err > 4.0 {
+                    return Err(format!("{:?}: segment [{}, {}] vs f64 [{}, {}] ({err:.1} ulp)", v.key, v.t0, v.t1, p.2, p.3));
                 }
             }
+            i += 1;
+            j += 1;
+        } else if i < m.len() && !must((m[i].t1 - m[i].t0) as f64, m[i].t1 as f64) {
+            i += 1;
+            stats.slivers += 1;
+        } else if j < r.len() && !must(r[j].3 - r[j].2, r[j].3) {
+            j += 1;
+            stats.slivers += 1;
+        } else {
+            let ms: Vec<_> = m.iter().map(|v| (v.key.level, v.key.coord, v.t0, v.t1)).collect();
+            let rs: Vec<_> = r.iter().map(|p| (p.0.level, p.0.coord, p.2, p.3)).collect();
+            return Err(format!("sequence differs at mirror {i} / reference {j}:\n mirror    {ms:?}\n reference {rs:?}"));
         }
     }
-    ts.sort_by(f64::total_cmp);
-    let mut cells = Vec::new();
-    for w in ts.windows(2) {
-        if w[1] - w[0] > 1e-6 {
-            let p = o + d * (0.5 * (w[0] + w[1]));
-            // The one tie-break rule, at the mirror's tolerance (ON_PLANE_ULPS): on an axis the
-            // ray does not move along, a point within 4 ulps of a plane is on it and belongs to
-            // the upper cell (d = ±0 counts as moving up).
-            let c = [0, 1, 2].map(|a| {
-                let x = p[a] * r;
-                let k = x.round();
-                let on_plane = d[a] == 0.0 && (x - k).abs() <= (ON_PLANE_ULPS * f32::EPSILON * n as f32) as f64;
-                (if on_plane { k } else { x.floor() }).clamp(0.0, r - 1.0) as u64
-            });
-            if cells.last() != Some(&c) {
-                cells.push(c);
+    stats.rays += 1;
+    Ok(())
+}
+
+/// An origin on a vertex, an edge centre or a face centre of a random node at `level`
+/// (f64, exact for N = 2), and a direction: random, or with one or two components zero
+/// (in-plane rays).
+fn h3_ray(rng: &mut Rng, n: u32, level: u32) -> LocalRay {
+    let r = cells_per_axis(n, level);
+    let kind = rng.below(3) as usize;
+    let mut c = DVec3::new(rng.below(r + 1) as f64, rng.below(r + 1) as f64, rng.below(r + 1) as f64);
+    for a in 0..kind {
+        c[a] = (c[a] + 0.5).min(r as f64);
+    }
+    let o = c / r as f64;
+    loop {
+        let mut d = Vec3::new(rng.f32() - 0.5, rng.f32() - 0.5, rng.f32() - 0.5);
+        match rng.below(3) {
+            0 => d[rng.below(3) as usize] = 0.0,
+            1 => {
+                let a = rng.below(3) as usize;
+                d[(a + 1) % 3] = 0.0;
+                d[(a + 2) % 3] = 0.0;
             }
+            _ => {}
         }
+        if d.length() < 1e-3 {
+            continue;
+        }
+        let dir = d.normalize();
+        let (t0, t1) = unit_box_interval(o, dir);
+        return LocalRay { origin: o, dir, t_start: t0.max(0.0), t_end: t1, t_near: 0.0, slope: 0.0 };
     }
-    cells
 }
 
 #[test]
 fn h3_rays_from_vertices_edges_and_faces_follow_the_f64_reference() {
-    // Origins on node vertices, edge and face centres at every level of the tree, random and
-    // in-plane directions: the visited leaves equal the f64 reference sequence (pieces of
-    // length > 1e-6 on both sides), no node is visited twice, and every visited segment lies
-    // in its node's box within 4 ulp.
-    for (n, depth) in [(2u32, 5u32), (3, 3)] {
-        let t = dense(n, depth);
-        let mut rng = Rng(13 + n as u64);
-        let mut rays = 0;
-        for _ in 0..1500 {
-            let level = 1 + rng.below(depth as u64) as u32;
-            let r = cells_per_axis(n, level);
-            let cell = 1.0 / r as f32;
-            // A vertex, an edge centre or a face centre of a random node at `level`.
-            let kind = rng.below(3);
-            let mut o = Vec3::new(rng.below(r + 1) as f32, rng.below(r + 1) as f32, rng.below(r + 1) as f32) * cell;
-            for a in 0..kind as usize {
-                o[a] = (o[a] + 0.5 * cell).min(1.0);
-            }
-            let mut d = Vec3::new(rng.f32() - 0.5, rng.f32() - 0.5, rng.f32() - 0.5);
-            // In-plane: zero one or two components.
-            match rng.below(3) {
-                0 => d[rng.below(3) as usize] = 0.0,
-                1 => {
-                    let a = rng.below(3) as usize;
-                    d[(a + 1) % 3] = 0.0;
-                    d[(a + 2) % 3] = 0.0;
-                }
-                _ => {}
-            }
-            if d.length() < 1e-3 {
-                continue;
-            }
-            let ray = parallel_ray(o, d);
-            if !(ray.t_end > ray.t_start) {
-                continue;
-            }
-            rays += 1;
-            let (_, stats, visits, _) = trace(&t, &ray, 0.5, 1.0);
-            assert_eq!(stats.cap_hits, 0);
-            let mut seen = HashSet::new();
-            for v in &visits {
-                assert!(seen.insert(v.index), "node {:?} visited twice", v.key);
-                assert!(v.t1 >= v.t0);
-                let tol = 4.0 * f32::EPSILON * v.t1.abs().max(1.0);
-                let lo = Vec3::new(v.key.coord[0] as f32, v.key.coord[1] as f32, v.key.coord[2] as f32) / cells_per_axis(n, v.key.level) as f32;
-                let hi = lo + Vec3::splat(1.0 / cells_per_axis(n, v.key.level) as f32);
-                let mid = ray.origin.as_vec3() + ray.dir * (0.5 * (v.t0 + v.t1));
-                assert!((mid - lo).min_element() >= -tol && (hi - mid).min_element() >= -tol, "segment outside its node {:?}", v.key);
-            }
-            // N = 3 planes k/3^L are not f32 numbers: the origin is the rounded vertex, ε off
-            // the plane. The mirror's 4-ulp rule counts it on the plane (x·N rounds onto it)
-            // and puts it in the child the ray moves into, while the f64 reference sees the
-            // first piece, ε/|d| long, on the other side (e.g. origin y = f32(1/3), d_y = −3e-4:
-            // 3e-5). That case (0 < |d_a| < 0.05 on N = 3) is skipped; everything else must
-            // match the f64 sequence exactly.
-            if n == 3 && (0..3).any(|a| ray.dir[a] != 0.0 && ray.dir[a].abs() < 0.05) {
-                continue;
-            }
-            let mirror: Vec<[u64; 3]> = visits.iter().filter(|v| v.t1 - v.t0 > 1e-6).map(|v| v.key.coord).collect();
-            let reference: Vec<[u64; 3]> = reference_cells(&ray, n, depth);
-            assert_eq!(mirror, reference, "n={n} origin {o:?} dir {d:?}");
-        }
-        assert!(rays > 900, "{rays} rays checked");
+    // testing.md H3: 10^5 rays from node vertices, edge and face centres at levels 1..16,
+    // random and in-plane directions, through dense trees (N = 2 to depth 5, N = 3 to depth
+    // 3) and through trees refined to level 16 around each origin (N = 2 and 3): segments
+    // tile [t_in, t_out] within 4 ulp(t), no node twice, the f64 reference's sequence, and
+    // every segment's ends within 4 ulp(t) of the f64 entry and exit of its node.
+    // Before the mirror chose children from the child level's origin entry, an origin less
+    // than 4 ulps (of N, at a coarse level) from a coarse plane was snapped onto it: N = 3
+    // in-plane rays from f32 origins needed a skip here, and at level 15–20 rays started in
+    // the cell across the plane (tests/hard_cases.rs watertightness: 5.6 cells of shell
+    // over the f64 chord).
+    let start = std::time::Instant::now();
+    // Jobs of 1000 rays with their own seeds, on all cores: (label, N, tree depth, refined
+    // around each origin, origins, rays per origin).
+    let mut jobs = Vec::new();
+    for j in 0..14u64 {
+        jobs.push(("dense N=2 L5", 2u32, 5u32, false, 1000usize, 1usize, 100 + j));
+        jobs.push(("dense N=3 L3", 3, 3, false, 1000, 1, 200 + j));
     }
+    for j in 0..50u64 {
+        jobs.push(("refined to L16 N=2", 2, 16, true, 20, 50, 300 + j));
+    }
+    for j in 0..24u64 {
+        jobs.push(("refined to L16 N=3", 3, 16, true, 20, 50, 400 + j));
+    }
+    let dense_trees = [(2u32, dense(2, 5)), (3, dense(3, 3))];
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let results: Vec<Vec<(&str, H3Stats)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut out = Vec::new();
+                    while let Some(&(label, n, depth, refined, origins, per_origin, seed)) = jobs.get(next.fetch_add(1, std::sync::atomic::Ordering::Relaxed)) {
+                        let mut rng = Rng(seed);
+                        let mut stats = H3Stats::default();
+                        let cube = Shape {
+                            geometry: Geometry::Slab { axis: 2, lo: 0.0, hi: 1.0 },
+                            sigma: 1e-3,
+                            n,
+                            m: 2,
+                            max_level: depth,
+                            force_bricks: true,
+                            ..Shape::default()
+                        };
+                        for _ in 0..origins {
+                            let level = 1 + rng.below(depth as u64) as u32;
+                            let first = h3_ray(&mut rng, n, level);
+                            let own;
+                            let t = if refined {
+                                own = refined_near(&cube, first.origin, 1.0);
+                                &own
+                            } else {
+                                &dense_trees.iter().find(|d| d.0 == n).unwrap().1
+                            };
+                            let mut done = 0;
+                            while done < per_origin {
+                                // The same origin, rays leaving the cube at once not counted.
+                                let dir = h3_ray(&mut rng, n, level).dir;
+                                let (t0, t1) = unit_box_interval(first.origin, dir);
+                                let ray = LocalRay { dir, t_start: t0.max(0.0), t_end: t1, ..first };
+                                if !(ray.t_end > ray.t_start) {
+                                    continue;
+                                }
+                                done += 1;
+                                check_h3_ray(t, &ray, &mut stats).unwrap_or_else(|e| panic!("{label}, origin level {level}: {ray:?}: {e}"));
+                            }
+                        }
+                        out.push((label, stats));
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let mut by_label: Vec<(&str, H3Stats)> = Vec::new();
+    for (label, st) in results.into_iter().flatten() {
+        let e = match by_label.iter_mut().find(|e| e.0 == label) {
+            Some(e) => e,
+            None => {
+                by_label.push((label, H3Stats::default()));
+                by_label.last_mut().unwrap()
+            }
+        };
+        e.1.rays += st.rays;
+        e.1.segments += st.segments;
+        e.1.slivers += st.slivers;
+        e.1.worst_ulps = e.1.worst_ulps.max(st.worst_ulps);
+    }
+    let total: usize = by_label.iter().map(|e| e.1.rays).sum();
+    let report: Vec<String> = by_label
+        .iter()
+        .map(|(l, st)| format!("{l}: {} rays, {} segments, worst end {:.2} ulp, {} slivers", st.rays, st.segments, st.worst_ulps, st.slivers))
+        .collect();
+    println!("H3: {total} rays in {:.1} s ({threads} threads); {}", start.elapsed().as_secs_f64(), report.join("; "));
+    assert!(total >= 100_000, "{total} rays checked");
 }
 
 #[test]

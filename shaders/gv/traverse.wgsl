@@ -407,14 +407,19 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                 o = digits_of(n, path[level]);
             } else {
                 let ts = t * scale;
+                // The point in child units from the child level's origin entry: the integer
+                // part N·Δ + step' exact, the fraction y = offset' + d·t·N^(L+1).
+                let below = origins[ray.origin + level + 1u];
                 for (var a = 0; a < 3; a++) {
-                    let x = (rel[a] + ray.dir[a] * ts) * nf;
-                    let r = round(x);
-                    var c = floor(x);
-                    if abs(x - r) <= ON_PLANE_ULPS * F32_EPSILON * nf {
+                    let whole = delta[a] * i32(n) + below.step[a];
+                    let travel = ray.dir[a] * (ts * nf);
+                    let y = below.offset[a] + travel;
+                    let r = round(y);
+                    var c = floor(y);
+                    if abs(y - r) <= ON_PLANE_ULPS * F32_EPSILON * (abs(below.offset[a]) + abs(travel)) {
                         if neg[a] { c = r - 1.0; } else { c = r; }
                     }
-                    o[a] = u32(clamp(c, 0.0, nf - 1.0));
+                    o[a] = u32(clamp(f32(whole) + c, 0.0, nf - 1.0));
                 }
                 path[level] = child_index(n, o);
             }

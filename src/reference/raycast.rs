@@ -35,7 +35,8 @@ use crate::structure::{NodeKey, VolumeTree, Voxel, VoxelKind};
 
 /// Smallest magnitude of a direction component (H1).
 pub const MIN_DIR: f32 = 1.0 / 8_388_608.0; // 2^-23
-/// A child coordinate within this many ulps (of N) of an integer is on the plane (H3).
+/// A child coordinate within this many ulps of the terms that place it (the origin's offset
+/// at the child level and the distance travelled) of an integer is on the plane (H3).
 pub const ON_PLANE_ULPS: f32 = 4.0;
 /// Most levels one descent walks (more than any tree the f32 floor allows); every loop of
 /// the kernel is bounded, as GPU drivers may assume forward progress.
@@ -209,15 +210,24 @@ pub fn raycast_volume(
                 break;
             }
             let ts = t * scale;
+            let below = &origin[key.level as usize + 1];
             let o: [u32; 3] = std::array::from_fn(|a| match target {
                 Some(tk) if key.level < tk.level => digit(n, tk.coord[a], tk.level, key.level + 1),
                 _ => {
-                    let x = (rel[a] + ray.dir[a] * ts) * nf;
-                    // Within 4 ulps of a child plane counts as on it (N = 3 scales are
-                    // inexact in f32): the point belongs to the child the ray moves into.
-                    let r = x.round();
-                    let c = if (x - r).abs() <= ON_PLANE_ULPS * f32::EPSILON * nf { if neg[a] { r - 1.0 } else { r } } else { x.floor() };
-                    c.clamp(0.0, nf - 1.0) as u32
+                    // The point in child units, x = (N·Δ + step') + (offset' + d·t·N^(L+1)),
+                    // from the child level's origin entry: the integer part is exact and the
+                    // fraction `y` is as precise as the table. (The node's own Δ + offset,
+                    // times N, would round the origin to ulps of this level: near a coarse
+                    // plane that is a large part of a deep cell.)
+                    let whole = delta[a] * n as i32 + below.step[a];
+                    let travel = ray.dir[a] * (ts * nf);
+                    let y = below.offset[a] + travel;
+                    // On a child plane within 4 ulps of y's terms (exactly, on an axis the
+                    // ray does not move along): the point belongs to the child the ray moves into.
+                    let r = y.round();
+                    let on_plane = (y - r).abs() <= ON_PLANE_ULPS * f32::EPSILON * (below.offset[a].abs() + travel.abs());
+                    let c = if on_plane { if neg[a] { r - 1.0 } else { r } } else { y.floor() };
+                    (whole as f32 + c).clamp(0.0, nf - 1.0) as u32
                 }
             });
             key = key.child(n, o);
