@@ -324,20 +324,20 @@ use gigavoxels::reference::settings::RenderSettings;
 use gigavoxels::render::gpu_types::{GpuContractRay, GpuContractResult, GpuRayParams};
 
 /// The shell of a box of level-`level` cells: the cells of `[lo − 1, lo + k + 1)^3` not in
-/// the inner box `[lo, lo + k)^3`, as constant nodes of extinction `sigma` (1 per cell, so
-/// the transmittance says how much shell a ray crossed: ℓ = −ln T cells, and never
-/// underflows to 0 on the ≤ 12 cells a ray can cross); every other node is empty or, where
-/// it straddles the shell, a brick node refined further.
+/// the inner box `[lo, lo + k)^3`, as constant nodes of extinction 1 per cell (a scale-free
+/// volume, so σ stays 1 in the f16 atlas at any level; the transmittance says how much
+/// shell a ray crossed, ℓ = −ln T cells, and never underflows to 0 on the ≤ 12 cells a ray
+/// can cross); every other node is empty or, where it straddles the shell, a brick node
+/// refined further.
 struct ShellBox {
     level: u32,
     lo: [u64; 3],
     k: u64,
-    sigma: f32,
 }
 
 impl ShellBox {
     fn new(level: u32, lo: [u64; 3], k: u64) -> Self {
-        ShellBox { level, lo, k, sigma: (1u64 << level) as f32 }
+        ShellBox { level, lo, k }
     }
     fn in_shell(&self, c: [u64; 3]) -> bool {
         let outer = (0..3).all(|a| c[a] + 1 >= self.lo[a] && c[a] < self.lo[a] + self.k + 1);
@@ -355,7 +355,7 @@ impl ShellBox {
 
 impl BrickProducer for ShellBox {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: false }
+        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: 1.0, scale_free: true }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let span = 1u64 << (self.level - key.level);
@@ -366,20 +366,20 @@ impl BrickProducer for ShellBox {
             return Produced { content: NodeContent::Empty, terminal: true };
         }
         if key.level == self.level {
-            return Produced { content: NodeContent::Constant(material([1.0; 3], self.sigma)), terminal: true };
+            return Produced { content: NodeContent::Constant(material([1.0; 3], 1.0)), terminal: true };
         }
         // A coarser view of the shell (never sampled by the zero-footprint rays here).
         let info = self.info();
         let r = (1u64 << self.level) as f64;
         fill_brick(&info, key, brick, |g| {
             let p = voxel_centre(&info, key.level, g);
-            material([1.0; 3], if self.in_shell(p.map(|x| (x * r) as u64)) { self.sigma } else { 0.0 })
+            material([1.0; 3], if self.in_shell(p.map(|x| (x * r) as u64)) { 1.0 } else { 0.0 })
         });
         Produced { content: NodeContent::Brick, terminal: false }
     }
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
         let r = (1u64 << self.level) as f64;
-        let s = if self.in_shell(p.map(|x| (x * r) as u64)) { self.sigma as f64 } else { 0.0 };
+        let s = if self.in_shell(p.map(|x| (x * r) as u64)) { r } else { 0.0 };
         [s; 4]
     }
     fn name(&self) -> String {
@@ -554,4 +554,133 @@ fn watertight_shells_on_the_mirror() {
     assert!(total >= 1_000_000, "{total} rays");
     assert_eq!(misses, 0, "rays leaked through the shell");
     assert!(worst_gap <= 1e-4, "shell length off the f64 chord by {worst_gap} cell");
+}
+
+/// Runs the contract kernel (`shaders/raycast_contract.wgsl`, the pass's `raycast_volume`,
+/// visits not recorded) on `rays` over one packed volume; `tables` are the origin tables
+/// the rays index. Returns the results and the kernel's wall time.
+fn run_kernel(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    pipeline: &wgpu::ComputePipeline,
+    packed: &gigavoxels::render::pack::PackedScene,
+    params: &GpuRayParams,
+    tables: &[OriginLevel],
+    rays: &[GpuContractRay],
+) -> (Vec<GpuContractResult>, f64) {
+    use wgpu::util::DeviceExt;
+    let storage = |bytes: &[u8]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents: bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        })
+    };
+    let rays_buf = storage(bytemuck::cast_slice(rays));
+    let results = storage(&vec![0u8; std::mem::size_of_val(rays) / std::mem::size_of::<GpuContractRay>() * std::mem::size_of::<GpuContractResult>()]);
+    let g0 = gpu::pools_bind_group(device, queue, &pipeline.get_bind_group_layout(0), packed, params, bytemuck::cast_slice(tables));
+    let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(1),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: rays_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: results.as_entire_binding() },
+        ],
+    });
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: results.size(),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let start = std::time::Instant::now();
+    let mut enc = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &g0, &[]);
+        pass.set_bind_group(1, &g1, &[]);
+        pass.dispatch_workgroups((rays.len() as u32).div_ceil(gigavoxels::render::shader_defs::CONTRACT_WORKGROUP), 1, 1);
+    }
+    enc.copy_buffer_to_buffer(&results, 0, &staging, 0, results.size());
+    queue.submit([enc.finish()]);
+    staging.slice(..).map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let secs = start.elapsed().as_secs_f64();
+    let out = bytemuck::cast_slice(&staging.slice(..).get_mapped_range()).to_vec();
+    (out, secs)
+}
+
+/// Watertightness on the GPU: the mirror test's shells and rays (L 4..20, ~10^6 rays from
+/// inside, a third aimed at voxel corners) through the contract kernel on the system
+/// adapter: at most 2e-5 of the rays miss (testing.md), no cap hits. A miss is a ray whose
+/// transmittance says it crossed less shell than its f64 chord by more than [`MISS_CELLS`].
+#[test]
+fn watertight_shells_on_the_gpu_kernel() {
+    let (adapter, device, queue) = gpu::device();
+    let adapter_name = adapter.get_info().name;
+    let settings = RenderSettings { opacity_threshold: 1.0, shading: false, ..RenderSettings::default() };
+    let params = GpuRayParams::new(&gigavoxels::components::VoxelCamera::from(&settings), 1);
+    let module = gpu::compose("raycast_contract.wgsl", &[]).unwrap();
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: None, source: wgpu::ShaderSource::Naga(std::borrow::Cow::Owned(module)) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("contract"),
+        layout: None,
+        module: &shader,
+        entry_point: Some("contract"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let start = std::time::Instant::now();
+    let (mut total, mut misses, mut cap_hits, mut kernel_s) = (0usize, 0usize, 0u32, 0f64);
+    let mut rng = Rng(2024);
+    for level in SHELL_LEVELS {
+        for shell in shells(level, &mut rng) {
+            let shell = std::sync::Arc::new(shell);
+            let t = tree(shell.as_ref(), &|_: NodeKey| true);
+            let (origins, rays) = shell_rays(&shell, &mut rng, SHELL_ORIGINS, SHELL_DIRS);
+            let volume = gigavoxels::reference::instance::VolumeInstance {
+                tree: std::sync::Arc::new(t),
+                producer: shell.clone(),
+                world_from_volume: bevy::math::Affine3A::IDENTITY,
+                transfer: None,
+            }
+            .with_gpu_bricks();
+            let packed = gigavoxels::render::pack::pack_scene(&[volume], gpu::pool_limits(&adapter)).unwrap();
+            let tables: Vec<OriginLevel> = origins.iter().flat_map(|o| origin_table(*o, 2)).collect();
+            let gpu_rays: Vec<GpuContractRay> = rays
+                .iter()
+                .map(|(oi, r)| GpuContractRay {
+                    origin: r.origin.as_vec3().to_array(),
+                    t_start: r.t_start,
+                    dir: r.dir.to_array(),
+                    t_end: r.t_end,
+                    t_near: r.t_near,
+                    slope: r.slope,
+                    table: (oi * ORIGIN_LEVELS) as u32,
+                    volume: 0,
+                })
+                .collect();
+            let (results, secs) = run_kernel(&device, &queue, &pipeline, &packed, &params, &tables, &gpu_rays);
+            kernel_s += secs;
+            for ((_, ray), g) in rays.iter().zip(&results) {
+                cap_hits += g.cap_hits;
+                if leaked(&shell, ray, g.transmittance) {
+                    misses += 1;
+                    if misses <= 5 {
+                        println!("GPU miss L{level}: {ray:?}: T {} (chord {} cells)", g.transmittance, shell_chord(&shell, ray));
+                    }
+                }
+            }
+            total += rays.len();
+        }
+    }
+    let rate = misses as f64 / total as f64;
+    println!(
+        "watertight (GPU, {adapter_name}): {total} rays, L 4..20, {misses} misses (rate {rate:.1e}), {cap_hits} cap hits; kernel {kernel_s:.1} s, test {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert!(total >= 1_000_000);
+    assert_eq!(cap_hits, 0);
+    assert!(rate <= 2e-5, "GPU miss rate {rate} > 2e-5");
 }
