@@ -684,3 +684,192 @@ fn watertight_shells_on_the_gpu_kernel() {
     assert_eq!(cap_hits, 0);
     assert!(rate <= 2e-5, "GPU miss rate {rate} > 2e-5");
 }
+
+// ---------------------------------------------------------------------------------------
+// H10: mip blending and LOD choice.
+
+use gigavoxels::cache::stream::stream_cpu;
+use gigavoxels::cache::{FeedbackMode, StreamedVolume, StreamingConfig};
+use gigavoxels::production::noise::NoiseCloud;
+use gigavoxels::reference::instance::VolumeInstance;
+use gigavoxels::reference::preload::CameraLod;
+use gigavoxels::structure::{RefinePolicy, TreeLimits};
+
+/// A mip pyramid with detail at every level: an opaque cube (σ = 2000 per unit, a few
+/// voxels deep at any level) whose grey albedo is `0.5 + Σ_{ℓ ≤ L} ±amp`, the sign the
+/// parity of the level-ℓ voxel: level L's bricks hold exactly the box filter of the finest
+/// (a finer checker averages to 0 over a coarser voxel), and every level adds contrast of
+/// its own, so a level switch without blending is a pop.
+struct MipChecker {
+    max_level: u32,
+    amp: f32,
+}
+
+impl MipChecker {
+    fn albedo(&self, level: u32, p: [f64; 3]) -> f32 {
+        let mut c = 0.5;
+        for l in 0..=level {
+            let r = (8u64 << l) as f64;
+            let parity = p.iter().map(|x| (x * r).floor() as i64).sum::<i64>() & 1;
+            c += if parity == 0 { self.amp } else { -self.amp };
+        }
+        c
+    }
+}
+
+impl BrickProducer for MipChecker {
+    fn info(&self) -> VolumeInfo {
+        VolumeInfo { n: 2, m: 8, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: 2000.0, scale_free: false }
+    }
+    fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
+        let info = self.info();
+        fill_brick(&info, key, brick, |g| material([self.albedo(key.level, voxel_centre(&info, key.level, g)); 3], 2000.0));
+        Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
+    }
+    fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
+        let a = self.albedo(self.max_level, p) as f64 * 2000.0;
+        [a, a, a, 2000.0]
+    }
+    fn name(&self) -> String {
+        "mip checker".into()
+    }
+}
+
+/// The H10 volume: the [`MipChecker`] as a cube of edge 4 at the origin (front face z = 2),
+/// unshaded, 32² with a 10° field of view (λ nearly uniform over the image: a level switch
+/// is one frame's change, not spread over many) and LOD bias 4 (a voxel covers up to 4
+/// pixels: the frame-to-frame change of a dolly is then the motion of detail 4 pixels wide,
+/// not the aliasing of pixel-sized detail, which would hide a pop). λ at the face is
+/// log2(22.9 / distance).
+fn h10_volume() -> (std::sync::Arc<dyn BrickProducer>, bevy::math::Affine3A, RenderSettings) {
+    let xf = gigavoxels::reference::instance::world_from_volume(Vec3::ZERO, bevy::math::Quat::IDENTITY, Vec3::splat(4.0)).unwrap();
+    let settings = RenderSettings { width: 32, height: 32, shading: false, lod_bias: 4.0, ..RenderSettings::default() };
+    (std::sync::Arc::new(MipChecker { max_level: 7, amp: 0.06 }), xf, settings)
+}
+
+/// Camera `d` in front of the face, looking at it with the H10 field of view.
+fn h10_camera(d: f64) -> Camera {
+    Camera { position: [0.05, 0.03, 2.0 + d], look_at: [0.05, 0.03, 0.0], fov_y_degrees: 10.0, ..Camera::default() }
+}
+
+/// The dolly: `frames` cameras from 2.86 to 0.357 in front of the face, geometric steps (λ
+/// at the face moves from 3 to 6 by the same amount per frame).
+fn dolly(k: usize, frames: usize) -> Camera {
+    h10_camera(2.86 * 8f64.powf(-(k as f64) / (frames - 1) as f64))
+}
+
+/// RMS difference of two images (linear RGB).
+fn rms(a: &Image, b: &Image) -> f64 {
+    let s: f64 = a.pixels.iter().zip(&b.pixels).map(|(p, q)| (0..3).map(|c| ((p[c] - q[c]) as f64).powi(2)).sum::<f64>()).sum();
+    (s / (3 * a.pixels.len()) as f64).sqrt()
+}
+
+/// H10 (a): a 200-frame dolly across 3 levels with quadrilinear mip blending: no
+/// frame-to-frame jump (RMS difference of consecutive frames) above 3× the median jump
+/// (testing.md's tolerance). The same dolly with mip filtering off (each sample from its
+/// node's brick alone) is reported, to show the measure sees LOD pops. And the LOD does not
+/// depend on what else is resident: a frame of the dolly (drawn from the tree refined for
+/// all 200 cameras) equals, bitwise, the same camera drawn from a tree refined for it alone.
+#[test]
+fn h10_dolly_across_three_levels_has_no_lod_pops() {
+    const FRAMES: usize = 200;
+    let (cloud, xf, settings) = h10_volume();
+    let info = cloud.info();
+    let lods: Vec<CameraLod> = (0..FRAMES).map(|k| CameraLod::new(dolly(k, FRAMES).frame().unwrap(), xf, 32, 32, settings.lod_bias, info.n, info.m)).collect();
+    let all = |key: NodeKey| lods.iter().any(|l| l.refine(key));
+    let volume = common::instance(cloud.clone(), xf, &all);
+    let jumps = |mip: bool| -> (Vec<f64>, Vec<Image>) {
+        let s = RenderSettings { mip_filtering: mip, ..settings };
+        let images: Vec<Image> = (0..FRAMES).map(|k| render_cpu(std::slice::from_ref(&volume), &dolly(k, FRAMES), &s).unwrap().0).collect();
+        (images.windows(2).map(|w| rms(&w[0], &w[1])).collect(), images)
+    };
+    let ratio = |j: &[f64]| {
+        let mut s = j.to_vec();
+        s.sort_by(f64::total_cmp);
+        let median = s[s.len() / 2];
+        let (worst, at) = j.iter().enumerate().map(|(i, x)| (*x, i)).fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+        (worst / median, median, at)
+    };
+    let (blended, images) = jumps(true);
+    let (r, median, at) = ratio(&blended);
+    let (r_off, median_off, at_off) = ratio(&jumps(false).0);
+    println!(
+        "H10 dolly ({FRAMES} frames, {} bricks): max jump / median = {r:.2} (median RMS {median:.2e}, worst at frame {at}); mip filtering off: {r_off:.2} (median {median_off:.2e}, at {at_off})",
+        volume.tree.bricks.slots()
+    );
+    assert!(r <= 3.0, "H10: a frame-to-frame jump of {r:.2}× the median at frame {at}");
+    assert!(r_off > 3.0, "without blending the dolly must pop ({r_off:.2}), or the measure sees nothing");
+    // History independence of the LOD: frame 120 from a tree refined for it alone.
+    let k = 120;
+    let own = common::instance(cloud.clone(), xf, &lods[k]);
+    let alone = render_cpu(std::slice::from_ref(&own), &dolly(k, FRAMES), &settings).unwrap().0;
+    assert!(
+        alone.pixels.iter().flatten().zip(images[k].pixels.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()),
+        "frame {k} depends on what else is resident"
+    );
+}
+
+/// Streams the cloud with the CPU twin at `camera` until a frame neither requests nor
+/// produces anything (3 in a row), at most `max` frames; returns the frames it took.
+fn converge(volumes: &mut [StreamedVolume], camera: &Camera, settings: &RenderSettings, config: &StreamingConfig, max: u32) -> Option<u32> {
+    let mut quiet = 0;
+    for f in 1..=max {
+        let (_, frames) = stream_cpu(volumes, camera, settings, config, FeedbackMode::UsageStamps, 1, 0);
+        let fr = frames.last().unwrap();
+        quiet = if fr.requests == 0 && fr.produced == 0 { quiet + 1 } else { 0 };
+        if quiet == 3 {
+            return Some(f);
+        }
+    }
+    None
+}
+
+/// H10 (b): the same camera gives a bitwise-identical picture regardless of history, with
+/// the streaming CPU twin (`src/cache/stream.rs`): after the dolly in (2.86 → 0.357 from
+/// the face, panning 2.4 across it, 20 steps of 3 frames) and back to 1 in front of the
+/// centre, streamed to convergence, the picture
+/// equals bitwise the one streamed to convergence from a fresh start at 1 — with pools
+/// large enough to keep everything, and with pools so small that the dolly evicts.
+#[test]
+fn h10_streamed_view_is_bitwise_independent_of_history() {
+    let (cloud, xf, settings) = h10_volume();
+    let target = h10_camera(1.0);
+    for (label, pool) in [("large pools", TreeLimits { node_tiles: 4096, brick_slots: 8192 }), ("small pools", TreeLimits { node_tiles: 40, brick_slots: 145 })]
+    {
+        let config = StreamingConfig { pool, max_requests: 32, ..StreamingConfig::default() };
+        let fresh_image = |volumes: &[StreamedVolume]| {
+            let inst: Vec<VolumeInstance> = volumes.iter().map(|v| v.instance()).collect();
+            render_cpu(&inst, &target, &settings).unwrap().0
+        };
+        let mut fresh = vec![StreamedVolume::new(cloud.clone(), xf, pool).unwrap()];
+        let f_fresh = converge(&mut fresh, &target, &settings, &config, 200).expect("fresh start converges");
+        let mut moved = vec![StreamedVolume::new(cloud.clone(), xf, pool).unwrap()];
+        let (mut evicted, mut produced) = (0u64, 0u64);
+        for k in 0..20 {
+            // Dolly in while panning across the face (−1.15 → 1.25), so the views need new bricks.
+            let mut cam = dolly(k * 10, 200);
+            cam.position[0] += 1.2 * (k as f64 / 9.5 - 1.0);
+            cam.look_at[0] = cam.position[0];
+            let (_, frames) = stream_cpu(&mut moved, &cam, &settings, &config, FeedbackMode::UsageStamps, 3, 1);
+            evicted += frames.iter().map(|f| f.evicted).sum::<u64>();
+            produced += frames.iter().map(|f| f.produced).sum::<u64>();
+        }
+        let f_moved = converge(&mut moved, &target, &settings, &config, 200).expect("after the dolly it converges");
+        let (a, b) = (fresh_image(&fresh), fresh_image(&moved));
+        let differing = a.pixels.iter().zip(&b.pixels).filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.to_bits() != y.to_bits())).count();
+        println!(
+            "H10 history ({label}): fresh start converged in {f_fresh} frames ({} bricks, {} tiles); after the dolly ({produced} bricks produced, {evicted} tiles evicted) in {f_moved} frames ({} bricks, {} tiles); {differing} pixels differ",
+            fresh[0].cache.resident_bricks(),
+            fresh[0].cache.resident_tiles(),
+            moved[0].cache.resident_bricks(),
+            moved[0].cache.resident_tiles()
+        );
+        if label == "small pools" {
+            assert!(evicted > 0, "the small pools must evict during the dolly");
+        }
+        assert_eq!(differing, 0, "{label}: the converged picture depends on the camera's history");
+        for v in fresh.iter().chain(&moved) {
+            v.cache.check().unwrap();
+        }
+    }
+}

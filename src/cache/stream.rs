@@ -320,6 +320,9 @@ pub fn apply_feedback(
 /// Runs `frames` streaming frames of a still camera from the caches' current state; returns
 /// the last image and every frame's counters. Feedback is applied `latency` frames late
 /// (0 = the next frame sees this frame's requests), as the GPU readback delivers it.
+/// Frames are numbered on from the caches' current frame, so a camera path made of several
+/// calls ages its data like one run (numbering each call from 1 froze the LRU clock after
+/// the first call: nothing old was ever evicted, and full pools refused every request).
 pub fn stream_cpu(
     volumes: &mut [StreamedVolume],
     camera: &Camera,
@@ -333,7 +336,8 @@ pub fn stream_cpu(
     let mut queue: std::collections::VecDeque<(u64, Vec<VolumeFeedback>)> = std::collections::VecDeque::new();
     let mut reports = Vec::new();
     let mut image = Image::new(settings.width, settings.height);
-    for f in 1..=frames as u64 {
+    let base = volumes.iter().map(|v| v.cache.frame()).max().unwrap_or(0);
+    for f in base + 1..=base + frames as u64 {
         let instances: Vec<VolumeInstance> = volumes.iter().map(|v| v.instance()).collect();
         let (img, fb) = render_with_feedback(&instances, &frame, settings, mode, f);
         drop(instances);
