@@ -873,3 +873,90 @@ fn h10_streamed_view_is_bitwise_independent_of_history() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// H5: translation invariance far from the origin.
+
+/// `desc` with its volumes and its (f64) camera moved by `offset`.
+fn translated(desc: &SceneDesc, offset: [f64; 3]) -> SceneDesc {
+    let mut d = desc.clone();
+    for v in &mut d.volumes {
+        for a in 0..3 {
+            let t = v.translation[a] as f64 + offset[a];
+            assert_eq!(t as f32 as f64, t, "the entity translation must be an f32 at {offset:?}");
+            v.translation[a] = t as f32;
+        }
+    }
+    for a in 0..3 {
+        d.camera.position[a] += offset[a];
+        d.camera.look_at[a] += offset[a];
+    }
+    d
+}
+
+/// The H5 scenes and the largest offset each is checked at: a cloud and a sphere of edge 4
+/// whose corners and centres lie on even integers (so at every offset up to 2^24, where f32
+/// steps by 2, the f32 volume transforms hold them exactly), and a unit cube at the origin,
+/// whose corner −½ − 2^k (z is moved by −2^k) is an f32 up to 2^22 only.
+fn h5_scenes() -> [(&'static str, SceneDesc, u32); 2] {
+    let mut grid = SceneDesc::default();
+    grid.camera = Camera { position: [0.3, 1.7, 11.1], look_at: [0.1, 0.2, 0.0], fov_y_degrees: 40.0, ..Camera::default() };
+    grid.settings.width = 64;
+    grid.settings.height = 64;
+    grid.volumes.push(VolumeDesc {
+        producer: ProducerDesc::Noise(NoiseCloud::default()),
+        translation: [-2.0, 0.0, 0.0],
+        scale: [4.0; 3],
+        ..VolumeDesc::default()
+    });
+    grid.volumes.push(VolumeDesc { producer: ProducerDesc::Shape(Shape::default()), translation: [2.0, 0.0, -2.0], scale: [4.0; 3], ..VolumeDesc::default() });
+    let mut unit = SceneDesc::default();
+    unit.camera = Camera { position: [0.2, 0.5, 1.6], look_at: [0.0, 0.0, 0.0], ..Camera::default() };
+    unit.settings.width = 64;
+    unit.settings.height = 64;
+    unit.volumes.push(VolumeDesc { producer: ProducerDesc::Noise(NoiseCloud::default()), ..VolumeDesc::default() });
+    [("grid scene", grid, 24), ("unit cube", unit, 22)]
+}
+
+/// H5 (testing.md): scene and camera translated together by 2^10 … 2^24 (f64 camera, f32
+/// volume transforms placed exactly): the mirror's picture does not change, FLIP mean ≤
+/// 0.001 against the untranslated one at every offset (measured: bitwise equal).
+/// Not gated, reported: the unit cube beyond 2^22. Its entity translation stays an f32
+/// (0 + 2^k), but `world_from_volume` bakes the cube's −½ corner into an f32 translation,
+/// and −2^23 − ½ is no f32: the engine moves the volume by ½ (a documented limit of the
+/// f32 volume transform; see the report).
+#[test]
+fn h5_translating_scene_and_camera_together_changes_nothing() {
+    for (name, desc, max_k) in h5_scenes() {
+        let base = render(&desc);
+        let mut report = Vec::new();
+        for k in 10..=24 {
+            let o = 2f64.powi(k as i32);
+            let moved = render(&translated(&desc, [o, o, -o]));
+            let (mean, _) = common::flip(&base, &moved);
+            report.push(format!("2^{k}: {mean:.1e}/{:.0e}{}", max_abs(&base, &moved), if k > max_k { " (not gated)" } else { "" }));
+            assert!(k > max_k || mean <= 0.001, "{name} moved by 2^{k}: FLIP mean {mean}");
+        }
+        println!("H5 {name} (FLIP mean / max |Δ| vs the untranslated picture): {}", report.join(", "));
+    }
+}
+
+/// H5 on the GPU pass (headless Bevy app, f64 eye): the grid scene moved by 2^24 draws the
+/// same picture as at the origin, FLIP mean ≤ 0.001 (8-bit target).
+#[test]
+fn h5_gpu_pass_is_translation_invariant_at_2_pow_24() {
+    let [(_, desc, _), _] = h5_scenes();
+    let o = 2f64.powi(24);
+    let base = gigavoxels::headless::render_gpu(&desc, 0, false).unwrap_or_else(|e| panic!("GPU: {e}"));
+    let moved = gigavoxels::headless::render_gpu(&translated(&desc, [o, o, -o]), 0, false).unwrap();
+    let (mean, p95) = common::flip(&base.image, &moved.image);
+    println!(
+        "H5 GPU ({}): grid scene at 2^24 vs the origin: FLIP mean {mean:.1e}, p95 {p95:.1e}, max |Δ| {:.1e}",
+        base.adapter,
+        max_abs(&base.image, &moved.image)
+    );
+    let bg = base.image.pixels[0];
+    let drawn = base.image.pixels.iter().filter(|p| (0..3).any(|c| (p[c] - bg[c]).abs() > 0.05)).count();
+    assert!(drawn > 500, "only {drawn} pixels show a volume");
+    assert!(mean <= 0.001, "GPU picture moved by 2^24 differs: FLIP mean {mean}");
+}
