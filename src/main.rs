@@ -74,15 +74,20 @@ struct BenchArgs {
     /// GPU memory the dense baseline may use, MiB (default: 512, quick 64).
     #[arg(long)]
     dense_budget_mib: Option<u64>,
-    /// Internal: bench the one scene of --scenes in this process and write its results as
-    /// RON here (the parent runs every scene in its own process, so one scene's memory is
-    /// returned to the system before the next).
+    /// Run each scene in its own child process instead of all in this one: for drivers whose
+    /// memory grows with every frame (Mesa 22.3's lavapipe, about 5 MB per frame, which
+    /// scripts/setup.sh falls back to where Mesa 25 cannot be installed), so one scene's
+    /// growth is returned to the system before the next. Not needed on Mesa 25.
+    #[arg(long)]
+    isolate_scenes: bool,
+    /// Internal (--isolate-scenes): bench the one scene of --scenes in this process and write
+    /// its results as RON here.
     #[arg(long, hide = true)]
     scene_results: Option<PathBuf>,
 }
 
 fn bench(args: &BenchArgs) -> Result<(), String> {
-    use gigavoxels::bench::{BenchConfig, bench_scene, check_budgets, report};
+    use gigavoxels::bench::{BenchConfig, bench_all, check_budgets, report};
     let mut cfg = if args.quick { BenchConfig::quick(args.out.clone()) } else { BenchConfig::full(args.out.clone()) };
     if let Some(s) = &args.scenes {
         for name in s {
@@ -101,35 +106,16 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
     }
     let adapter = gigavoxels::render::device::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
     eprintln!("gigavoxels bench on {adapter}: {} scenes at {}², results in {}", cfg.scenes.len(), cfg.size, cfg.out.display());
-    if let Some(json) = &args.scene_results {
-        let [name] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
-        let result = bench_scene(name, &cfg, &mut |line| eprintln!("{line}"))?;
+    let mut log = |line: &str| eprintln!("{line}");
+    if let Some(path) = &args.scene_results {
+        let [_] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
+        let result = bench_all(&cfg, &mut log)?.pop().ok_or("the bench of one scene gave no result")?;
         // RON keeps NaN (an unmeasured time), which JSON cannot.
         let text = ron::to_string(&result).map_err(|e| e.to_string())?;
-        return std::fs::write(json, text).map_err(|e| format!("cannot write {}: {e}", json.display()));
+        return std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()));
     }
     std::fs::create_dir_all(&cfg.out).map_err(|e| format!("cannot create {}: {e}", cfg.out.display()))?;
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find the gigavoxels executable: {e}"))?;
-    let mut results = Vec::new();
-    for name in &cfg.scenes {
-        let json = cfg.out.join(format!("{name}.ron"));
-        let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["bench", "--scenes", name, "--size", &cfg.size.to_string(), "--frames", &cfg.frames.to_string()])
-            .args(["--oversample", &cfg.oversample.to_string(), "--dense-budget-mib", &(cfg.dense_budget >> 20).to_string(), "--out"])
-            .arg(&cfg.out)
-            .arg("--scene-results")
-            .arg(&json);
-        if cfg.quick {
-            cmd.arg("--quick");
-        }
-        let status = cmd.status().map_err(|e| format!("cannot run the bench of {name}: {e}"))?;
-        if !status.success() {
-            return Err(format!("the bench of scene {name} failed ({status})"));
-        }
-        let text = std::fs::read_to_string(&json).map_err(|e| format!("cannot read {}: {e}", json.display()))?;
-        results.push(ron::from_str(&text).map_err(|e| format!("{}: {e}", json.display()))?);
-        let _ = std::fs::remove_file(&json);
-    }
+    let results = if args.isolate_scenes { bench_isolated(&cfg)? } else { bench_all(&cfg, &mut log)? };
     report::write_all(&results, &cfg, &adapter)?;
     println!("{}", report::summary_table(&results));
     eprintln!("wrote {}", cfg.out.join("bench.md").display());
@@ -142,6 +128,37 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
         eprintln!("all error budgets hold");
     }
     Ok(())
+}
+
+/// `bench --isolate-scenes`: every scene of `cfg` in a child process of this executable,
+/// which writes its [`SceneResult`](gigavoxels::bench::SceneResult) as RON into `cfg.out`.
+fn bench_isolated(cfg: &gigavoxels::bench::BenchConfig) -> Result<Vec<gigavoxels::bench::SceneResult>, String> {
+    // /proc/self/exe runs this very file even after a rebuild replaced its path (the inode
+    // stays while this process runs); current_exe() where there is no procfs.
+    let proc_exe = std::path::Path::new("/proc/self/exe");
+    let exe =
+        if proc_exe.exists() { proc_exe.to_path_buf() } else { std::env::current_exe().map_err(|e| format!("cannot find the gigavoxels executable: {e}"))? };
+    let mut results = Vec::new();
+    for name in &cfg.scenes {
+        let path = cfg.out.join(format!("{name}.ron"));
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["bench", "--scenes", name, "--size", &cfg.size.to_string(), "--frames", &cfg.frames.to_string()])
+            .args(["--oversample", &cfg.oversample.to_string(), "--dense-budget-mib", &(cfg.dense_budget >> 20).to_string(), "--out"])
+            .arg(&cfg.out)
+            .arg("--scene-results")
+            .arg(&path);
+        if cfg.quick {
+            cmd.arg("--quick");
+        }
+        let status = cmd.status().map_err(|e| format!("cannot run the bench of {name}: {e}"))?;
+        if !status.success() {
+            return Err(format!("the bench of scene {name} failed ({status})"));
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        results.push(ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?);
+        let _ = std::fs::remove_file(&path);
+    }
+    Ok(results)
 }
 
 #[derive(Clone, Copy, ValueEnum)]

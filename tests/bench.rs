@@ -8,6 +8,12 @@ use gigavoxels::bench::{box_downsample, sweep::sweep};
 use gigavoxels::reference::image::Image;
 use gigavoxels::scene::builtin;
 
+/// The gigavoxels executable: `$GIGAVOXELS_EXE` where set (worktrees that share one target
+/// folder overwrite each other's `target/debug/gigavoxels`), else Cargo's.
+fn exe() -> std::path::PathBuf {
+    std::env::var_os("GIGAVOXELS_EXE").map_or_else(|| env!("CARGO_BIN_EXE_gigavoxels").into(), Into::into)
+}
+
 #[test]
 fn median_and_p95_are_nearest_ranks() {
     let v: Vec<f64> = (1..=40).map(|x| x as f64).collect();
@@ -59,13 +65,31 @@ fn six_views_and_one_knob_sweeps_per_scene() {
     }
 }
 
+/// The per-scene memory column reads the process's resident set: touching 64 MiB raises it by
+/// about that much, and the peak follows.
+#[test]
+fn resident_set_follows_touched_memory() {
+    use gigavoxels::bench::metrics::{peak_rss_bytes, reset_peak_rss, rss_bytes};
+    let before = rss_bytes().expect("/proc/self/statm is readable");
+    assert!(reset_peak_rss(), "/proc/self/clear_refs accepts 5 (peak reset)");
+    let mut block = vec![0u8; 64 << 20];
+    for i in (0..block.len()).step_by(4096) {
+        block[i] = 1;
+    }
+    let after = rss_bytes().unwrap();
+    let peak = peak_rss_bytes().expect("VmHWM is readable");
+    assert!(after >= before + (60 << 20), "RSS {before} → {after} after touching 64 MiB");
+    assert!(peak >= after, "peak {peak} below the current RSS {after}");
+    std::hint::black_box(&block);
+}
+
 /// The README's bench in CI mode: exits 0 (every view converged within its FLIP budget
 /// against the oracle) and writes the CSV, the Markdown naming the adapter, and a plot per scene.
 #[test]
 fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
     let out = std::env::temp_dir().join(format!("gigavoxels-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_gigavoxels")).args(["bench", "--quick", "--out"]).arg(&out).status().expect("gigavoxels runs");
+    let status = std::process::Command::new(exe()).args(["bench", "--quick", "--out"]).arg(&out).status().expect("gigavoxels runs");
     assert!(status.success(), "gigavoxels bench --quick failed (see its output above)");
     let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
@@ -79,7 +103,34 @@ fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
         assert!(out.join("plots").join(format!("{name}.png")).is_file(), "no plot for {name}");
     }
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    // Every scene's memory row reports the process's resident set before → after (peak).
+    for name in gigavoxels::bench::SCENES {
+        let row = md.lines().find(|l| l.starts_with(&format!("| {name} |")) && l.contains(" → ")).unwrap_or_else(|| panic!("no RSS cell for {name}"));
+        assert!(row.trim_end().ends_with("iB) |"), "{name}: the RSS cell has no peak: {row}");
+    }
     let adapter = gigavoxels::render::device::find_adapter().unwrap();
     assert!(md.contains(&adapter), "bench.md names the adapter");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `--isolate-scenes` (each scene in a child process, for drivers whose memory grows per
+/// frame) still writes the same outputs, the child's resident set included.
+#[test]
+fn isolated_scenes_write_the_same_outputs() {
+    let out = std::env::temp_dir().join(format!("gigavoxels-bench-isolated-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let status = std::process::Command::new(exe())
+        .args(["bench", "--quick", "--isolate-scenes", "--scenes", "slab", "--out"])
+        .arg(&out)
+        .status()
+        .expect("gigavoxels runs");
+    assert!(status.success(), "gigavoxels bench --quick --isolate-scenes failed (see its output above)");
+    let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
+    for view in VIEW_NAMES {
+        assert!(csv.lines().any(|r| r.starts_with(&format!("slab,gigavoxels,{view},"))), "no gigavoxels row for slab/{view}");
+    }
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    assert!(md.lines().any(|l| l.starts_with("| slab |") && l.contains(" → ") && l.trim_end().ends_with("iB) |")), "no RSS cell for slab");
+    assert!(!out.join("slab.ron").exists(), "the child's results file is removed");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -3,6 +3,8 @@
 //! Error is measured on the displayed picture (sRGB, 8 bits, as FLIP expects): RMSE and max
 //! over the colour channels in [0, 1], PSNR in dB, and FLIP (nv-flip, default 67 pixels per
 //! degree) mean and 95th percentile. Times are medians and 95th percentiles (nearest rank).
+//! Host memory is the process's resident set ([`rss_bytes`], [`peak_rss_bytes`]): on a
+//! software adapter (lavapipe) the GPU's memory is in it too.
 
 use serde::{Deserialize, Serialize};
 
@@ -54,4 +56,35 @@ pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
             ti.is_finite() && ei.is_finite() && !points.iter().enumerate().any(|(j, &(tj, ej))| j != i && tj <= ti && ej <= ei && (tj < ti || ej < ei))
         })
         .collect()
+}
+
+/// The process's resident set, bytes: `/proc/self/statm`'s second field (pages) times the
+/// page size. `None` where there is no procfs.
+pub fn rss_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * page_size())
+}
+
+/// The page size from the auxiliary vector (`AT_PAGESZ`), else 4 KiB.
+fn page_size() -> u64 {
+    const AT_PAGESZ: u64 = 6;
+    let word = std::mem::size_of::<usize>();
+    let auxv = std::fs::read("/proc/self/auxv").unwrap_or_default();
+    let read = |c: &[u8]| usize::from_ne_bytes(c.try_into().expect("one word")) as u64;
+    auxv.chunks_exact(2 * word).find(|e| read(&e[..word]) == AT_PAGESZ).map_or(4096, |e| read(&e[word..]))
+}
+
+/// The resident set's high-water mark since the process started or the last
+/// [`reset_peak_rss`], bytes (`VmHWM` of `/proc/self/status`).
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: u64 = status.lines().find_map(|l| l.strip_prefix("VmHWM:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb << 10)
+}
+
+/// Resets [`peak_rss_bytes`] to the current resident set (writes 5 to `/proc/self/clear_refs`,
+/// Linux 4.0 and later); false where that is refused.
+pub fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }

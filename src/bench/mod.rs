@@ -28,6 +28,12 @@
 //! (the oracle's own error). `--quick` (CI) runs every scene and view at a small size with few
 //! frames and one dense point, asserts the error budgets ([`check_budgets`]) and only
 //! reports times.
+//!
+//! Every scene runs in the same process ([`bench_all`]), one after the other; the Markdown's
+//! memory table reports the process's resident set before and after each scene (and its peak
+//! during it), so growth that one scene leaves behind shows there. `--isolate-scenes` runs
+//! each scene in a child process instead, for drivers whose memory grows per frame (Mesa
+//! 22.3's lavapipe, which `scripts/setup.sh` falls back to: about 5 MB per frame).
 
 pub mod metrics;
 pub mod plot;
@@ -42,8 +48,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::cache::FeedbackMode;
 use crate::components::Residency;
-use crate::reference::image::Image;
 use crate::headless::{GpuOptions, HeadlessSession};
+use crate::reference::image::Image;
 use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};
 use metrics::{ImageError, image_error, median_p95};
 
@@ -167,6 +173,12 @@ pub struct SceneResult {
     pub rows: Vec<Row>,
     /// RMSE between the overview's oracle at `oversample` and at half of it.
     pub oracle_self_rmse: f64,
+    /// The process's resident set before and after the scene ([`bench_all`]), and its peak
+    /// during the scene where the kernel lets it be reset; bytes, 0 where unknown. All
+    /// scenes run in one process: after − before is what the scene left behind.
+    pub rss_before: u64,
+    pub rss_after: u64,
+    pub rss_peak: Option<u64>,
 }
 
 /// A quick-mode error budget that failed.
@@ -241,7 +253,6 @@ pub fn box_downsample(fine: &Image, k: u32) -> Image {
     out
 }
 
-/// Measures one converged setting of a session: converge, capture, warm up, time.
 /// Measures one converged setting of a session: converge, capture, warm up, time. With
 /// `paired` (the reference session, converged at the overview's baseline) the two are
 /// stepped alternately frame by frame, so both see the same machine load; the row keeps the
@@ -325,6 +336,33 @@ fn dense_volumes(desc: &SceneDesc, budget: u64, coarser: u32) -> Result<Vec<Volu
 fn new_session(desc: &SceneDesc, residency: Residency) -> Result<HeadlessSession, String> {
     let opts = GpuOptions { residency, feedback: FeedbackMode::UsageStamps, ..GpuOptions::default() };
     HeadlessSession::new(desc, &opts, |_| {}).map_err(|e| e.to_string())
+}
+
+/// Runs [`bench_scene`] for every scene of `cfg` in this process, one after the other (each
+/// scene's sessions are dropped before the next starts), recording the process's resident set
+/// around each; `log` gets a line per measurement and one per scene's memory.
+pub fn bench_all(cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> Result<Vec<SceneResult>, String> {
+    let mut results = Vec::new();
+    for name in &cfg.scenes {
+        let before = metrics::rss_bytes().unwrap_or(0);
+        let peak_reset = metrics::reset_peak_rss();
+        let t = std::time::Instant::now();
+        let mut result = bench_scene(name, cfg, log)?;
+        result.rss_before = before;
+        result.rss_after = metrics::rss_bytes().unwrap_or(0);
+        result.rss_peak = metrics::peak_rss_bytes().filter(|_| peak_reset);
+        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+        log(&format!(
+            "{name}: {:.1} s; process RSS {:.0} MiB before, {:.0} MiB after ({:+.0} MiB), peak {}",
+            t.elapsed().as_secs_f64(),
+            mib(result.rss_before),
+            mib(result.rss_after),
+            mib(result.rss_after) - mib(result.rss_before),
+            result.rss_peak.map_or("unknown".into(), |p| format!("{:.0} MiB", mib(p)))
+        ));
+        results.push(result);
+    }
+    Ok(results)
 }
 
 /// Runs the bench for one scene; `log` gets a line per measurement.

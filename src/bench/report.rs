@@ -150,10 +150,12 @@ pub fn summary_table(results: &[SceneResult]) -> String {
 }
 
 /// GPU memory per scene: the fixed streaming pools, what the views kept resident, the dense
-/// baseline that fitted, and a dense volume at the finest level.
+/// baseline that fitted, and a dense volume at the finest level; then the process's resident
+/// set (host memory, which on a software adapter holds the GPU's too) before and after the
+/// scene, and its peak during it.
 pub fn memory_table(results: &[SceneResult]) -> String {
     let mut out = String::from(
-        "| scene | streaming pools allocated | in use, overview | in use, largest view | dense baseline (finest that fits) | dense at the finest level | finest / in use (overview) |\n|---|---|---|---|---|---|---|\n",
+        "| scene | streaming pools allocated | in use, overview | in use, largest view | dense baseline (finest that fits) | dense at the finest level | finest / in use (overview) | process RSS before → after (peak) |\n|---|---|---|---|---|---|---|---|\n",
     );
     for s in results {
         let gv = s.rows.iter().filter(|r| r.renderer == "gigavoxels" && r.knob == "baseline");
@@ -162,17 +164,27 @@ pub fn memory_table(results: &[SceneResult]) -> String {
         let dense = s.rows.iter().filter(|r| r.renderer == "dense").map(|r| r.pool_bytes_in_use).max().unwrap_or(0);
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} ({view}) | {} | {} | {:.0}× |",
+            "| {} | {} | {} | {} ({view}) | {} | {} | {:.0}× | {} |",
             s.scene,
             mib(overview.pool_bytes_allocated),
             mib(overview.pool_bytes_in_use),
             mib(largest),
             mib(dense),
             mib(overview.dense_finest_bytes),
-            overview.dense_finest_bytes as f64 / overview.pool_bytes_in_use.max(1) as f64
+            overview.dense_finest_bytes as f64 / overview.pool_bytes_in_use.max(1) as f64,
+            rss(s)
         );
     }
     out
+}
+
+/// The scene's process RSS cell: "before → after (peak)", "–" where unmeasured.
+fn rss(s: &SceneResult) -> String {
+    if s.rss_before == 0 || s.rss_after == 0 {
+        return "–".into();
+    }
+    let peak = s.rss_peak.map_or(String::new(), |p| format!(" ({})", mib(p)));
+    format!("{} → {}{peak}", mib(s.rss_before), mib(s.rss_after))
 }
 
 fn detail_table(rows: &[&Row]) -> String {
