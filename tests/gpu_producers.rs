@@ -2,29 +2,33 @@
 //! in CI) its bricks equal the CPU producer's (`NoiseCloud`) bit for bit — f32 from the
 //! buffer entry, and f16 in the atlas entry against the engine's own f32→f16 packing — at
 //! levels 0..6 and 20..23 for M = 8, 16, 32, with 20 octaves, at the volume's border and on
-//! lattices up to 2r = 2^59; its 64-bit integer helpers and RNE conversions equal Rust's;
-//! the WGSL reads the Rust structs' layouts; and whether the driver fuses multiply-adds.
+//! lattices up to 2r = 2^59, each set and level asserted on its own; its 64-bit integer
+//! helpers and RNE conversions equal Rust's; the WGSL reads the Rust structs' layouts; and
+//! whether the driver fuses multiply-adds.
 
 mod producer_gpu;
 
 use gigavoxels::production::gpu_noise::{self, GpuBrickJob, GpuNoiseParams};
 use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::render::gpu_producer::{GpuProducer, NoiseBatch};
-use gigavoxels::structure::f16::{f16_bits_to_f32, f32_to_f16_bits};
 use gigavoxels::structure::NodeKey;
 use gigavoxels::structure::addressing::cells_per_axis;
+use gigavoxels::structure::f16::{f16_bits_to_f32, f32_to_f16_bits};
 use producer_gpu::{Agreement, Gpu, cpu_brick, is_empty, surface_keys, ulps_f16, ulps_f32};
 
 #[derive(Default)]
 struct Totals {
     buffer: Agreement,
     atlas: Agreement,
+    /// The cases (set and level) whose own bricks disagreed: each is judged alone, so one bad
+    /// level cannot hide in the totals.
+    failures: Vec<String>,
 }
 
+/// One case: `keys` (at least one) of `cloud` at `level`, GPU against CPU; recorded in `t`,
+/// a failure if any value of the case differs or its CPU bricks are all zero.
 fn check(gpu: &GpuProducer, cloud: &NoiseCloud, level: u32, keys: &[NodeKey], t: &mut Totals, name: &str) {
-    if keys.is_empty() {
-        return;
-    }
+    assert!(!keys.is_empty(), "{name} M={} L={level}: no non-empty node to compare", cloud.m);
     let batch = NoiseBatch::new(cloud, level, keys).unwrap_or_else(|| panic!("{name}: level {level} not reproducible on the GPU"));
     let cpu: Vec<_> = keys.iter().map(|&k| cpu_brick(cloud, k)).collect();
     let buffer = gpu.run_buffer(&batch).unwrap();
@@ -39,6 +43,16 @@ fn check(gpu: &GpuProducer, cloud: &NoiseCloud, level: u32, keys: &[NodeKey], t:
         }
     }
     println!("{name} M={} L={level:>2} octaves={} bricks={}: buffer f32 {a} | atlas f16 {c}", cloud.m, batch.params.dims[3], keys.len());
+    let case = format!("{name} M={} L={level}", cloud.m);
+    if a.equal != a.values {
+        t.failures.push(format!("{case}: buffer f32 {a}"));
+    }
+    if c.equal != c.values {
+        t.failures.push(format!("{case}: atlas f16 {c}"));
+    }
+    if cpu.iter().flatten().all(|v| *v == [0.0; 4]) {
+        t.failures.push(format!("{case}: the CPU bricks are all zero (nothing compared)"));
+    }
     t.buffer.merge(a);
     t.atlas.merge(c);
 }
@@ -80,6 +94,7 @@ fn gpu_producer_equals_the_cpu_producer() {
     println!("TOTAL buffer (f32): {}", t.buffer);
     println!("TOTAL atlas (f16 vs the engine's packing): {}", t.atlas);
     assert!(t.buffer.values > 1_000_000, "too few voxels compared: {}", t.buffer.values);
+    assert!(t.failures.is_empty(), "GPU bricks differ from the CPU producer (buffer) or the engine's f16 packing (atlas) in:\n  {}", t.failures.join("\n  "));
     assert_eq!(t.buffer.equal, t.buffer.values, "GPU voxels differ from the CPU producer");
     assert_eq!(t.atlas.equal, t.atlas.values, "GPU atlas texels differ from the engine's f16 packing of the CPU voxels");
 }
@@ -306,7 +321,9 @@ fn probe_driver_contraction() {
     let gpu = Gpu::new();
     let pipeline = gpu.pipeline(&helper_source(), "probe_fma");
     let a = 1.0 + f32::EPSILON * 2048.0; // 1 + 2^-12
-    let (b, c) = (a, -(1.0 + f32::EPSILON * 4096.0)); // a·b = 1 + 2^-11 + 2^-24 exactly
+    // a·b = 1 + 2^-11 + 2^-24 exactly; minus 1: 2^-11 rounded first, 2^-11 + 2^-24 fused (both
+    // non-zero, so an output the kernel never wrote cannot pass).
+    let (b, c) = (a, -1.0f32);
     let input = gpu.buffer(bytemuck::cast_slice(&[a, b, c, 0.0]), wgpu::BufferUsages::STORAGE);
     let out = gpu.zeroed(16, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
     let group = gpu.bind(&pipeline, &[(15, input.as_entire_binding()), (16, out.as_entire_binding())]);
@@ -326,6 +343,9 @@ fn probe_driver_contraction() {
     // WGSL lets fma() round twice (its accuracy is that of e1 * e2 + e3): llvmpipe does.
     println!("WGSL fma() is {} on this adapter", if got[1] == fused { "fused" } else { "NOT fused (split into mul + add)" });
     assert_eq!(got[2], unfused, "the fence must keep the product rounded");
+    for (what, g) in [("a*b + c", got[0]), ("fma", got[1]), ("c + b*a", got[3])] {
+        assert!(g == unfused || g == fused, "{what} = {g:e} is neither the unfused {unfused:e} nor the fused {fused:e} result");
+    }
 }
 
 // ---------------------------------------------------------------- hypertexture and Menger
@@ -336,8 +356,8 @@ fn probe_driver_contraction() {
 // shipped (FMA fence, `sqrt_rn`), with the driver's plain `sqrt` and with the fence removed
 // (both reported), and the atlas entry against the engine's f16 packing; WGSL `sqrt` and
 // `sqrt_rn` against Rust's; the layouts; the helpers repeated from produce_noise.wgsl. And
-// the Menger kernel (`shaders/produce_menger.wgsl`) on every brick of levels 0..4 (M = 3),
-// 0..3 (M = 9), 0..2 and a sample of 3 (M = 27).
+// the Menger kernel (`shaders/produce_menger.wgsl`) for five sponges that differ in M (3 to
+// 81) or material, many jobs each (its bricks do not depend on the node).
 
 use gigavoxels::production::gpu_hypertexture::{self as ght, GpuHypertextureParams};
 use gigavoxels::production::gpu_menger;
@@ -369,6 +389,8 @@ struct HyperTotals {
     plain_sqrt: Agreement,
     unfenced: Agreement,
     atlas: Agreement,
+    /// Levels whose own shipped or atlas bricks disagreed (each judged alone).
+    failures: Vec<String>,
 }
 
 struct Pipelines {
@@ -388,10 +410,7 @@ fn check_hyper(
     t: &mut HyperTotals,
     name: &str,
 ) {
-    if bricks.is_empty() {
-        println!("{name} L={level:>2}: no brick nodes found");
-        return;
-    }
+    assert!(!bricks.is_empty(), "{name} L={level}: no brick node to compare");
     let side = ht.info().brick_side();
     let params: GpuHypertextureParams = ght::level_params(ht, level, bricks.len() as u32).unwrap_or_else(|| panic!("{name}: level {level} not reproducible"));
     let (slot, size) = slots(bricks.len(), side);
@@ -436,6 +455,17 @@ fn check_hyper(
     if let Some((key, i, ch, g, c)) = first_plain {
         println!("  first plain-sqrt difference: {key:?} voxel {i} channel {ch}: gpu {g:e} cpu {c:e}");
     }
+    // The shipped buffer and the atlas must agree at every level on its own; the plain-sqrt
+    // and unfenced variants are reported only.
+    if a.equal != a.values {
+        t.failures.push(format!("{name} L={level}: shipped f32 {a}"));
+    }
+    if d.equal != d.values {
+        t.failures.push(format!("{name} L={level}: atlas f16 {d}"));
+    }
+    if bricks.iter().flat_map(|(_, b)| b).all(|v| *v == [0.0; 4]) {
+        t.failures.push(format!("{name} L={level}: the CPU bricks are all zero (nothing compared)"));
+    }
     t.shipped.merge(a);
     t.plain_sqrt.merge(b);
     t.unfenced.merge(c);
@@ -472,6 +502,7 @@ fn cumulus_gpu_equals_cpu_twin() {
     let t = run_scene(&gpu, &pipelines(&gpu), &cumulus(), "cumulus", 6);
     println!("adapter: {}", gpu.adapter_details());
     assert!(t.shipped.values > 0);
+    assert!(t.failures.is_empty(), "levels that disagree:\n  {}", t.failures.join("\n  "));
     assert_eq!(t.atlas.equal, t.atlas.values, "atlas differs from the engine's f16 packing of the CPU voxels");
     assert_eq!(t.shipped.equal, t.shipped.values, "GPU voxels differ from the CPU twin");
 }
@@ -483,6 +514,7 @@ fn bunny_gpu_equals_cpu_twin() {
     let t = run_scene(&gpu, &pipelines(&gpu), &ht, "bunny", 8);
     println!("adapter: {}", gpu.adapter_details());
     assert!(t.shipped.values > 0);
+    assert!(t.failures.is_empty(), "levels that disagree:\n  {}", t.failures.join("\n  "));
     assert_eq!(t.atlas.equal, t.atlas.values, "atlas differs from the engine's f16 packing of the CPU voxels");
     assert_eq!(t.shipped.equal, t.shipped.values, "GPU voxels differ from the CPU twin");
 }
@@ -504,6 +536,7 @@ fn odd_resolution_grid_gpu_equals_cpu_twin() {
     }
     println!("bunny-37 TOTAL shipped buffer (f32): {}; atlas {}", t.shipped, t.atlas);
     assert!(t.shipped.values > 0);
+    assert!(t.failures.is_empty(), "levels that disagree:\n  {}", t.failures.join("\n  "));
     assert_eq!(t.atlas.equal, t.atlas.values);
     assert_eq!(t.shipped.equal, t.shipped.values);
 }
@@ -676,72 +709,124 @@ fn producers_share_one_copy_of_the_helpers() {
     assert!(ght::SHADER.contains("const MAX_BALLS: u32 = 16u;"));
 }
 
-fn menger_level(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level: u32, stride: usize, chunk: usize) -> (Agreement, Agreement, usize, usize) {
-    let cells = cells_per_axis(3, level);
-    let info = menger.info();
-    let side = info.brick_side();
+/// Distinct non-empty nodes of `menger`, level by level from the root (all of a level before
+/// the next), at most `count`.
+fn sponge_keys(menger: &Menger, count: usize) -> Vec<NodeKey> {
     let mut keys = Vec::new();
-    let mut nodes = 0;
-    for z in 0..cells {
-        for y in 0..cells {
-            for x in 0..cells {
-                let key = NodeKey { level, coord: [x, y, z] };
-                nodes += 1;
-                if gigavoxels::production::menger::in_sponge(key.coord, level) {
-                    keys.push(key);
+    for level in 0..=menger.max_level {
+        let cells = cells_per_axis(3, level);
+        for z in 0..cells {
+            for y in 0..cells {
+                for x in 0..cells {
+                    if keys.len() == count {
+                        return keys;
+                    }
+                    if gigavoxels::production::menger::in_sponge([x, y, z], level) {
+                        keys.push(NodeKey { level, coord: [x, y, z] });
+                    }
                 }
             }
         }
     }
-    let bricks = keys.len();
-    let keys: Vec<NodeKey> = keys.into_iter().step_by(stride).collect();
-    let (mut f32s, mut f16s) = (Agreement::default(), Agreement::default());
-    for part in keys.chunks(chunk) {
-        let cpu: Vec<Vec<[f32; 4]>> = part
-            .iter()
-            .map(|&k| {
-                let mut b = vec![[f32::NAN; 4]; info.brick_len()];
-                assert_eq!(menger.produce(k, &mut b).content, NodeContent::Brick);
-                b
-            })
-            .collect();
-        let params = gpu_menger::params(menger, part.len() as u32).unwrap();
-        let (slot, size) = slots(part.len(), side);
-        let jobs: Vec<_> = slot.iter().map(|&s| gpu_menger::job(s)).collect();
-        let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&jobs), extra: &[], bricks: part.len(), side };
-        let buffer = run_buffer_entry(gpu, &p[0], &job);
-        let atlas = run_atlas_entry(gpu, &p[1], &job, &slot, size);
-        for j in 0..part.len() {
-            for (i, v) in cpu[j].iter().enumerate() {
-                for ch in 0..4 {
-                    f32s.add(ulps_f32(buffer[j][i][ch], v[ch]));
-                    f16s.add(ulps_f16(atlas[j][i][ch], f32_to_f16_bits(v[ch])));
-                }
-            }
-        }
-    }
-    (f32s, f16s, nodes, bricks)
+    keys
 }
 
+/// What one Menger configuration's dispatch gave.
+struct MengerRun {
+    f32s: Agreement,
+    f16s: Agreement,
+    /// The GPU's brick of job 0 (buffer entry).
+    brick: Vec<[f32; 4]>,
+}
+
+/// `jobs` copies of `menger`'s brick, one per distinct non-empty node, at distinct slots:
+/// every job's f32 buffer output and f16 atlas slot against the CPU's `produce` of its node.
+/// Panics unless the GPU brick is the sponge itself: of the m³ voxels inside the apron
+/// exactly 20^k solid (each `material(colour, sigma)`, non-zero) and the rest empty.
+fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, jobs: usize) -> MengerRun {
+    let info = menger.info();
+    let (side, m) = (info.brick_side(), menger.m() as usize);
+    let keys = sponge_keys(menger, jobs);
+    assert_eq!(keys.len(), jobs, "M = {m}: not enough non-empty nodes");
+    let cpu: Vec<Vec<[f32; 4]>> = keys
+        .iter()
+        .map(|&k| {
+            let mut b = vec![[f32::NAN; 4]; info.brick_len()];
+            assert_eq!(menger.produce(k, &mut b).content, NodeContent::Brick, "{k:?}");
+            b
+        })
+        .collect();
+    let params = gpu_menger::params(menger, jobs as u32).unwrap();
+    let (slot, size) = slots(jobs, side);
+    let gpu_jobs: Vec<_> = slot.iter().map(|&s| gpu_menger::job(s)).collect();
+    let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&gpu_jobs), extra: &[], bricks: jobs, side };
+    let buffer = run_buffer_entry(gpu, &p[0], &job);
+    let atlas = run_atlas_entry(gpu, &p[1], &job, &slot, size);
+    let (mut f32s, mut f16s) = (Agreement::default(), Agreement::default());
+    for j in 0..jobs {
+        for (i, v) in cpu[j].iter().enumerate() {
+            for ch in 0..4 {
+                f32s.add(ulps_f32(buffer[j][i][ch], v[ch]));
+                f16s.add(ulps_f16(atlas[j][i][ch], f32_to_f16_bits(v[ch])));
+            }
+        }
+    }
+    // The sponge, independently of the CPU twin: 20 of every 27 sub-cubes kept, k times.
+    let solid = gigavoxels::structure::voxel::material(menger.colour, menger.sigma);
+    assert!(solid.iter().all(|&c| c > 0.0), "M = {m}: a solid voxel must be non-zero: {solid:?}");
+    let s = side as usize;
+    let inside = |i: usize| [i % s, i / s % s, i / (s * s)].iter().all(|&c| (1..=m).contains(&c));
+    let (mut full, mut empty) = (0usize, 0usize);
+    for (i, v) in buffer[0].iter().enumerate().filter(|(i, _)| inside(*i)) {
+        if *v == solid {
+            full += 1;
+        } else if *v == [0.0; 4] {
+            empty += 1;
+        } else {
+            panic!("M = {m}: voxel {i} is {v:?}, neither solid {solid:?} nor empty");
+        }
+    }
+    let kept = 20usize.pow(menger.brick_levels);
+    assert_eq!((full, empty), (kept, m.pow(3) - kept), "M = {m}: solid and empty voxels inside the apron");
+    let brick = buffer.into_iter().next().unwrap();
+    MengerRun { f32s, f16s, brick }
+}
+
+/// The Menger kernel has no key among its inputs: every non-empty node of a sponge has the
+/// same brick (`Menger::shared_brick`; `brick_instance` is 0 for all), so comparing more
+/// nodes of one sponge compares one brick again. What the kernel does read is the sponge's
+/// configuration — M = 3^brick_levels and the solid voxel `material(colour, sigma)` — and each
+/// job's slot. So: five configurations that differ in M (3, 9, 27, 81: the paper's) or, at
+/// equal M, in material, each dispatched for many jobs at distinct slots (8192 at M = 3,
+/// several workgroup rows) against the CPU brick of a distinct node; each GPU brick must be
+/// the sponge (non-empty, [`menger_run`]), and the five bricks must differ from one another.
 #[test]
 fn gpu_menger_equals_cpu_twin() {
     let gpu = Gpu::new();
     let p = [gpu.pipeline(gpu_menger::SHADER, "produce_menger_buffer"), gpu.pipeline(gpu_menger::SHADER, "produce_menger_atlas")];
-    let (mut all32, mut all16) = (Agreement::default(), Agreement::default());
-    for (brick_levels, levels, chunk) in [(1u32, 0..=4u32, 8192usize), (2, 0..=3, 2048), (3, 0..=3, 64)] {
-        let menger = Menger { brick_levels, max_level: 6, ..Menger::default() };
-        for l in levels {
-            // M = 27: every brick up to level 2, then about 200 of level 3.
-            let stride = if brick_levels == 3 && l >= 3 { 41 } else { 1 };
-            let (a, b, nodes, bricks) = menger_level(&gpu, &p, &menger, l, stride, chunk);
-            println!("menger M={:>2} L={l}: {nodes} nodes, {bricks} bricks, {} compared: buffer f32 {a} | atlas f16 {b}", menger.m(), bricks.div_ceil(stride));
-            all32.merge(a);
-            all16.merge(b);
+    let configs = [
+        (Menger { brick_levels: 1, max_level: 4, ..Menger::default() }, 8192),
+        (Menger { brick_levels: 2, max_level: 3, ..Menger::default() }, 400),
+        (Menger { brick_levels: 2, max_level: 3, colour: [0.2, 0.45, 0.9], sigma: 37.5, ..Menger::default() }, 400),
+        (Menger { brick_levels: 3, max_level: 2, colour: [0.6, 0.3, 0.1], sigma: 900.0, ..Menger::default() }, 64),
+        (Menger { brick_levels: 4, max_level: 1, colour: [0.9, 0.9, 0.85], sigma: 1200.0, ..Menger::default() }, 6),
+    ];
+    let mut bricks: Vec<(String, Vec<[f32; 4]>)> = Vec::new();
+    let mut failures = Vec::new();
+    for (menger, jobs) in &configs {
+        let run = menger_run(&gpu, &p, menger, *jobs);
+        let name = format!("M={} colour={:?} sigma={}", menger.m(), menger.colour, menger.sigma);
+        println!("menger {name}: {jobs} jobs at distinct slots: buffer f32 {} | atlas f16 {}", run.f32s, run.f16s);
+        if run.f32s.equal != run.f32s.values || run.f16s.equal != run.f16s.values {
+            failures.push(name.clone());
+        }
+        bricks.push((name, run.brick));
+    }
+    for (i, (a, ba)) in bricks.iter().enumerate() {
+        for (b, bb) in &bricks[i + 1..] {
+            assert_ne!(ba, bb, "the GPU bricks of {a} and {b} are the same");
         }
     }
-    println!("TOTAL buffer (f32): {all32}");
-    println!("TOTAL atlas (f16 vs the engine's packing): {all16}");
-    println!("adapter: {}", gpu.adapter_details());
-    assert_eq!(all32.equal, all32.values, "GPU Menger bricks differ from the CPU twin");
-    assert_eq!(all16.equal, all16.values, "GPU Menger atlas differs from the engine's f16 packing");
+    println!("{} distinct bricks compared; adapter: {}", bricks.len(), gpu.adapter_details());
+    assert!(failures.is_empty(), "GPU Menger bricks differ from the CPU twin (f32 buffer or f16 atlas) for {failures:?}");
 }
