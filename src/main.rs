@@ -42,6 +42,19 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Mesh signed-distance speed on the built-in meshes (bunny, teapot): OBJ load, BVH
+    /// build and a res³ distance grid on every thread.
+    BenchMeshSdf {
+        /// Grid resolution per axis.
+        #[arg(long, default_value_t = 64)]
+        res: u32,
+        /// Rounds (median reported).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// Also write the Markdown table here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
@@ -442,6 +455,16 @@ fn bench_producers(bricks: usize, m: u32, level: u32, rounds: usize, out: Option
     Ok(())
 }
 
+fn bench_mesh_sdf(res: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
+    use gigavoxels::bench::mesh_sdf;
+    let table = mesh_sdf::markdown(&mesh_sdf::measure(res, rounds)?, rounds);
+    print!("{table}");
+    if let Some(path) = out {
+        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -449,6 +472,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(args)) => bench(args),
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
+        Some(Command::BenchMeshSdf { res, rounds, out }) => bench_mesh_sdf(*res, *rounds, out.as_deref()),
         None => render(&RenderArgs::default()),
     };
     match result {

@@ -65,6 +65,22 @@ fn six_views_and_one_knob_sweeps_per_scene() {
     }
 }
 
+/// `gigavoxels bench-mesh-sdf` (the grid-build timing that was an ignored test in
+/// tests/mesh_sdf.rs) times both built-in meshes and reports a complete grid of each.
+#[test]
+fn mesh_sdf_bench_times_both_meshes() {
+    use gigavoxels::bench::mesh_sdf::{markdown, measure};
+    let rows = measure(8, 1).expect("the built-in meshes load");
+    // The meshes' documented triangle counts (tests/mesh_sdf.rs).
+    assert_eq!(rows.iter().map(|r| (r.mesh.as_str(), r.triangles)).collect::<Vec<_>>(), [("bunny.obj", 3674), ("teapot.obj", 992)]);
+    for r in &rows {
+        assert!(r.res == 8 && r.threads >= 1, "{r:?}");
+        assert!(r.values_per_second().is_finite() && r.values_per_second() > 0.0, "{r:?}");
+    }
+    let table = markdown(&rows, 1);
+    assert_eq!(table.lines().filter(|l| l.starts_with("| bunny.obj |") || l.starts_with("| teapot.obj |")).count(), 2, "{table}");
+}
+
 /// The per-scene memory column reads the process's resident set: touching 64 MiB raises it by
 /// about that much, and the peak follows.
 #[test]

@@ -575,15 +575,3 @@ fn degenerate_triangles_produce_no_nan() {
     assert!((sdf.unsigned_distance([3.0, 0.0, 1.0]) - 2f64.sqrt()).abs() < 1e-12);
     assert!(SdfGrid::build(&sdf, 8).values.iter().all(|v| v.is_finite()));
 }
-
-#[test]
-#[ignore = "timing report; run with --ignored --nocapture"]
-fn grid_build_timings() {
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
-    for path in [BUNNY, TEAPOT] {
-        let sdf = MeshSdf::new(&load_obj(Path::new(path)).unwrap().normalised(MARGIN));
-        let start = std::time::Instant::now();
-        let grid = SdfGrid::build(&sdf, 64);
-        eprintln!("{path}: 64^3 grid in {:.2} s on {threads} threads ({} values)", start.elapsed().as_secs_f64(), grid.values.len());
-    }
-}
