@@ -63,6 +63,19 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Mesh signed-distance speed on the built-in meshes (bunny, teapot): OBJ load, BVH
+    /// build and a res³ distance grid on every thread.
+    BenchMeshSdf {
+        /// Grid resolution per axis.
+        #[arg(long, default_value_t = 64)]
+        res: u32,
+        /// Rounds (median reported).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// Also write the Markdown table here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
@@ -101,15 +114,20 @@ struct BenchArgs {
     /// GPU memory the dense baseline may use, MiB (default: 512, quick 64).
     #[arg(long)]
     dense_budget_mib: Option<u64>,
-    /// Internal: bench the one scene of --scenes in this process and write its results as
-    /// RON here (the parent runs every scene in its own process, so one scene's memory is
-    /// returned to the system before the next).
+    /// Run each scene in its own child process instead of all in this one: for drivers whose
+    /// memory grows with every frame (Mesa 22.3's lavapipe, about 5 MB per frame, which
+    /// scripts/setup.sh falls back to where Mesa 25 cannot be installed), so one scene's
+    /// growth is returned to the system before the next. Not needed on Mesa 25.
+    #[arg(long)]
+    isolate_scenes: bool,
+    /// Internal (--isolate-scenes): bench the one scene of --scenes in this process and write
+    /// its results as RON here.
     #[arg(long, hide = true)]
     scene_results: Option<PathBuf>,
 }
 
 fn bench(args: &BenchArgs) -> Result<(), String> {
-    use gigavoxels::bench::{BenchConfig, bench_scene, check_budgets, report};
+    use gigavoxels::bench::{BenchConfig, bench_all, check_budgets, report};
     let mut cfg = if args.quick { BenchConfig::quick(args.out.clone()) } else { BenchConfig::full(args.out.clone()) };
     if let Some(s) = &args.scenes {
         for name in s {
@@ -128,35 +146,16 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
     }
     let adapter = gigavoxels::render::device::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
     eprintln!("gigavoxels bench on {adapter}: {} scenes at {}², results in {}", cfg.scenes.len(), cfg.size, cfg.out.display());
-    if let Some(json) = &args.scene_results {
-        let [name] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
-        let result = bench_scene(name, &cfg, &mut |line| eprintln!("{line}"))?;
+    let mut log = |line: &str| eprintln!("{line}");
+    if let Some(path) = &args.scene_results {
+        let [_] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
+        let result = bench_all(&cfg, &mut log)?.pop().ok_or("the bench of one scene gave no result")?;
         // RON keeps NaN (an unmeasured time), which JSON cannot.
         let text = ron::to_string(&result).map_err(|e| e.to_string())?;
-        return std::fs::write(json, text).map_err(|e| format!("cannot write {}: {e}", json.display()));
+        return std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()));
     }
     std::fs::create_dir_all(&cfg.out).map_err(|e| format!("cannot create {}: {e}", cfg.out.display()))?;
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find the gigavoxels executable: {e}"))?;
-    let mut results = Vec::new();
-    for name in &cfg.scenes {
-        let json = cfg.out.join(format!("{name}.ron"));
-        let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["bench", "--scenes", name, "--size", &cfg.size.to_string(), "--frames", &cfg.frames.to_string()])
-            .args(["--oversample", &cfg.oversample.to_string(), "--dense-budget-mib", &(cfg.dense_budget >> 20).to_string(), "--out"])
-            .arg(&cfg.out)
-            .arg("--scene-results")
-            .arg(&json);
-        if cfg.quick {
-            cmd.arg("--quick");
-        }
-        let status = cmd.status().map_err(|e| format!("cannot run the bench of {name}: {e}"))?;
-        if !status.success() {
-            return Err(format!("the bench of scene {name} failed ({status})"));
-        }
-        let text = std::fs::read_to_string(&json).map_err(|e| format!("cannot read {}: {e}", json.display()))?;
-        results.push(ron::from_str(&text).map_err(|e| format!("{}: {e}", json.display()))?);
-        let _ = std::fs::remove_file(&json);
-    }
+    let results = if args.isolate_scenes { bench_isolated(&cfg)? } else { bench_all(&cfg, &mut log)? };
     report::write_all(&results, &cfg, &adapter)?;
     println!("{}", report::summary_table(&results));
     eprintln!("wrote {}", cfg.out.join("bench.md").display());
@@ -169,6 +168,37 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
         eprintln!("all error budgets hold");
     }
     Ok(())
+}
+
+/// `bench --isolate-scenes`: every scene of `cfg` in a child process of this executable,
+/// which writes its [`SceneResult`](gigavoxels::bench::SceneResult) as RON into `cfg.out`.
+fn bench_isolated(cfg: &gigavoxels::bench::BenchConfig) -> Result<Vec<gigavoxels::bench::SceneResult>, String> {
+    // /proc/self/exe runs this very file even after a rebuild replaced its path (the inode
+    // stays while this process runs); current_exe() where there is no procfs.
+    let proc_exe = std::path::Path::new("/proc/self/exe");
+    let exe =
+        if proc_exe.exists() { proc_exe.to_path_buf() } else { std::env::current_exe().map_err(|e| format!("cannot find the gigavoxels executable: {e}"))? };
+    let mut results = Vec::new();
+    for name in &cfg.scenes {
+        let path = cfg.out.join(format!("{name}.ron"));
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["bench", "--scenes", name, "--size", &cfg.size.to_string(), "--frames", &cfg.frames.to_string()])
+            .args(["--oversample", &cfg.oversample.to_string(), "--dense-budget-mib", &(cfg.dense_budget >> 20).to_string(), "--out"])
+            .arg(&cfg.out)
+            .arg("--scene-results")
+            .arg(&path);
+        if cfg.quick {
+            cmd.arg("--quick");
+        }
+        let status = cmd.status().map_err(|e| format!("cannot run the bench of {name}: {e}"))?;
+        if !status.success() {
+            return Err(format!("the bench of scene {name} failed ({status})"));
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        results.push(ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?);
+        let _ = std::fs::remove_file(&path);
+    }
+    Ok(results)
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -497,6 +527,16 @@ fn soak(renderer: SoakRenderer, frames: u32, size: u32, scenes: &[String], out: 
     Ok(())
 }
 
+fn bench_mesh_sdf(res: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
+    use gigavoxels::bench::mesh_sdf;
+    let table = mesh_sdf::markdown(&mesh_sdf::measure(res, rounds)?, rounds);
+    print!("{table}");
+    if let Some(path) = out {
+        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -505,6 +545,7 @@ fn main() -> ExitCode {
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
         Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),
+        Some(Command::BenchMeshSdf { res, rounds, out }) => bench_mesh_sdf(*res, *rounds, out.as_deref()),
         None => render(&RenderArgs::default()),
     };
     match result {
