@@ -11,8 +11,10 @@ gv_has_vendor_icd() {
   ls /usr/share/vulkan/icd.d/nvidia*.json /etc/vulkan/icd.d/nvidia*.json >/dev/null 2>&1
 }
 
+# The installed mesa-vulkan-drivers version, empty when none (never fails: the callers run
+# under `set -euo pipefail`, and dpkg-query exits 1 for a package that is not installed).
 gv_mesa_version() {
-  dpkg-query -W -f='${Status} ${Version}\n' mesa-vulkan-drivers 2>/dev/null | awk '$3 == "installed" { print $4 }'
+  { dpkg-query -W -f='${Status} ${Version}\n' mesa-vulkan-drivers 2>/dev/null || true; } | awk '$3 == "installed" { print $4 }'
 }
 
 gv_install_lavapipe() {
@@ -38,7 +40,7 @@ gv_install_lavapipe() {
   if [ -z "$have" ]; then
     { apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers; } >/dev/null 2>&1 ||
       echo "setup: could not install mesa-vulkan-drivers; GPU tests will fail without an adapter" >&2
-    [ -n "$(gv_mesa_version)" ] && echo "setup: installed Mesa $(gv_mesa_version) lavapipe" >&2
+    if [ -n "$(gv_mesa_version)" ]; then echo "setup: installed Mesa $(gv_mesa_version) lavapipe" >&2; fi
   fi
   return 0
 }
