@@ -8,8 +8,8 @@
 //! `--frames 60 --screenshot menger.png [--zoom K]` renders the sponge or depth `K`.
 
 use bevy::prelude::*;
-use gigavoxels::example::ExampleArgs;
 use gigavoxels::components::VoxelCamera;
+use gigavoxels::example::ExampleArgs;
 use gigavoxels::scene::builtin::{self, MENGER_ZOOM_LEVELS, menger_zoom};
 
 /// Levels of 3 per second along the zoom path.

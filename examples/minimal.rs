@@ -2,8 +2,8 @@
 //! `cargo run --example minimal` (needs a GPU or lavapipe and a display).
 
 use bevy::prelude::*;
-use gigavoxels::plugin::GigaVoxelsPlugin;
 use gigavoxels::components::{VoxelCamera, VoxelVolume};
+use gigavoxels::plugin::GigaVoxelsPlugin;
 use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::scene::ProducerDesc;
 

@@ -6,8 +6,8 @@
 use bevy::input::mouse::AccumulatedMouseMotion;
 use bevy::prelude::*;
 
-use crate::plugin::GigaVoxelsPlugin;
 use crate::components::{VoxelCamera, VoxelVolume};
+use crate::plugin::GigaVoxelsPlugin;
 use crate::scene::SceneDesc;
 use crate::scene::load::read_scene;
 

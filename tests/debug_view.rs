@@ -4,9 +4,9 @@
 
 use gigavoxels::cache::StreamingConfig;
 use gigavoxels::components::Residency;
+use gigavoxels::headless::{GpuOptions, render_gpu_opts};
 use gigavoxels::reference::debug_view::{DebugView, MISSING, RESIDENT, render_debug_cpu};
 use gigavoxels::reference::image::Image;
-use gigavoxels::headless::{GpuOptions, render_gpu_opts};
 use gigavoxels::scene::builtin;
 use gigavoxels::structure::TreeLimits;
 

@@ -7,9 +7,9 @@
 mod common;
 
 use common::flip;
+use gigavoxels::headless::render_gpu;
 use gigavoxels::reference::image::Image;
 use gigavoxels::reference::render::{render_cpu, world_point};
-use gigavoxels::headless::render_gpu;
 use gigavoxels::scene::SceneDesc;
 use gigavoxels::scene::builtin::{MENGER_ZOOM_LEVELS, menger_zoom};
 use gigavoxels::scene::load::build_scene;

@@ -138,8 +138,8 @@ fn decode_splits_volumes_by_offsets() {
 /// lists (neighbours that traverse the same nodes), shifted lists, requests, empty pixels.
 #[test]
 fn list_compaction_kernel_equals_cpu_twin() {
-    use gigavoxels::render::feedback::compact_lists;
     use gigavoxels::cache::LIST_LEN;
+    use gigavoxels::render::feedback::compact_lists;
     let (_, device, queue) = gpu::device();
     let mut rng = common::Rng(11);
     let (w, h) = (37u32, 9u32);

@@ -23,8 +23,8 @@ use gigavoxels::reference::settings::RenderSettings;
 use gigavoxels::reference::transfer::TransferFunction;
 use gigavoxels::render::gpu_types::*;
 use gigavoxels::render::pack::pack_scene;
-use gigavoxels::structure::f16::quantize_bricks_f16;
 use gigavoxels::render::shader_defs::{CONTRACT_MAX_VISITS, CONTRACT_WORKGROUP};
+use gigavoxels::structure::f16::quantize_bricks_f16;
 use gigavoxels::structure::{UpToLevel, VolumeTree};
 use wgpu::util::DeviceExt;
 

@@ -6,9 +6,9 @@ mod common;
 
 use bevy::math::Vec3;
 use common::flip;
+use gigavoxels::headless::{render_gpu, render_gpu_with};
 use gigavoxels::reference::camera::Camera;
 use gigavoxels::reference::render::{render_cpu, trace_pixel};
-use gigavoxels::headless::{render_gpu, render_gpu_with};
 use gigavoxels::scene::load::build_scene;
 use gigavoxels::scene::{SceneDesc, builtin};
 

@@ -7,12 +7,12 @@ mod common;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use gigavoxels::materials::{AwaitingMaterial, MaterialReloads};
 use gigavoxels::components::Residency;
+use gigavoxels::headless::{GpuOptions, HeadlessSession};
+use gigavoxels::materials::{AwaitingMaterial, MaterialReloads};
 use gigavoxels::production::hypertexture::{Ball, HypertextureMaterial, SdfShape};
 use gigavoxels::reference::image::Image;
 use gigavoxels::reference::render::render_cpu;
-use gigavoxels::headless::{GpuOptions, HeadlessSession};
 use gigavoxels::scene::load::build_scene;
 use gigavoxels::scene::{HypertextureDesc, MaterialRef, ProducerDesc, SceneDesc, VolumeDesc};
 

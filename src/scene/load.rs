@@ -183,8 +183,8 @@ pub fn stream_scene(desc: &SceneDesc, scene_dir: &Path) -> Result<Vec<crate::cac
         let world_from_volume =
             world_from_volume(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
         let kind = producer.info().kind;
-        let mut sv =
-            crate::cache::StreamedVolume::new(producer, world_from_volume, v.pool.unwrap_or(desc.streaming.pool)).map_err(|source| SceneError::Tree { index, source })?;
+        let mut sv = crate::cache::StreamedVolume::new(producer, world_from_volume, v.pool.unwrap_or(desc.streaming.pool))
+            .map_err(|source| SceneError::Tree { index, source })?;
         match (kind, tf) {
             (VoxelKind::Scalar, Some(tf)) => sv.transfer = VolumeInstance::with_transfer_table(tf),
             (VoxelKind::Scalar, None) => return Err(SceneError::NoTransfer { index }),
