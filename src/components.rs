@@ -153,6 +153,92 @@ impl PoolShrink {
 #[derive(Component, Debug)]
 pub struct VolumeError(pub String);
 
+/// A volume whose transform cannot place it (NaN or infinite, or a zero scale: testing.md
+/// H13): it is not preloaded, streamed or drawn while it has one, and the other volumes draw
+/// as if it were absent. Added (with one logged error) when the transform becomes unusable,
+/// removed when it is usable again.
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct InvalidTransform(pub String);
+
+/// The last usable state of a voxel camera (testing.md H13), what the preload, the streaming
+/// stages and the pass use: a camera whose transform, projection or settings become unusable
+/// (NaN or infinite values, a zero-length forward, a field of view or near plane ≤ 0) keeps
+/// drawing the volumes from here, with one logged error ([`InvalidCamera`]). A camera that
+/// never had a usable state draws no volumes.
+#[derive(Component, Clone, Copy, Debug)]
+pub struct ValidCamera {
+    /// The CPU twin's frame (the preload's LOD, the streaming requests' order).
+    pub frame: CameraFrame,
+    /// The transform and projection matrix the pass unprojects with (Bevy's extracted view
+    /// of the same frame while the camera is usable).
+    pub world_from_view: bevy::math::Affine3A,
+    pub clip_from_view: Mat4,
+    pub settings: VoxelCamera,
+}
+
+/// Why a voxel camera is unusable now; it draws from its [`ValidCamera`] meanwhile.
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct InvalidCamera(pub String);
+
+/// The `world_from_volume` of a volume entity's transform (the unit cube centred on it), if it
+/// can place the volume ([`crate::reference::instance::check_world_from_volume`]).
+pub fn volume_transform(xf: &GlobalTransform) -> Result<bevy::math::Affine3A, crate::reference::instance::TransformError> {
+    crate::reference::instance::check_world_from_volume(xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5)))
+}
+
+/// Whether a camera transform gives a view: finite, with a unit forward, right and up (a NaN or
+/// zero rotation or a zero scale does not). Bevy's own systems need one too (its frustum
+/// update panics on a NaN direction in debug builds).
+pub fn usable_view_transform(xf: &GlobalTransform) -> Result<(), String> {
+    if !xf.affine().is_finite() {
+        return Err("transform is not finite".into());
+    }
+    let (_, rotation, _) = xf.to_scale_rotation_translation();
+    let unit = |v: Vec3| v.is_finite() && (v.length() - 1.0).abs() < 1e-3;
+    let (forward, back) = (rotation * Vec3::NEG_Z, (xf.affine().matrix3 * Vec3::Z).normalize());
+    if !(unit(forward) && unit(rotation * Vec3::X) && unit(rotation * Vec3::Y) && unit(back.into())) {
+        return Err(format!("view direction {forward} is not a unit vector (rotation {rotation})"));
+    }
+    Ok(())
+}
+
+/// A voxel camera's state if every part the volumes' rays depend on is usable: a perspective
+/// projection with a finite field of view in (0°, 179°], a finite near plane > 0 and aspect
+/// ratio > 0, an invertible finite projection matrix, a finite transform with a unit forward,
+/// a finite eye, and settings in range. Otherwise what is wrong.
+pub fn validate_camera(camera: &Camera, xf: &GlobalTransform, projection: &Projection, settings: &VoxelCamera) -> Result<ValidCamera, String> {
+    let Projection::Perspective(p) = projection else { return Err("voxel cameras must use a perspective projection".into()) };
+    if !(p.fov.is_finite() && p.fov > 0.0 && p.fov <= 179f32.to_radians()) {
+        return Err(format!("field of view {}° is outside (0°, 179°]", p.fov.to_degrees()));
+    }
+    if !(p.near.is_finite() && p.near > 0.0) {
+        return Err(format!("near plane {} must be finite and > 0", p.near));
+    }
+    if !(p.aspect_ratio.is_finite() && p.aspect_ratio > 0.0) {
+        return Err(format!("aspect ratio {} must be finite and > 0", p.aspect_ratio));
+    }
+    let clip_from_view = camera.clip_from_view();
+    if !(clip_from_view.is_finite() && clip_from_view.inverse().is_finite()) {
+        return Err("projection matrix is not finite or not invertible".into());
+    }
+    usable_view_transform(xf)?;
+    if settings.eye.is_some_and(|e| !e.is_finite()) {
+        return Err("eye is not finite".into());
+    }
+    let Some(frame) = camera_frame(xf, projection, settings.eye) else { unreachable!("perspective checked above") };
+    let world_from_view = xf.affine();
+    let s = settings;
+    let range = |name: &str, v: f32, ok: bool, want: &str| if ok { Ok(()) } else { Err(format!("`{name}` = {v} must be {want}")) };
+    range("lod_bias", s.lod_bias, s.lod_bias.is_finite() && s.lod_bias > 0.0, "finite and > 0")?;
+    range("step", s.step, s.step.is_finite() && s.step > 0.0, "finite and > 0")?;
+    range("opacity_threshold", s.opacity_threshold, s.opacity_threshold > 0.0 && s.opacity_threshold <= 1.0, "in (0, 1]")?;
+    if !(s.light_dir.is_finite() && s.light_dir.length() > 0.0) {
+        return Err(format!("`light_dir` = {} must be finite and not zero", s.light_dir));
+    }
+    range("max_iterations", 0.0, s.max_iterations > 0, "≥ 1")?;
+    Ok(ValidCamera { frame, world_from_view, clip_from_view, settings: *settings })
+}
+
 /// How volumes get their data on the GPU.
 #[derive(Resource, Clone, Debug, PartialEq)]
 pub enum Residency {

@@ -13,16 +13,17 @@ use bevy::camera::{ClearColorConfig, RenderTarget};
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
 use bevy::render::RenderPlugin;
-use bevy::render::render_resource::{PollType, TextureFormat, TextureUsages};
+use bevy::render::error_handler::{ErrorType, RenderErrorHandler, RenderErrorPolicy};
+use bevy::render::render_resource::{TextureFormat, TextureUsages};
 use bevy::render::renderer::{RenderAdapterInfo, RenderDevice};
 use bevy::render::settings::{Backends, RenderCreation, WgpuSettings};
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
 use bevy::window::ExitCondition;
 
-use crate::components::{Residency, VolumeWorkingSet, VoxelCamera, VoxelVolume};
+use crate::components::{InvalidTransform, Residency, VolumeError, VolumeWorkingSet, VoxelCamera, VoxelVolume};
 use crate::plugin::GigaVoxelsPlugin;
 use crate::reference::image::{Image as GvImage, srgb_to_linear};
-use crate::render::device::{GpuError, find_adapter};
+use crate::render::device::{GpuError, bounded_wait, find_adapter};
 use crate::scene::SceneDesc;
 use crate::streaming::{StreamStats, VolumeStream};
 
@@ -82,6 +83,26 @@ impl Default for GpuOptions {
 
 #[derive(Resource, Default)]
 struct Captured(Option<bevy::image::Image>);
+
+/// The first error Bevy's renderer reported (device lost, validation, out of memory), kept by
+/// the session's [`RenderErrorHandler`]: the renderer stops, and every later step returns it
+/// (testing.md F5) instead of waiting for frames that will never come.
+#[derive(Resource, Clone)]
+struct RenderFailure {
+    device_lost: bool,
+    message: String,
+}
+
+/// Bevy's default policy (stop rendering, ask the app to exit) without the assumption that
+/// an app runner reads the exit: the session reads [`RenderFailure`].
+fn stop_on_render_error(error: &bevy::render::error_handler::RenderError, main: &mut World, _render: &mut World) -> RenderErrorPolicy {
+    if main.get_resource::<RenderFailure>().is_none() {
+        let message = format!("{:?} error: {}", error.ty, error.description);
+        main.insert_resource(RenderFailure { device_lost: error.ty == ErrorType::DeviceLost, message });
+        main.write_message(AppExit::error());
+    }
+    RenderErrorPolicy::StopRendering
+}
 
 /// Renders `desc` on the GPU from preloaded trees; `measure` extra frames are timed after
 /// the capture.
@@ -184,6 +205,11 @@ pub struct HeadlessSession {
     pub stream: Vec<crate::streaming::StreamFrameStats>,
     /// Time of the last GPU measurement seen (to report each once).
     last_gpu: Option<std::time::Instant>,
+    /// Why the device was lost, from wgpu's device-lost callback (testing.md F5).
+    lost: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+    /// The error that ended the session (a lost device, a renderer error, a panic in an
+    /// update): every later step returns it without touching the app again.
+    dead: Option<String>,
 }
 
 /// Where Bevy's render diagnostics put the engine's GPU time.
@@ -218,7 +244,8 @@ impl HeadlessSession {
         }
         app.insert_resource(opts.residency.clone());
         app.add_plugins((plugins, ScheduleRunnerPlugin::default(), GigaVoxelsPlugin, bevy::render::diagnostic::RenderDiagnosticsPlugin))
-            .init_resource::<Captured>();
+            .init_resource::<Captured>()
+            .insert_resource(RenderErrorHandler(stop_on_render_error));
         app.finish();
         app.cleanup();
 
@@ -252,7 +279,16 @@ impl HeadlessSession {
             updates: 0,
             stream: Vec::new(),
             last_gpu: None,
+            lost: Default::default(),
+            dead: None,
         };
+        // The device's loss is recorded here (in place of Bevy's callback, which only reports
+        // it at the next extraction, after the frame that fails): the next step returns it.
+        let lost = session.lost.clone();
+        session.app.world().resource::<RenderDevice>().wgpu_device().set_device_lost_callback(move |reason, message| {
+            error!("gigavoxels: GPU device lost ({reason:?}) {message}");
+            *lost.lock().unwrap_or_else(|p| p.into_inner()) = Some(format!("{reason:?} {message}"));
+        });
         session.set_volumes(&desc.volumes);
         setup(session.app.world_mut());
         session.adapter = session.app.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone()).unwrap_or_default();
@@ -297,11 +333,61 @@ impl HeadlessSession {
         *vc = VoxelCamera { feedback, debug: vc.debug, eye: Some(bevy::math::DVec3::from(camera.position)), ..VoxelCamera::from(settings) };
     }
 
-    /// One update with the device polled to completion.
+    /// The renderer's error, once it reported one: a lost device, or a validation or
+    /// out-of-memory error that stopped it.
+    pub fn render_error(&self) -> Result<(), GpuError> {
+        if let Some(why) = self.lost.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            return Err(GpuError::DeviceLost(why.clone()));
+        }
+        if let Some(why) = &self.dead {
+            return Err(GpuError::Failed(why.clone()));
+        }
+        match self.app.world().get_resource::<RenderFailure>() {
+            Some(f) if f.device_lost => Err(GpuError::DeviceLost(f.message.clone())),
+            Some(f) => Err(GpuError::Failed(format!("the renderer stopped: {}", f.message))),
+            None => Ok(()),
+        }
+    }
+
+    /// Non-blocking polls, at most `polls`, until a lost device has reported itself (its
+    /// callback runs in a poll, after the failed maps, whose callbacks in Bevy may panic).
+    fn poll_for_loss(&self, polls: u32) {
+        let device = self.app.world().resource::<RenderDevice>();
+        for _ in 0..polls {
+            if self.lost.lock().unwrap_or_else(|p| p.into_inner()).is_some() {
+                break;
+            }
+            let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| device.poll(bevy::render::render_resource::PollType::Poll)));
+        }
+    }
+
+    /// One update with the device polled to completion (at most
+    /// [`crate::render::device::GPU_WAIT_LIMIT`]); an error once the renderer reported one.
     pub fn step(&mut self) -> Result<FrameSample, GpuError> {
+        // A device destroyed or lost since the last step is found before the app runs on it.
+        self.poll_for_loss(1);
+        self.render_error()?;
         let start = Instant::now();
-        self.app.update();
-        self.app.world().resource::<RenderDevice>().poll(PollType::wait_indefinitely()).map_err(|e| GpuError::Failed(format!("device poll: {e}")))?;
+        // Bevy's readbacks panic when a map fails, which a lost device makes every pending
+        // map do (in the update or in the poll that runs their callbacks): the panic ends the
+        // session with an error, the loss's when the device was lost.
+        let app = &mut self.app;
+        let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            app.update();
+            app.world().resource::<RenderDevice>().poll(bounded_wait())
+        }));
+        let polled = match ran {
+            Ok(polled) => polled,
+            Err(panic) => {
+                let what = panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                self.dead = Some(format!("the app panicked in an update: {what}"));
+                self.poll_for_loss(4);
+                return Err(self.render_error().expect_err("the session is dead"));
+            }
+        };
+        // A loss or renderer error explains whatever else failed.
+        self.render_error()?;
+        polled.map_err(|e| GpuError::Failed(format!("device poll: {e}")))?;
         let wall_ms = start.elapsed().as_secs_f64() * 1e3;
         self.updates += 1;
         let stream = if self.streaming { self.app.world().resource::<StreamStats>().0 } else { Default::default() };
@@ -356,8 +442,9 @@ impl HeadlessSession {
                 }
                 false
             } else {
+                // A volume that cannot be built (its error logged) or placed is settled too.
                 let world = self.app.world_mut();
-                let mut q = world.query::<&VolumeWorkingSet>();
+                let mut q = world.query_filtered::<(), Or<(With<VolumeWorkingSet>, With<VolumeError>, With<InvalidTransform>)>>();
                 q.iter(world).count() == self.volumes.len()
             };
             if ready && frame >= 2 {
@@ -438,6 +525,16 @@ impl HeadlessSession {
             s.volume.cache.check().map_err(|why| format!("volume {e}: {why}"))?;
         }
         Ok(())
+    }
+
+    /// The volume entities, in spawn order.
+    pub fn volume_entities(&self) -> &[Entity] {
+        &self.volumes
+    }
+
+    /// The voxel camera's entity.
+    pub fn camera_entity(&self) -> Entity {
+        self.camera
     }
 
     /// The app, for tests and tools that reach into the world.

@@ -15,6 +15,11 @@
 //! the same chained [`GigaVoxelsSystems`] set, frame timeline there); the render world
 //! then extracts the uploads (`extract_streams`), writes them (`prepare_stream_pools`), and
 //! the pass writes and compacts the rays' feedback.
+//!
+//! Bad input (testing.md H13) is checked first in the `Preload` set, every frame: a volume
+//! whose transform cannot place it gets [`InvalidTransform`] (one error; not built, streamed
+//! or drawn), a voxel camera keeps its last usable state in [`ValidCamera`] (one error and
+//! [`InvalidCamera`] while it is unusable), which every later stage and the pass read.
 
 use std::sync::Arc;
 
@@ -22,7 +27,10 @@ use bevy::camera::{Camera3dDepthTextureUsage, Projection};
 use bevy::prelude::*;
 use bevy::render::render_resource::TextureUsages;
 
-use crate::components::{GigaVoxelsLimits, GigaVoxelsSystems, Residency, VolumeError, VolumeWorkingSet, VoxelCamera, VoxelVolume, camera_frame};
+use crate::components::{
+    GigaVoxelsLimits, GigaVoxelsSystems, InvalidCamera, InvalidTransform, Residency, ValidCamera, VolumeError, VolumeWorkingSet, VoxelCamera, VoxelVolume,
+    usable_view_transform, validate_camera, volume_transform,
+};
 use crate::production::BrickProducer;
 use crate::reference::camera::CameraFrame;
 use crate::reference::instance::VolumeInstance;
@@ -45,7 +53,20 @@ impl Plugin for GigaVoxelsCorePlugin {
                 PostUpdate,
                 (Preload, ReadFeedback, UpdateLru, Request, Produce, Upload).chain().after(bevy::transform::TransformSystems::Propagate),
             )
-            .add_systems(PostUpdate, (enable_depth_sampling, reset_changed_working_sets, preload_volumes.run_if(preload)).chain().in_set(Preload))
+            // The cameras are checked after Bevy computed their projection matrices.
+            .configure_sets(PostUpdate, Preload.after(bevy::camera::CameraUpdateSystems))
+            .add_systems(
+                PostUpdate,
+                (
+                    check_volume_transforms,
+                    check_cameras.before(bevy::camera::visibility::VisibilitySystems::UpdateFrusta),
+                    enable_depth_sampling,
+                    reset_changed_working_sets,
+                    preload_volumes.run_if(preload),
+                )
+                    .chain()
+                    .in_set(Preload),
+            )
             .add_plugins((crate::streaming::StreamingPlugin, crate::materials::HypertextureMaterialPlugin));
     }
 }
@@ -56,6 +77,63 @@ pub struct GigaVoxelsPlugin;
 impl PluginGroup for GigaVoxelsPlugin {
     fn build(self) -> bevy::app::PluginGroupBuilder {
         bevy::app::PluginGroupBuilder::start::<Self>().add(GigaVoxelsCorePlugin).add(crate::render::pass::VoxelRaycastPlugin)
+    }
+}
+
+/// Marks volumes whose transform cannot place them ([`InvalidTransform`]): one error when a
+/// transform becomes unusable, not one per frame; the marker goes when it is usable again.
+fn check_volume_transforms(mut commands: Commands, volumes: Query<(Entity, &GlobalTransform, Option<&InvalidTransform>), With<VoxelVolume>>) {
+    for (entity, xf, marked) in &volumes {
+        match (volume_transform(xf), marked) {
+            (Err(e), None) => {
+                error!("gigavoxels: volume {entity}: {e} ({:?}); it is not drawn until its transform is usable", xf.to_scale_rotation_translation());
+                commands.entity(entity).insert(InvalidTransform(e.to_string()));
+            }
+            (Ok(_), Some(_)) => {
+                info!("gigavoxels: volume {entity}: its transform is usable again");
+                commands.entity(entity).remove::<InvalidTransform>();
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Keeps each voxel camera's last usable state ([`ValidCamera`]); a camera that becomes
+/// unusable gets one error and [`InvalidCamera`] until it is usable again. An unusable
+/// transform is also replaced in the camera's `GlobalTransform` (not in the user's
+/// `Transform`) by the last usable one, or the identity before there was one: Bevy's own
+/// systems read it after this (its frustum update panics on a NaN direction in debug builds).
+#[allow(clippy::type_complexity)]
+fn check_cameras(
+    mut commands: Commands,
+    mut cameras: Query<(Entity, &Camera, &mut GlobalTransform, Option<&Transform>, &Projection, &VoxelCamera, Option<&InvalidCamera>, Option<&ValidCamera>)>,
+) {
+    for (entity, camera, mut xf, local, projection, settings, marked, last) in &mut cameras {
+        if camera.physical_viewport_size().is_none() {
+            continue; // no target yet: Bevy has not computed its projection matrix
+        }
+        // The user's own transform too: the global one may still be the substitute below.
+        let checked =
+            local.map_or(Ok(()), |t| usable_view_transform(&GlobalTransform::from(*t))).and_then(|_| validate_camera(camera, &xf, projection, settings));
+        match checked {
+            Ok(valid) => {
+                let mut e = commands.entity(entity);
+                e.insert(valid);
+                if marked.is_some() {
+                    info!("gigavoxels: camera {entity} is usable again");
+                    e.remove::<InvalidCamera>();
+                }
+            }
+            Err(why) => {
+                if marked.is_none() {
+                    error!("gigavoxels: camera {entity}: {why}; the volumes are drawn from its last usable state");
+                    commands.entity(entity).insert(InvalidCamera(why));
+                }
+                if usable_view_transform(&xf).is_err() {
+                    *xf = last.map_or(GlobalTransform::IDENTITY, |v| GlobalTransform::from(v.world_from_view));
+                }
+            }
+        }
     }
 }
 
@@ -77,17 +155,17 @@ fn reset_changed_working_sets(mut commands: Commands, changed: Query<Entity, (Ch
 fn preload_volumes(
     mut commands: Commands,
     limits: Res<GigaVoxelsLimits>,
-    volumes: Query<(Entity, &VoxelVolume, &GlobalTransform), (Without<VolumeWorkingSet>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>)>,
-    cameras: Query<(&Camera, &GlobalTransform, &Projection, &VoxelCamera)>,
+    volumes: Query<
+        (Entity, &VoxelVolume, &GlobalTransform),
+        (Without<VolumeWorkingSet>, Without<VolumeError>, Without<InvalidTransform>, Without<crate::materials::AwaitingMaterial>),
+    >,
+    cameras: Query<(&Camera, &ValidCamera)>,
 ) {
-    let Some((camera, cam_xf, projection, settings)) = cameras.iter().find(|(c, ..)| c.is_active) else { return };
+    // The active camera's last usable state (none yet: nothing to build for).
+    let Some((camera, valid)) = cameras.iter().find(|(c, _)| c.is_active) else { return };
     let Some(size) = camera.physical_viewport_size() else { return };
-    let Some(frame) = camera_frame(cam_xf, projection, settings.eye) else {
-        error!("gigavoxels: voxel cameras must use a perspective projection");
-        return;
-    };
     for (entity, volume, xf) in &volumes {
-        match build_working_set(&volume.producer, xf.affine(), frame, size, settings.lod_bias, *limits) {
+        match build_working_set(&volume.producer, xf.affine(), valid.frame, size, valid.settings.lod_bias, *limits) {
             Ok(ws) => {
                 commands.entity(entity).insert(VolumeWorkingSet(ws));
             }

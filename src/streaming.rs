@@ -30,7 +30,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
-use crate::components::{GigaVoxelsSystems, PoolShrink, Residency, VolumeError, VolumePool, VoxelCamera, VoxelVolume, camera_frame};
+use crate::components::{GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VoxelCamera, VoxelVolume};
 use crate::reference::instance::VolumeInstance;
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick_texels, layout_volumes};
@@ -244,7 +244,7 @@ fn init_streams(
     residency: Res<Residency>,
     volumes: Query<
         (Entity, &VoxelVolume, &GlobalTransform, Option<&VolumePool>),
-        (Without<VolumeStream>, Without<VolumeError>, Without<crate::materials::AwaitingMaterial>),
+        (Without<VolumeStream>, Without<VolumeError>, Without<InvalidTransform>, Without<crate::materials::AwaitingMaterial>),
     >,
     shrink: Res<PoolShrink>,
     changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeStream>)>,
@@ -356,12 +356,13 @@ fn update_lru(
 
 fn request_production(
     residency: Res<Residency>,
-    cameras: Query<(&Camera, &GlobalTransform, &Projection, &VoxelCamera)>,
-    mut streams: Query<(&mut VolumeStream, &GlobalTransform)>,
+    cameras: Query<(&Camera, &ValidCamera)>,
+    mut streams: Query<(&mut VolumeStream, &GlobalTransform), Without<InvalidTransform>>,
     mut stats: ResMut<StreamStats>,
 ) {
     let Residency::Streaming(config) = &*residency else { return };
-    let frame = cameras.iter().find(|(c, ..)| c.is_active).and_then(|(_, xf, p, v)| camera_frame(xf, p, v.eye));
+    // The active camera's last usable state orders the requests.
+    let frame = cameras.iter().find(|(c, _)| c.is_active).map(|(_, v)| v.frame);
     let pool = AsyncComputeTaskPool::get();
     for (mut s, xf) in &mut streams {
         s.volume.world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
@@ -425,14 +426,15 @@ fn upload(
     device: Option<Res<RenderDevice>>,
     mut layout: ResMut<StreamLayout>,
     mut uploads: ResMut<StreamUploads>,
-    mut streams: Query<(Entity, &mut VolumeStream, &InheritedVisibility)>,
+    mut streams: Query<(Entity, &mut VolumeStream, &InheritedVisibility, Has<InvalidTransform>)>,
     mut stats: ResMut<StreamStats>,
     mut diagnostics: Diagnostics,
     residency: Res<Residency>,
     mut exact_off: Local<ExactOff>,
     mut shrink: ResMut<PoolShrink>,
 ) {
-    let mut visible: Vec<(Entity, u64)> = streams.iter().filter(|(_, _, v)| v.get()).map(|(e, s, _)| (e, s.id)).collect();
+    // A volume without a usable transform is laid out as if it were absent.
+    let mut visible: Vec<(Entity, u64)> = streams.iter().filter(|(_, _, v, bad)| v.get() && !bad).map(|(e, s, ..)| (e, s.id)).collect();
     visible.sort();
     if visible != layout.key {
         let limits = device.map_or(PoolLimits { max_3d: 2048, max_storage_binding: 128 << 20 }, |d| PoolLimits {
@@ -441,7 +443,7 @@ fn upload(
         });
         let mut inputs = Vec::new();
         for (e, _) in &visible {
-            let (_, s, _) = streams.get(*e).unwrap();
+            let (_, s, ..) = streams.get(*e).unwrap();
             let (tiles, slots) = s.volume.cache.capacity();
             inputs.push((s.volume.cache.info(), tiles, slots, s.volume.transfer.clone()));
         }
@@ -477,7 +479,7 @@ fn upload(
     }
     uploads.0.clear();
     for (i, (e, _)) in layout.key.iter().enumerate() {
-        let Ok((_, mut s, _)) = streams.get_mut(*e) else { continue };
+        let Ok((_, mut s, ..)) = streams.get_mut(*e) else { continue };
         let volume = &mut s.volume;
         let cache = &mut volume.cache;
         let (tiles, slots) = cache.take_dirty();

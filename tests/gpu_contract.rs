@@ -390,3 +390,54 @@ fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     // there). Slope is exact, t_near within 4e-7.
     assert!(worst_dir <= 1e-6 && worst_slope <= 1e-6 && worst_near <= 1e-6, "|Δdir| {worst_dir}, slope {worst_slope}, t_near {worst_near}");
 }
+
+#[test]
+fn f8_child_pointer_loops_end_at_the_iteration_cap_on_the_gpu_as_on_the_mirror() {
+    // testing.md F8: a corrupt node pool (tests/common `child_loop_tree`, child tiles pointing
+    // back up the tree). The kernel and the mirror must end every ray at the same place, count
+    // the same cap hits (`GpuContractResult::cap_hits` = `RayStats::cap_hits`), and visit the
+    // same nodes; the dispatch must return (no hang: every loop of the kernel is bounded).
+    let (adapter, device, queue) = gpu::device();
+    println!("adapter: {}", adapter.get_info().name);
+    let settings = RenderSettings { opacity_threshold: 1.0, ..RenderSettings::default() };
+    let cap = settings.max_iterations;
+    let params = GpuRayParams::new(&gigavoxels::components::VoxelCamera::from(&settings), 1);
+    let mut rng = Rng(1808);
+    for (n, self_loop) in [(2, false), (2, true), (3, false)] {
+        let mut tree = common::child_loop_tree(n, self_loop);
+        quantize_bricks_f16(&mut tree);
+        let producer: Arc<dyn BrickProducer> = Arc::new(Shape::default());
+        let v = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume: Affine3A::IDENTITY, transfer: None };
+        let mut batch = rays(&mut rng, 1);
+        for (i, (_, r)) in batch.iter_mut().enumerate() {
+            // The pass's cones of 1/64 .. 1/512 per unit length, and finer ones (1e-5) that
+            // cannot cross the cube in `cap` nodes of their level.
+            if i % 2 == 0 {
+                r.slope = 1e-5;
+            }
+        }
+        let start = std::time::Instant::now();
+        let (visits, counts, results) = run_contract(&device, &queue, gpu::pool_limits(&adapter), std::slice::from_ref(&v), &batch, params);
+        let gpu_s = start.elapsed().as_secs_f64();
+        let mut capped = 0;
+        for (i, (_, ray)) in batch.iter().enumerate() {
+            let cpu = cpu_trace(&v, ray, &settings);
+            let g = &results[i];
+            assert_eq!((g.cap_hits, g.visited), (cpu.stats.cap_hits as u32, cpu.stats.nodes as u32), "N = {n}, ray {i}: cap hits, visits");
+            assert_eq!(counts[i] as usize, cpu.visits.len(), "N = {n}, ray {i}: recorded visits");
+            let recorded = (counts[i] as usize).min(CONTRACT_MAX_VISITS as usize);
+            let gpu_seq: Vec<(u32, [u32; 3], u32)> =
+                visits[i * CONTRACT_MAX_VISITS as usize..][..recorded].iter().map(|v| (v.level, v.coord, v.index)).collect();
+            let cpu_seq: Vec<(u32, [u32; 3], u32)> = cpu.visits[..recorded].iter().map(|v| (v.key.level, v.key.coord.map(|c| c as u32), v.index)).collect();
+            assert_eq!(gpu_seq, cpu_seq, "N = {n}, ray {i}: node sequence differs");
+            assert!((g.t_stop - cpu.t).abs() <= 4.0 * f32::EPSILON * cpu.t.abs().max(1.0), "N = {n}, ray {i}: stop {} vs {}", g.t_stop, cpu.t);
+            assert!(g.transmittance.is_finite() && Vec3::from(g.colour).is_finite(), "N = {n}, ray {i}: not finite");
+            if g.cap_hits == 1 {
+                assert_eq!(g.visited, cap, "N = {n}, ray {i}: a capped ray integrated `cap` nodes");
+            }
+            capped += g.cap_hits;
+        }
+        println!("N = {n}, self loop {self_loop}: {capped} of {} rays capped on both; GPU {gpu_s:.2} s", batch.len());
+        assert!(capped as usize >= batch.len() / 4, "N = {n}: only {capped} cap hits");
+    }
+}

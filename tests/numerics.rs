@@ -435,3 +435,51 @@ fn h13_non_finite_cameras_and_transforms_are_errors_not_panics() {
     let err = gigavoxels::scene::load::build_scene(desc, std::path::Path::new(".")).err().unwrap().to_string();
     assert!(err.contains("position"), "{err}");
 }
+
+#[test]
+fn f8_a_child_pointer_loop_is_ended_by_the_iteration_cap() {
+    // A corrupt pool (tests/common `child_loop_tree`): every descent meets nodes that point
+    // back up the tree, so the tree looks infinitely deep. The iteration cap must end every
+    // ray, count one cap hit, and leave finite results; the descent bounds (LOD footprint,
+    // the origin's far limit, ORIGIN_LEVELS) end every descent.
+    use gigavoxels::reference::raycast::{Accum, RayStats, raycast_volume};
+    const CAP: u32 = 4096; // RenderSettings::default().max_iterations
+    let mut rng = Rng(8);
+    let start = std::time::Instant::now();
+    for (n, self_loop) in [(2, false), (2, true), (3, false), (3, true)] {
+        let t = common::child_loop_tree(n, self_loop);
+        let (mut rays, mut capped) = (0, 0);
+        for i in 0..120 {
+            // Outside (camera rays) and inside the cube (a camera in the volume), with the
+            // cones of a few pixel sizes, 1/64 down to 1e-6 per unit length, and slope 0.
+            let inside = i % 2 == 1;
+            let from = if inside {
+                Vec3::new(0.1 + 0.8 * rng.f32(), 0.1 + 0.8 * rng.f32(), 0.1 + 0.8 * rng.f32())
+            } else {
+                Vec3::new(rng.f32() - 0.5, rng.f32() - 0.5, rng.f32() - 0.5).normalize() * 1.7 + Vec3::splat(0.5)
+            };
+            let target = Vec3::new(0.2 + 0.6 * rng.f32(), 0.2 + 0.6 * rng.f32(), 0.2 + 0.6 * rng.f32());
+            let mut ray = parallel_ray(from, target - from + Vec3::splat(1e-3));
+            ray.slope = [1.0 / 64.0, 1e-4, 1e-6, 0.0][i % 4];
+            ray.t_near = if inside { 0.01 } else { 0.0 };
+            let (mut acc, mut stats) = (Accum::default(), RayStats::default());
+            let mut visits = 0u32;
+            let stop = raycast_volume(&t, &common::unlit(), &ray, 0.5, true, 1.0, CAP, &mut acc, &mut stats, |_| {
+                visits += 1;
+                true
+            });
+            assert!(acc.colour.is_finite() && acc.transmittance.is_finite() && stop.is_finite(), "N = {n}, ray {i}: not finite");
+            assert!(stats.cap_hits <= 1 && visits <= CAP, "N = {n}, ray {i}: {} visits, {} cap hits", visits, stats.cap_hits);
+            if stats.cap_hits == 1 {
+                assert_eq!(visits, CAP, "N = {n}, ray {i}: a capped ray integrated CAP nodes");
+                assert!(stop < ray.t_end, "N = {n}, ray {i}: a capped ray stops before its end");
+            }
+            rays += 1;
+            capped += stats.cap_hits;
+        }
+        println!("N = {n}, self loop {self_loop}: {capped} of {rays} rays capped");
+        // The fine cones cannot cross the cube in CAP nodes of their level.
+        assert!(capped >= rays / 4, "N = {n}: only {capped} cap hits");
+    }
+    println!("in {:.2} s", start.elapsed().as_secs_f64());
+}

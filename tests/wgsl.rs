@@ -69,6 +69,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("tile_offset", offset_of!(GpuVolume, tile_offset)),
             ("brick_offset", offset_of!(GpuVolume, brick_offset)),
             ("scale_free", offset_of!(GpuVolume, scale_free)),
+            ("max_level", offset_of!(GpuVolume, max_level)),
         ],
         size_of::<GpuVolume>(),
     );

@@ -17,7 +17,7 @@ struct GpuVolume {
     tile_offset: u32,
     brick_offset: u32,
     scale_free: u32,
-    pad_a: u32,
+    max_level: u32,
     pad_b: u32,
     pad_c: u32,
 }

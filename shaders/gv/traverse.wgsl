@@ -395,7 +395,10 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                 q0 = QueueEntry(bp - 1u, level, rel, scale, true);
             }
             let far = any(abs(delta) > vec3<i32>(DESCENT_DELTA));
-            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || far || level + 1u >= ORIGIN_LEVELS {
+            // A node at the deepest level is a leaf whatever its pointer says (a corrupt pool,
+            // F8): keys and digits stay within the u64 coordinates of the tree's levels.
+            let deepest = level >= vol.max_level;
+            if node_is_constant(node) || node_is_terminal(node) || size / m <= footprint || far || level + 1u >= ORIGIN_LEVELS || deepest {
                 break;
             }
             if node_child_tile(node) == 0u {

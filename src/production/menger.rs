@@ -49,6 +49,11 @@ pub fn in_sponge(c: [u64; 3], level: u32) -> bool {
 }
 
 impl Menger {
+    /// Finite, non-negative material (testing.md H13).
+    pub fn validate(&self) -> Result<(), String> {
+        super::check_material(self.sigma, self.colour)
+    }
+
     /// Brick size, `3^brick_levels`.
     pub fn m(&self) -> u32 {
         3u32.pow(self.brick_levels)

@@ -32,6 +32,18 @@ use crate::structure::addressing::NodeKey;
 pub use crate::structure::content::{NodeContent, Produced, VolumeInfo};
 use crate::structure::{APRON, Voxel};
 
+/// Checks a producer's material parameters (testing.md H13): an extinction and a colour that
+/// are finite and ≥ 0, so no NaN or infinity reaches a brick.
+pub fn check_material(sigma: f32, colour: [f32; 3]) -> Result<(), String> {
+    if !(sigma.is_finite() && sigma >= 0.0) {
+        return Err(format!("sigma = {sigma} must be finite and >= 0"));
+    }
+    if let Some((i, c)) = colour.iter().enumerate().find(|(_, c)| !(c.is_finite() && **c >= 0.0)) {
+        return Err(format!("colour[{i}] = {c} must be finite and >= 0"));
+    }
+    Ok(())
+}
+
 /// Fills volumes' bricks on demand. Deterministic and thread-safe.
 pub trait BrickProducer: Send + Sync {
     fn info(&self) -> VolumeInfo;

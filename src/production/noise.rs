@@ -69,6 +69,18 @@ impl Default for NoiseCloud {
 }
 
 impl NoiseCloud {
+    /// Finite, non-negative material and finite noise parameters (testing.md H13).
+    pub fn validate(&self) -> Result<(), String> {
+        super::check_material(self.sigma, self.colour)?;
+        if !(self.amplitude.is_finite() && self.roughness.is_finite()) {
+            return Err(format!("amplitude {} and roughness {} must be finite", self.amplitude, self.roughness));
+        }
+        if !(self.centre.iter().all(|c| c.is_finite()) && self.radius.is_finite() && self.radius >= 0.0) {
+            return Err(format!("centre {:?} and radius {} must be finite (radius >= 0)", self.centre, self.radius));
+        }
+        Ok(())
+    }
+
     /// The cloud's octaves as an [`Fbm`].
     pub fn fbm(&self) -> Fbm {
         Fbm { seed: self.seed, base_frequency: self.base_frequency, octaves: self.octaves, amplitude: self.amplitude, roughness: self.roughness }

@@ -65,6 +65,22 @@ impl Default for Shape {
     }
 }
 
+impl Shape {
+    /// Finite, non-negative material and finite geometry (testing.md H13).
+    pub fn validate(&self) -> Result<(), String> {
+        super::check_material(self.sigma, self.colour)?;
+        match &self.geometry {
+            Geometry::Sphere { centre, radius } if !(centre.iter().all(|c| c.is_finite()) && radius.is_finite() && *radius >= 0.0) => {
+                Err(format!("sphere: centre {centre:?} and radius {radius} must be finite (radius >= 0)"))
+            }
+            Geometry::Slab { axis, lo, hi } if !(*axis < 3 && lo.is_finite() && hi.is_finite()) => {
+                Err(format!("slab: axis {axis} must be 0..=2 and lo {lo}, hi {hi} finite"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 impl Geometry {
     /// Signed distance (negative inside).
     pub fn sd(&self, p: [f64; 3]) -> f64 {

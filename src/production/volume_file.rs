@@ -109,6 +109,8 @@ pub enum VolumeError {
     Hypertexture(String),
     #[error("noise detail: {0}")]
     Detail(String),
+    #[error("bad producer parameters: {0}")]
+    Parameters(String),
 }
 
 fn io_error(path: &Path, e: std::io::Error) -> VolumeError {

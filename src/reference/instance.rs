@@ -40,11 +40,20 @@ pub enum TransformError {
 /// `world_from_volume` for an entity transform given as translation, rotation (quaternion
 /// xyzw) and scale.
 pub fn world_from_volume(translation: Vec3, rotation: bevy::math::Quat, scale: Vec3) -> Result<Affine3A, TransformError> {
-    let t = Affine3A::from_scale_rotation_translation(scale, rotation.normalize(), translation) * Affine3A::from_translation(Vec3::splat(-0.5));
-    if !t.is_finite() || !rotation.is_finite() {
+    if !rotation.is_finite() {
         return Err(TransformError::NotFinite);
     }
-    if t.matrix3.determinant().abs() < 1e-12 {
+    check_world_from_volume(Affine3A::from_scale_rotation_translation(scale, rotation.normalize(), translation) * Affine3A::from_translation(Vec3::splat(-0.5)))
+}
+
+/// `t` if it can place a volume: finite, with a linear part that is not singular (the
+/// pass and the CPU twin take its inverse). One rule for scene files and Bevy transforms.
+pub fn check_world_from_volume(t: Affine3A) -> Result<Affine3A, TransformError> {
+    if !t.is_finite() {
+        return Err(TransformError::NotFinite);
+    }
+    let det = t.matrix3.determinant();
+    if !(det.abs() >= 1e-12) || !t.inverse().is_finite() {
         return Err(TransformError::Singular);
     }
     Ok(t)

@@ -5,8 +5,9 @@
 //! own units, `Δ + offset`, and the point `(Δ + offset) + d·t·N^L`.
 //!
 //! 1. **kd-restart descent** (§5.1, [HSHH07]): from the root, child = `int(x·N)` of the
-//!    point at `t` in the node's units, until the node is constant, terminal, not refined on
-//!    the GPU, or fine enough: its voxel `N^-L/M` is no larger than the cone footprint
+//!    point at `t` in the node's units, until the node is constant, terminal (or at the tree's
+//!    deepest level, whatever a corrupt pointer says), not refined on the GPU, or fine
+//!    enough: its voxel `N^-L/M` is no larger than the cone footprint
 //!    `lod_bias·slope·max(t, t_near)`.
 //!    The bricks of the last three nodes met on the way are kept in a 3-entry queue (§5.2).
 //! 2. **Integrate the node's segment** up to its exit face: constant nodes in closed form
@@ -202,7 +203,10 @@ pub fn raycast_volume(
                 queue[0] = Some(QueueEntry { slot, level: key.level, rel, scale });
             }
             let far = delta.iter().any(|d| d.abs() > DESCENT_DELTA);
-            if node.is_constant() || node.is_terminal() || size / m <= footprint || far || key.level as usize + 1 >= ORIGIN_LEVELS {
+            // A node at the deepest level is a leaf whatever its pointer says (a corrupt pool,
+            // F8): keys and digits stay within the u64 coordinates of the tree's levels.
+            let deepest = key.level >= tree.info.max_level;
+            if node.is_constant() || node.is_terminal() || size / m <= footprint || far || key.level as usize + 1 >= ORIGIN_LEVELS || deepest {
                 break;
             }
             if node.child_tile() == 0 {

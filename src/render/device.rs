@@ -4,7 +4,10 @@
 //! buffers, pipelines, bind groups, a timed dispatch and staging readback — so neither keeps
 //! a copy of its own. Every step reports failure as a [`GpuError`]: wgpu's validation and
 //! out-of-memory errors are caught in error scopes, not left to its panicking default handler.
+//! A lost device (testing.md F5) is an error too: the device-lost callback is recorded and
+//! every later step fails fast with it, and no wait on the GPU is unbounded ([`GPU_WAIT_LIMIT`]).
 
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use bevy::tasks::block_on;
@@ -17,6 +20,19 @@ pub enum GpuError {
     NoAdapter(String),
     #[error("{0}")]
     Failed(String),
+    /// The device was lost (driver reset, removal, `Device::destroy`): nothing more runs on it.
+    #[error("GPU device lost: {0}")]
+    DeviceLost(String),
+}
+
+/// The longest any wait for the GPU may take before it is reported as an error instead of
+/// blocking the caller (a hung or lost device must not hang the process; testing.md F5).
+/// Far above any one frame or dispatch of the tests on lavapipe.
+pub const GPU_WAIT_LIMIT: Duration = Duration::from_secs(60);
+
+/// The poll that waits for everything submitted, at most [`GPU_WAIT_LIMIT`].
+pub fn bounded_wait() -> wgpu::PollType {
+    wgpu::PollType::Wait { submission_index: None, timeout: Some(GPU_WAIT_LIMIT) }
 }
 
 /// The wgpu instance on the backends of `WGPU_BACKEND`, Vulkan where it is unset (lavapipe
@@ -53,6 +69,8 @@ pub struct GpuDevice {
     pub adapter: wgpu::Adapter,
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
+    /// Why the device was lost, from wgpu's device-lost callback.
+    lost: Arc<Mutex<Option<String>>>,
 }
 
 impl GpuDevice {
@@ -63,7 +81,20 @@ impl GpuDevice {
         let adapter = block_on(instance().request_adapter(&options)).map_err(|e| GpuError::NoAdapter(e.to_string()))?;
         let descriptor = wgpu::DeviceDescriptor { label: Some(label), required_limits: adapter.limits(), ..Default::default() };
         let (device, queue) = block_on(adapter.request_device(&descriptor)).map_err(|e| GpuError::Failed(format!("device: {e}")))?;
-        Ok(GpuDevice { adapter, device, queue })
+        let lost = Arc::new(Mutex::new(None));
+        let record = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            *record.lock().unwrap_or_else(|p| p.into_inner()) = Some(format!("{reason:?}: {message}"));
+        });
+        Ok(GpuDevice { adapter, device, queue, lost })
+    }
+
+    /// The device-lost error, once wgpu reported the loss.
+    pub fn check_lost(&self) -> Result<(), GpuError> {
+        match self.lost.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            Some(why) => Err(GpuError::DeviceLost(why.clone())),
+            None => Ok(()),
+        }
     }
 
     /// The adapter's name, as [`find_adapter`] gives it.
@@ -80,14 +111,25 @@ impl GpuDevice {
     /// Runs `f` in validation, out-of-memory and internal error scopes: the first error
     /// caught, prefixed by `what`, instead of wgpu's uncaptured-error panic.
     fn scoped<T>(&self, what: &str, f: impl FnOnce() -> Result<T, GpuError>) -> Result<T, GpuError> {
-        let scopes =
-            [wgpu::ErrorFilter::Validation, wgpu::ErrorFilter::OutOfMemory, wgpu::ErrorFilter::Internal].map(|filter| self.device.push_error_scope(filter));
+        // A destroyed device reports its loss in a poll: find out before making anything on
+        // it (some wgpu calls panic on a lost device, e.g. `create_buffer_init`'s mapping).
+        let _ = self.device.poll(wgpu::PollType::Poll);
+        self.check_lost()?;
+        // Locals drop in reverse order: should `f` panic, the scopes still pop innermost first
+        // (out of order, wgpu panics again while unwinding, which aborts the process).
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let out_of_memory = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let internal = self.device.push_error_scope(wgpu::ErrorFilter::Internal);
         let value = f();
         // Scopes pop innermost first; the error reported is the outermost one's (validation).
-        let mut caught = None;
-        for scope in scopes.into_iter().rev() {
-            caught = block_on(scope.pop()).or(caught);
+        let mut caught = block_on(internal.pop());
+        caught = block_on(out_of_memory.pop()).or(caught);
+        caught = block_on(validation.pop()).or(caught);
+        // A loss explains whatever failed.
+        if caught.is_some() {
+            let _ = self.device.poll(wgpu::PollType::Poll);
         }
+        self.check_lost()?;
         match caught {
             Some(e) => Err(GpuError::Failed(format!("{what}: {e}"))),
             None => value,
@@ -134,9 +176,11 @@ impl GpuDevice {
         })
     }
 
-    /// Waits until the queue is idle.
+    /// Waits until the queue is idle, at most [`GPU_WAIT_LIMIT`].
     fn wait(&self) -> Result<(), GpuError> {
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| GpuError::Failed(format!("poll: {e}")))
+        let polled = self.device.poll(bounded_wait());
+        self.check_lost()?;
+        polled.map(|_| ()).map_err(|e| GpuError::Failed(format!("poll: {e}")))
     }
 
     /// Submits one dispatch of `pipeline` with `group` and waits for it; the wall time of
@@ -173,11 +217,17 @@ impl GpuDevice {
             Ok(staging)
         })?;
         let (sent, mapped) = std::sync::mpsc::channel();
-        staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-            // The receiver is alive until after the wait below; a failed send changes nothing.
-            let _ = sent.send(r);
-        });
+        // In a scope too: on a lost device the map fails as a validation error, which wgpu's
+        // default handler would turn into a panic.
+        self.scoped("map readback", || {
+            staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                // The receiver is alive until after the wait below; a failed send changes nothing.
+                let _ = sent.send(r);
+            });
+            Ok(())
+        })?;
         self.wait()?;
+        self.check_lost()?;
         match mapped.try_recv() {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(GpuError::Failed(format!("map readback: {e}"))),

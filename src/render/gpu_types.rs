@@ -37,7 +37,9 @@ pub struct GpuVolume {
     pub brick_offset: u32,
     /// 1: σ per unit of node size ([`crate::production::VolumeInfo::scale_free`]).
     pub scale_free: u32,
-    pub pad_a: u32,
+    /// The tree's deepest level ([`crate::production::VolumeInfo::max_level`]): no descent
+    /// goes below it, whatever a (corrupt) node says (testing.md F8).
+    pub max_level: u32,
     pub pad_b: u32,
     pub pad_c: u32,
 }

@@ -128,6 +128,7 @@ pub fn layout_volumes(volumes: &[LayoutVolume], limits: PoolLimits) -> Result<Po
             tile_offset: layout.tiles,
             brick_offset: layout.slots,
             scale_free: v.info.scale_free as u32,
+            max_level: v.info.max_level,
             ..GpuVolume::default()
         });
         layout.nodes += v.tiles * v.info.n.pow(3);

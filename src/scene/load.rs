@@ -93,9 +93,18 @@ pub fn resolve(path: &Path, scene_dir: &Path) -> PathBuf {
 /// The producer of a volume description.
 pub fn make_producer(desc: &ProducerDesc, scene_dir: &Path) -> Result<(Arc<dyn BrickProducer>, Option<TransferFunction>), VolumeError> {
     Ok(match desc {
-        ProducerDesc::Shape(s) => (Arc::new(s.clone()), None),
-        ProducerDesc::Menger(s) => (Arc::new(s.clone()), None),
-        ProducerDesc::Noise(s) => (Arc::new(s.clone()), None),
+        ProducerDesc::Shape(s) => {
+            s.validate().map_err(VolumeError::Parameters)?;
+            (Arc::new(s.clone()), None)
+        }
+        ProducerDesc::Menger(s) => {
+            s.validate().map_err(VolumeError::Parameters)?;
+            (Arc::new(s.clone()), None)
+        }
+        ProducerDesc::Noise(s) => {
+            s.validate().map_err(VolumeError::Parameters)?;
+            (Arc::new(s.clone()), None)
+        }
         ProducerDesc::File(FileVolumeDesc { path, raw, n, m, tiling, transfer, detail }) => {
             let grid = load_volume(&resolve(path, scene_dir), raw.as_ref())?;
             let volume: Arc<dyn BrickProducer> = Arc::new(ExplicitVolume::new(&grid, *n, *m, *tiling)?);

@@ -72,6 +72,30 @@ pub fn trace(tree: &VolumeTree, ray: &LocalRay, step: f32, threshold: f32) -> (A
     (acc, stats, visits, t)
 }
 
+/// testing.md F8: a corrupt node pool with child-pointer loops. A slab filling the cube
+/// (bricks everywhere, M = 2, arity `n`) built to level 2 of 20; then every level-2 node's
+/// child tile is pointed back at tile 1, the level-1 tile holding its parent; with
+/// `self_loop` every level-1 node's instead, at tile 1, the tile holding the node itself.
+/// Descents never reach a terminal node: only the iteration cap (and the descent bounds)
+/// end the rays.
+pub fn child_loop_tree(n: u32, self_loop: bool) -> VolumeTree {
+    use gigavoxels::production::shapes::{Geometry, Shape};
+    let slab = Shape { geometry: Geometry::Slab { axis: 2, lo: 0.0, hi: 1.0 }, sigma: 1e-3, n, m: 2, max_level: 20, force_bricks: true, ..Shape::default() };
+    let mut t = tree(&slab, &gigavoxels::structure::UpToLevel(2));
+    let tile_len = n * n * n;
+    for index in tile_len..t.nodes.nodes().len() as u32 {
+        let node = t.nodes.get(index);
+        let level = t.keys[index as usize].level;
+        assert!(!node.is_constant() && !node.is_terminal(), "every node below the root is a brick node");
+        match level {
+            2 if !self_loop => t.nodes.set(index, node.with_child_tile(1)),
+            1 if self_loop => t.nodes.set(index, node.with_child_tile(1)),
+            _ => {}
+        }
+    }
+    t
+}
+
 /// FLIP (nv-flip) of `test` against `reference`: (mean, 95th percentile); the bench's
 /// metric, in the f32 the tests' budgets are written in (lossless: nv-flip computes in f32).
 pub fn flip(reference: &gigavoxels::reference::image::Image, test: &gigavoxels::reference::image::Image) -> (f32, f32) {

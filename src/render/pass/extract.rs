@@ -8,7 +8,7 @@ use bevy::render::Extract;
 use bevy::render::storage::ShaderBuffer;
 use bevy::render::sync_world::RenderEntity;
 
-use crate::components::{VolumeWorkingSet, VoxelCamera};
+use crate::components::{InvalidTransform, ValidCamera, VolumeWorkingSet, VoxelCamera};
 use crate::reference::instance::VolumeInstance;
 use crate::render::feedback::VolumeUpload;
 use crate::render::pack::PoolLayout;
@@ -19,11 +19,14 @@ pub(super) struct ExtractedVolumes {
     pub(super) volumes: Vec<(Entity, VolumeInstance)>,
 }
 
-pub(super) fn extract_volumes(mut out: ResMut<ExtractedVolumes>, volumes: Extract<Query<(Entity, &VolumeWorkingSet, &GlobalTransform, &InheritedVisibility)>>) {
+pub(super) fn extract_volumes(
+    mut out: ResMut<ExtractedVolumes>,
+    volumes: Extract<Query<(Entity, &VolumeWorkingSet, &GlobalTransform, &InheritedVisibility, Has<InvalidTransform>)>>,
+) {
     out.volumes.clear();
-    for (e, ws, xf, vis) in &volumes {
-        if !vis.get() {
-            continue; // hidden volumes are not drawn
+    for (e, ws, xf, vis, invalid) in &volumes {
+        if !vis.get() || invalid {
+            continue; // hidden volumes and volumes without a usable transform are not drawn
         }
         let mut instance = ws.0.clone();
         instance.world_from_volume = xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5));
@@ -32,13 +35,23 @@ pub(super) fn extract_volumes(mut out: ResMut<ExtractedVolumes>, volumes: Extrac
     out.volumes.sort_by_key(|(e, _)| *e);
 }
 
-/// Settings of a voxel camera in the render world.
+/// A voxel camera's last usable state in the render world: its settings, transform and
+/// projection (the pass unprojects with these, not with Bevy's extracted view, which is the
+/// camera as it is now, usable or not).
 #[derive(Component, Clone, Copy)]
-pub(super) struct ExtractedVoxelCamera(pub(super) VoxelCamera);
+pub(super) struct ExtractedVoxelCamera(pub(super) ValidCamera);
 
-pub(super) fn extract_voxel_cameras(mut commands: Commands, cameras: Extract<Query<(RenderEntity, &VoxelCamera)>>) {
-    for (e, settings) in &cameras {
-        commands.entity(e).insert(ExtractedVoxelCamera(*settings));
+pub(super) fn extract_voxel_cameras(mut commands: Commands, cameras: Extract<Query<(RenderEntity, Option<&ValidCamera>), With<VoxelCamera>>>) {
+    for (e, valid) in &cameras {
+        match valid {
+            Some(valid) => {
+                commands.entity(e).insert(ExtractedVoxelCamera(*valid));
+            }
+            // Never usable yet: no volumes drawn.
+            None => {
+                commands.entity(e).remove::<(ExtractedVoxelCamera, super::views::ViewRaycast)>();
+            }
+        }
     }
 }
 

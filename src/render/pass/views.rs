@@ -82,13 +82,15 @@ pub(super) fn prepare_views(
             continue;
         }
         let Some(size) = camera.physical_viewport_size else { continue };
-        let mut params = GpuRayParams::new(&settings.0, extracted.volumes.len() as u32);
+        // The camera's last usable state (testing.md H13), the same as `view` while usable.
+        let valid = &settings.0;
+        let mut params = GpuRayParams::new(&valid.settings, extracted.volumes.len() as u32);
         if let Some(fb) = &pools.feedback {
             params.volume_count = pools.volume_templates.len() as u32;
             params.frame = fb.frame;
         }
-        let gv_view = view_params(view.clip_from_view, view.world_from_view.affine(), view.viewport, size);
-        let eye = settings.0.eye.unwrap_or_else(|| view.world_from_view.translation().as_dvec3());
+        let gv_view = view_params(valid.clip_from_view, valid.world_from_view, view.viewport, size);
+        let eye = valid.settings.eye.unwrap_or_else(|| Vec3::from(valid.world_from_view.translation).as_dvec3());
         let origins = eye_origins(&pools.frames, pools.volume_templates.len(), eye);
         // Uniform buffers live with the view and are rewritten in place each frame.
         let uniforms = match uniforms.filter(|u| u.origins.size() >= origins.len() as u64) {
@@ -130,7 +132,7 @@ pub(super) fn prepare_views(
             None => make_main_groups(&device, &cache, &pipeline, &pools, &uniforms, depth),
         };
         let target_size = camera.physical_target_size.unwrap_or(size);
-        let view_fb = ViewFeedbackInputs { entity, size, target_size, mode: settings.0.feedback, lists, exact };
+        let view_fb = ViewFeedbackInputs { entity, size, target_size, mode: valid.settings.feedback, lists, exact };
         let Some((feedback, mode)) = prepare_view_feedback(&mut commands, &device, &queue, &cache, &pipeline, &pools, &streams, &shader_buffers, view_fb)
         else {
             continue; // the readback buffer is not on the GPU yet
