@@ -493,22 +493,8 @@ fn soak(renderer: SoakRenderer, frames: u32, size: u32, scenes: &[String], out: 
             SoakRenderer::Gpu => gigavoxels::soak::soak_gpu(name, frames, size),
         }
         .map_err(|e| e.to_string())?;
-        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
-        eprintln!(
-            "{name}: {} frames, {} tiles evicted, {} bricks produced, max {} bricks resident, end converged after {:?} frames, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB",
-            r.frames,
-            r.evicted,
-            r.produced,
-            r.max_resident_bricks,
-            r.end_converged_after,
-            r.end_flip.0,
-            r.end_flip.1,
-            mib(r.rss_start),
-            mib(r.rss_end)
-        );
-        if r.end_flip.0 > gigavoxels::soak::END_FLIP {
-            return Err(format!("{name}: the end picture differs from the preload (FLIP mean {:.4} > {})", r.end_flip.0, gigavoxels::soak::END_FLIP));
-        }
+        eprintln!("{r}");
+        r.verdict()?;
         reports.push(r);
     }
     let json = serde_json::json!({

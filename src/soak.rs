@@ -111,6 +111,55 @@ fn pool_bytes<'a>(caches: impl Iterator<Item = &'a crate::cache::VolumeCache>) -
         .sum()
 }
 
+/// Resident-memory growth allowed from the end of the warm-up to the end of a scene's soak,
+/// beyond the CPU mirror of the pools filling up ([`SceneSoak::pool_bytes`]): 32 MiB.
+pub const MEMORY_BOUND: u64 = 32 << 20;
+
+impl SceneSoak {
+    /// The end checks: the still view converged, its picture matches the preload (FLIP mean
+    /// ≤ [`END_FLIP`]), resident memory within the pools' growth + [`MEMORY_BOUND`].
+    pub fn verdict(&self) -> Result<(), String> {
+        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+        if self.end_converged_after.is_none() {
+            return Err(format!("{}: the still end view did not converge", self.scene));
+        }
+        if self.end_flip.0 > END_FLIP {
+            return Err(format!("{}: end picture vs preload FLIP mean {:.4} > {END_FLIP}", self.scene, self.end_flip.0));
+        }
+        if self.rss_end > self.rss_start + self.pool_bytes + MEMORY_BOUND {
+            return Err(format!(
+                "{}: resident memory {:.1} → {:.1} MiB (pools {:.1} MiB)",
+                self.scene,
+                mib(self.rss_start),
+                mib(self.rss_end),
+                mib(self.pool_bytes)
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl std::fmt::Display for SceneSoak {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+        write!(
+            f,
+            "{}: {} frames, {} tiles evicted, {} produced, max {} bricks resident, end converged after {:?}, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB (pools {:.1} MiB)",
+            self.scene,
+            self.frames,
+            self.evicted,
+            self.produced,
+            self.max_resident_bricks,
+            self.end_converged_after,
+            self.end_flip.0,
+            self.end_flip.1,
+            mib(self.rss_start),
+            mib(self.rss_end),
+            mib(self.pool_bytes)
+        )
+    }
+}
+
 /// Why a soak failed: the first broken check, with where.
 #[derive(Debug, thiserror::Error)]
 pub enum SoakError {
