@@ -17,11 +17,12 @@ fn slot_origin(p: BrickPacking, slot: u32) -> vec3<u32> {
     return vec3<u32>(p.side * (slot % p.per_x), p.side * ((slot / p.per_x) % p.per_y), p.origin_z + p.side * (slot / layer));
 }
 
-// Node-local bounds of a fetch: the centres of the outermost apron texels (src/structure/
-// brick_pool.rs `apron_bounds`), so gradient samples ½ voxel past a face read the apron
-// (testing.md H12) and no fetch reaches a neighbouring slot.
+// Node-local bounds of a fetch: the centres of the outermost apron texels less
+// FETCH_MARGIN texels (src/structure/brick_pool.rs `apron_bounds`, `FETCH_MARGIN`), so
+// gradient samples ½ voxel past a face read the apron (testing.md H12) and no fetch reaches
+// a neighbouring slot, even with the rounding of normalised coordinates.
 fn apron_bounds(m: u32) -> vec2<f32> {
-    let a = (f32(APRON) - 0.5) / f32(m);
+    let a = (f32(APRON) - 0.5 - bitcast<f32>(#{FETCH_MARGIN_BITS}u)) / f32(m);
     return vec2<f32>(-a, 1.0 + a);
 }
 

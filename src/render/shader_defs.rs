@@ -6,6 +6,7 @@ use crate::cache::LIST_LEN;
 use crate::reference::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS};
 use crate::reference::raycast::{MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
 use crate::structure::APRON;
+use crate::structure::brick_pool::FETCH_MARGIN;
 use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
 
 /// Visits recorded per ray by the contract kernel.
@@ -27,6 +28,7 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("NODE_TERMINAL_BIT", NODE_TERMINAL_BIT),
         ("NODE_CONSTANT_BIT", NODE_CONSTANT_BIT),
         ("APRON", APRON),
+        ("FETCH_MARGIN_BITS", FETCH_MARGIN.to_bits()),
         ("MIN_DIR_BITS", MIN_DIR.to_bits()),
         ("GV_ORIGIN_LEVELS", ORIGIN_LEVELS as u32),
         ("GV_DELTA_LIMIT", DELTA_LIMIT as u32),

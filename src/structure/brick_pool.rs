@@ -20,11 +20,21 @@ use super::voxel::Voxel;
 /// Voxels of apron on each side of a brick.
 pub const APRON: u32 = 1;
 
+/// Texels a fetch keeps inside the centres of the outermost stored voxels. A fetch exactly
+/// at such a centre gives the next slot's voxel weight 0 only in exact arithmetic: the GPU's
+/// normalised coordinate `texel / atlas_size`, multiplied back by the sampler, is off by up
+/// to `texel · 2^-23` (2.4e-4 texels at 2048), which on the wrong side gives the neighbouring
+/// slot — whatever brick the LRU put there — a weight of that size, so a picture would depend
+/// on slot placement. 1/256 texel is 16× that error and moves a gradient sample by 1/256 of
+/// a voxel.
+pub const FETCH_MARGIN: f32 = 1.0 / 256.0;
+
 /// The node-local range of a brick fetch: `u` whose texel `APRON + u·M` lies between the
-/// centres of the first and the last stored voxel, `[(½ − APRON)/M, 1 + (APRON − ½)/M]`
+/// centres of the first and the last stored voxel, less [`FETCH_MARGIN`]:
+/// `[(½ + margin − APRON)/M, 1 + (APRON − ½ − margin)/M]`
 /// (shaders/gv/brick.wgsl `atlas_uvw` clamps to the same bounds).
 pub fn apron_bounds(m: u32) -> (f32, f32) {
-    let a = (APRON as f32 - 0.5) / m as f32;
+    let a = (APRON as f32 - 0.5 - FETCH_MARGIN) / m as f32;
     (-a, 1.0 + a)
 }
 
