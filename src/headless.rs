@@ -177,7 +177,8 @@ pub struct Convergence {
     /// `None` if it stopped at the frame limit first.
     pub converged_at: Option<u64>,
     /// Streaming: the frame from which the pools held only current data and refused the
-    /// rest ([`POOL_LIMITED_FRAMES`] updates in a row inserted and evicted nothing): the
+    /// rest at the coarsest LOD scale the F4 controller allows
+    /// ([`POOL_LIMITED_FRAMES`] updates in a row inserted and evicted nothing): the
     /// picture can no longer change, so the loop stops there instead of at the frame limit.
     pub pool_limited_at: Option<u64>,
 }
@@ -424,7 +425,8 @@ impl HeadlessSession {
                 }
                 // A truncated list may have lost uses (never requests, which come first), but
                 // do not call it converged on incomplete feedback.
-                if st.pool_full > 0 && st.produced == 0 && st.evicted == 0 && !awaiting {
+                // Refusals while the LOD still coarsens (fault F4) are not terminal.
+                if st.pool_full > 0 && st.produced == 0 && st.evicted == 0 && st.lod_capped && !awaiting {
                     if stuck == 0 {
                         stuck_since = st.frame;
                     }
@@ -435,7 +437,7 @@ impl HeadlessSession {
                 } else {
                     stuck = 0;
                 }
-                if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated {
+                if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated || !st.lod_settled {
                     last_change = st.frame;
                 } else if st.feedback_frame > last_change {
                     return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: Some(st.feedback_frame), pool_limited_at: None });

@@ -332,6 +332,9 @@ fn render(args: &RenderArgs) -> Result<(), String> {
                             (None, Some(_)) => Some("pool_limited"),
                             _ => None,
                         },
+                        // Fault F4: above 1, the pools could not hold the view at the camera's
+                        // LOD and the volumes were drawn coarser until it fit.
+                        "lod_scale": frame.stream.last().map(|s| s.lod_scale),
                         "per_frame": frame.stream,
                     }));
                 }

@@ -6,9 +6,11 @@
 //! After every frame the soak checks the cache invariants of every volume (pointers name
 //! resident slots, parents outlive children, reference counts exact: `VolumeCache::check`),
 //! that nothing the frame's feedback used was evicted by that frame's insertions, and (CPU
-//! twin) that no pixel is NaN. At the end it lets the still camera converge and compares the
-//! picture with a preload of the same view (FLIP mean ≤ [`END_FLIP`]), and it reports the
-//! process's resident memory at the start and the end.
+//! twin) that no pixel is NaN. The close-ups do not fit the pools, so the LOD controller
+//! (fault F4, `cache::lod_control`) coarsens them; the soak reports the largest scale. At the
+//! end it lets the still camera converge — the scale back at 1, since that view fits — and
+//! compares the picture with a preload of the same view (FLIP mean ≤ [`END_FLIP`]), and it
+//! reports the process's resident memory at the start and the end.
 //!
 //! The GPU soak drives the Bevy stages in a `HeadlessSession` the same way; its pixels are
 //! read only at the end (a capture per frame would double the frames, and the 8-bit
@@ -88,6 +90,10 @@ pub struct SceneSoak {
     pub produced: u64,
     /// Most bricks resident at once (all volumes).
     pub max_resident_bricks: u64,
+    /// The largest LOD scale the pools forced along the path (fault F4), and the scale at
+    /// the end (the still view fits the pools: 1).
+    pub max_lod_scale: f32,
+    pub end_lod_scale: f32,
     /// Frames the still camera took to converge at the end (`None`: not within the limit).
     pub end_converged_after: Option<u32>,
     /// FLIP mean / p95 of the end picture against a preload of the same view.
@@ -123,6 +129,9 @@ impl SceneSoak {
         if self.end_converged_after.is_none() {
             return Err(format!("{}: the still end view did not converge", self.scene));
         }
+        if self.end_lod_scale != 1.0 {
+            return Err(format!("{}: the still end view, which fits the pools, ended at LOD scale {}", self.scene, self.end_lod_scale));
+        }
         if self.end_flip.0 > END_FLIP {
             return Err(format!("{}: end picture vs preload FLIP mean {:.4} > {END_FLIP}", self.scene, self.end_flip.0));
         }
@@ -144,12 +153,14 @@ impl std::fmt::Display for SceneSoak {
         let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
         write!(
             f,
-            "{}: {} frames, {} tiles evicted, {} produced, max {} bricks resident, end converged after {:?}, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB (pools {:.1} MiB)",
+            "{}: {} frames, {} tiles evicted, {} produced, max {} bricks resident, LOD scale up to {} (end {}), end converged after {:?}, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB (pools {:.1} MiB)",
             self.scene,
             self.frames,
             self.evicted,
             self.produced,
             self.max_resident_bricks,
+            self.max_lod_scale,
+            self.end_lod_scale,
             self.end_converged_after,
             self.end_flip.0,
             self.end_flip.1,
@@ -260,8 +271,10 @@ pub fn soak_cpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
             report.evicted += st.evicted;
             report.produced += st.produced;
             report.max_resident_bricks = report.max_resident_bricks.max(st.resident_bricks);
+            report.max_lod_scale = report.max_lod_scale.max(st.lod_scale);
+            report.end_lod_scale = st.lod_scale;
             if f > frames {
-                still = if st.requests == 0 && st.produced == 0 { still + 1 } else { 0 };
+                still = if st.requests == 0 && st.produced == 0 && st.lod_settled { still + 1 } else { 0 };
                 if still >= 3 {
                     report.end_converged_after = Some(f - frames);
                     break;
@@ -293,12 +306,14 @@ pub fn soak_gpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
         report.evicted += st.evicted;
         report.produced += st.produced;
         report.max_resident_bricks = report.max_resident_bricks.max(st.resident_bricks);
+        report.max_lod_scale = report.max_lod_scale.max(st.lod_scale);
     }
     report.pool_bytes = session.pool_use().iter().map(|p| p.bytes_allocated * 2).sum();
     session.set_view(&desc.camera, &desc.settings, FeedbackMode::UsageStamps);
     let conv = session.converge(END_FRAMES).map_err(|e| fail(frames, e.to_string()))?;
     session.check_caches().map_err(|e| fail(frames + conv.frames, e))?;
     report.end_converged_after = conv.converged_at.map(|_| conv.frames);
+    report.end_lod_scale = session.stream.last().map_or(1.0, |s| s.lod_scale);
     let image = session.capture().map_err(|e| fail(frames + conv.frames, e.to_string()))?;
     // Before the preload, which loads its own copy of the scene's data.
     report.rss_end = rss_bytes();

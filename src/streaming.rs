@@ -113,6 +113,13 @@ pub struct StreamFrameStats {
     pub truncated: bool,
     /// Insertions refused because the pools held only current data.
     pub pool_full: u64,
+    /// The largest LOD scale of the volumes (fault F4, [`crate::cache::lod_control`]).
+    pub lod_scale: f32,
+    /// Every volume's LOD scale is final for a still camera.
+    pub lod_settled: bool,
+    /// A volume refused insertions and no coarser LOD will be tried (the largest scale, or
+    /// the exact mode, which keeps the camera's LOD).
+    pub lod_capped: bool,
     /// The exact mode is stopping rays on missing data this frame.
     pub exact: bool,
 }
@@ -186,6 +193,7 @@ fn extract_streams(mut main: ResMut<MainWorld>, out: Option<ResMut<ExtractedStre
         .iter()
         .map(|(e, _)| main.get::<GlobalTransform>(*e).map_or(Affine3A::IDENTITY, |xf| xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5))))
         .collect();
+    out.lod_scales = layout.key.iter().map(|(e, _)| main.get::<VolumeStream>(*e).map_or(1.0, |s| s.volume.lod.scale())).collect();
     out.uploads = std::mem::take(&mut main.resource_mut::<StreamUploads>().0);
     out.frame = main.resource::<StreamClock>().0 as u32;
     out.exact = main.resource::<StreamStats>().0.exact;
@@ -380,6 +388,7 @@ fn request_production(
 
 fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeStream>, mut stats: ResMut<StreamStats>) {
     let Residency::Streaming(config) = &*residency else { return };
+    (stats.0.lod_scale, stats.0.lod_settled) = (1.0, true);
     for mut s in &mut streams {
         let s = &mut *s;
         let mut i = 0;
@@ -412,7 +421,15 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
             }
         }
         let after = s.volume.cache.counters;
-        stats.0.pool_full += after.pool_full - before.pool_full;
+        let refused = after.pool_full - before.pool_full;
+        stats.0.pool_full += refused;
+        // The exact mode has its own answer to full pools (it gives way to coarser data).
+        if !config.exact {
+            s.volume.lod.update(refused);
+        }
+        stats.0.lod_scale = stats.0.lod_scale.max(s.volume.lod.scale());
+        stats.0.lod_settled &= s.volume.lod.settled();
+        stats.0.lod_capped |= refused > 0 && (config.exact || s.volume.lod.at_cap());
         stats.0.produced += after.bricks_produced - before.bricks_produced;
         stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
         stats.0.in_flight += (s.tasks.len() + s.ready.len()) as u64;

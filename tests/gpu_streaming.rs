@@ -137,6 +137,37 @@ fn mesh_wall_hides_what_is_behind_it() {
     assert!(frame.stream.iter().rev().take(3).all(|f| f.requests == 0));
 }
 
+/// Fault F4 on the Bevy path: pools far smaller than the working set coarsen the cloud's
+/// LOD (`cache::lod_control`, the scale sent to WGSL as `GpuVolume::lod_scale`) until what
+/// the rays ask for fits; the stream then converges ("complete", not "pool_limited") on the
+/// picture of a CPU preload whose LOD bias is the final scale (FLIP mean ≤ 0.01).
+#[test]
+fn f4_gpu_pools_too_small_coarsen_the_lod_until_the_view_fits() {
+    let mut desc = small("cloud", SIZE);
+    desc.streaming =
+        StreamingConfig { pool: TreeLimits { node_tiles: 6, brick_slots: 41 }, max_requests: 4, max_upload_bytes: 512 << 10, ..StreamingConfig::default() };
+    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 300, ..GpuOptions::default() };
+    let frame = render_gpu_opts(&desc, &opts, |_| {}).expect("a GPU adapter");
+    let last = frame.stream.last().unwrap();
+    let refused: u64 = frame.stream.iter().map(|f| f.pool_full).sum();
+    let mut coarse = desc.clone();
+    coarse.settings.lod_bias *= last.lod_scale;
+    let (mean, p95) = flip(&preload_cpu(&coarse), &frame.image);
+    println!(
+        "F4 GPU ({}): converged at {:?} (pool limited {:?}) after {} frames at LOD scale {:.3}, {refused} refused; FLIP vs the preload at bias {:.3}: {mean:.4}/{p95:.4}",
+        frame.adapter,
+        frame.converged_at,
+        frame.pool_limited_at,
+        frame.stream.len(),
+        last.lod_scale,
+        coarse.settings.lod_bias
+    );
+    assert!(refused > 0, "the small pools must refuse requests");
+    assert!(frame.converged_at.is_some(), "the coarsened view must converge");
+    assert!(last.lod_scale > 1.0 && last.lod_settled, "the LOD scale must rise and settle: {last:?}");
+    assert!(mean <= 0.01, "the converged picture is not the preload at LOD bias {}: FLIP mean {mean}", coarse.settings.lod_bias);
+}
+
 /// Pools far smaller than the working set: no panic, uploads within the cap (beyond the
 /// first insertion of a frame), residency within the pools, and a picture.
 #[test]
@@ -264,8 +295,9 @@ fn gpu_producers_keep_the_picture(names: &[&str]) {
         let bytes = |f: &GpuFrame| f.stream.iter().map(|s| s.upload_bytes).sum::<u64>();
         let produced = |f: &GpuFrame| f.stream.iter().map(|s| s.produced).sum::<u64>();
         let differing = cpu.image.pixels.iter().zip(&gpu.image.pixels).filter(|(a, b)| a != b).count();
+        let max_diff = cpu.image.pixels.iter().zip(&gpu.image.pixels).flat_map(|(a, b)| (0..4).map(move |c| (a[c] - b[c]).abs())).fold(0.0f32, f32::max);
         println!(
-            "{name} ({}): CPU-produced {} bricks, {} B uploaded; GPU-produced {} bricks, {} B uploaded ({:.1} %); converged at {:?} / {:?}; {differing} pixels differ",
+            "{name} ({}): CPU-produced {} bricks, {} B uploaded; GPU-produced {} bricks, {} B uploaded ({:.1} %); converged at {:?} / {:?}; {differing} pixels differ (max {max_diff:.2e})",
             gpu.adapter,
             produced(&cpu),
             bytes(&cpu),

@@ -644,6 +644,7 @@ fn watertight_shells_on_the_gpu_kernel() {
                 producer: shell.clone(),
                 world_from_volume: bevy::math::Affine3A::IDENTITY,
                 transfer: None,
+                lod_scale: 1.0,
             }
             .with_gpu_bricks();
             let packed = gigavoxels::render::pack::pack_scene(&[volume], gpu::pool_limits(&adapter)).unwrap();
@@ -816,7 +817,7 @@ fn converge(volumes: &mut [StreamedVolume], camera: &Camera, settings: &RenderSe
     for f in 1..=max {
         let (_, frames) = stream_cpu(volumes, camera, settings, config, FeedbackMode::UsageStamps, 1, 0);
         let fr = frames.last().unwrap();
-        quiet = if fr.requests == 0 && fr.produced == 0 { quiet + 1 } else { 0 };
+        quiet = if fr.requests == 0 && fr.produced == 0 && fr.lod_settled { quiet + 1 } else { 0 };
         if quiet == 3 {
             return Some(f);
         }

@@ -62,9 +62,69 @@ fn converges_to_preload_for_every_builtin() {
     }
 }
 
+/// Streams a still camera in chunks of 10 frames (feedback 1 frame late) until the rays ask
+/// for nothing and the LOD controller has settled (3 quiet frames), at most `max` frames.
+/// Returns the picture, the frames it took (None: not settled) and the last frame's counters.
+fn settle(
+    volumes: &mut [gigavoxels::cache::StreamedVolume],
+    desc: &SceneDesc,
+    max: u32,
+) -> (gigavoxels::reference::image::Image, Option<u32>, gigavoxels::cache::StreamFrame) {
+    let mut taken = 0;
+    loop {
+        let (image, frames) = stream_cpu(volumes, &desc.camera, &desc.settings, &desc.streaming, FeedbackMode::UsageStamps, 10, 1);
+        taken += 10;
+        let last = *frames.last().unwrap();
+        if frames.iter().rev().take(3).all(|f| f.requests == 0 && f.produced == 0 && f.lod_settled) {
+            return (image, Some(taken), last);
+        }
+        if taken >= max {
+            return (image, None, last);
+        }
+    }
+}
+
+/// Fault F4 (testing.md): pools far smaller than the working set (4 node tiles and 25
+/// bricks, where the view needs 6 tiles at 48²). Nothing current is evicted, the extra
+/// requests are deferred, and the LOD controller (`cache::lod_control`) coarsens the cloud
+/// until what the rays ask for fits: the stream settles (no requests, a final scale > 1) on
+/// the picture of a preload whose camera LOD bias is that scale (FLIP mean ≤ 0.01) — coarser,
+/// with no holes. Backing away, the scale walks back to 1 and the full picture returns.
+#[test]
+fn f4_working_set_larger_than_the_pools_coarsens_until_it_fits() {
+    let mut desc = small("cloud");
+    desc.streaming =
+        StreamingConfig { pool: TreeLimits { node_tiles: 4, brick_slots: 25 }, max_requests: 4, max_upload_bytes: 512 << 10, ..StreamingConfig::default() };
+    let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
+    let (image, settled, last) = settle(&mut volumes, &desc, 300);
+    let scale = volumes[0].lod.scale();
+    let mut coarse = desc.clone();
+    coarse.settings.lod_bias *= scale;
+    let (mean, p95) = flip(&preload_image(&coarse), &image);
+    let (full, _) = flip(&preload_image(&desc), &image);
+    println!(
+        "F4: settled after {settled:?} frames at LOD scale {scale:.3} ({} bricks resident of 25, {} refused in all); FLIP vs the preload at bias {:.3}: {mean:.4}/{p95:.4}, vs the camera's LOD {full:.4}",
+        last.resident_bricks, volumes[0].cache.counters.pool_full, coarse.settings.lod_bias
+    );
+    assert!(settled.is_some(), "the controller did not settle within 300 frames");
+    assert!(scale > 1.0, "a working set larger than the pools must coarsen the LOD");
+    assert!(volumes[0].cache.counters.pool_full > 0, "the small pools must have refused requests");
+    assert!(mean <= 0.01, "the settled picture is not the preload at LOD bias {scale}: FLIP mean {mean}");
+    volumes[0].cache.check().unwrap();
+    // Back away: the view fits at the camera's LOD again.
+    let mut far = desc.clone();
+    far.camera.position = [0.0, 1.2, 8.8];
+    let (image, settled, _) = settle(&mut volumes, &far, 300);
+    let (mean, _) = flip(&preload_image(&far), &image);
+    println!("F4 backed away: settled after {settled:?} frames at LOD scale {}; FLIP vs the preload {mean:.4}", volumes[0].lod.scale());
+    assert!(settled.is_some() && volumes[0].lod.scale() == 1.0, "backing away must bring the LOD scale back to 1");
+    assert!(mean <= 0.01, "did not recover after backing away: FLIP {mean}");
+}
+
 /// Pools far smaller than the working set (4 of the 6 tiles the view needs at 48²): no panic,
 /// invariants hold, every frame's upload within its cap, the picture coarser but never with
-/// holes; backing the camera away recovers the full picture.
+/// holes; backing the camera away recovers the full picture (the LOD scale walking back to 1,
+/// 13 frames a step, hence up to 100 frames).
 #[test]
 fn small_pools_degrade_and_recover() {
     let mut desc = small("cloud");
@@ -97,7 +157,7 @@ fn small_pools_degrade_and_recover() {
     let mut far = desc.clone();
     far.camera.position = [0.0, 1.2, 8.8];
     let far_reference = preload_image(&far);
-    let (image, frames) = stream_cpu(&mut volumes, &far.camera, &far.settings, &far.streaming, FeedbackMode::UsageStamps, 40, 1);
+    let (image, frames) = stream_cpu(&mut volumes, &far.camera, &far.settings, &far.streaming, FeedbackMode::UsageStamps, 100, 1);
     let (mean, _) = flip(&far_reference, &image);
     println!("backed away: FLIP {mean:.4}, requests in the last frame {}", frames.last().unwrap().requests);
     assert!(mean <= 0.01, "did not recover after backing away: FLIP {mean}");

@@ -70,6 +70,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("brick_offset", offset_of!(GpuVolume, brick_offset)),
             ("scale_free", offset_of!(GpuVolume, scale_free)),
             ("max_level", offset_of!(GpuVolume, max_level)),
+            ("lod_scale", offset_of!(GpuVolume, lod_scale)),
         ],
         size_of::<GpuVolume>(),
     );

@@ -18,7 +18,7 @@ struct GpuVolume {
     brick_offset: u32,
     scale_free: u32,
     max_level: u32,
-    pad_b: u32,
+    lod_scale: f32,
     pad_c: u32,
 }
 

@@ -63,7 +63,7 @@ fn volume_ray(view: GpuViewParams, vi: u32, pr: PixelRay, t_max: f32) -> VolumeR
     let tn = pr.t_near * k;
     let t_start = max(box.x, tn);
     let t_end = min(box.y, t_max * k);
-    out.ray = LocalRay(table, d, t_start, t_end, tn, view.slope * params.lod_bias);
+    out.ray = LocalRay(table, d, t_start, t_end, tn, view.slope * params.lod_bias * volumes[vi].lod_scale);
     out.entry = t_start / k;
     out.hit = t_end > t_start;
     return out;

@@ -1,15 +1,18 @@
 //! Ray-guided streaming (paper §3, §5.3, §6): the node and brick pools as LRU caches over
 //! fixed slots, the CPU mirror of the resident tree, and the CPU twin of the streaming loop.
 //!
+//! * [`lod_control`]: fault F4, the LOD coarsened until the working set fits the pools.
 //! * [`lru`]: an O(1) LRU of slots with frame stamps.
 //! * [`volume_cache`]: one volume's resident tree, requests, insertion and eviction.
 //! * [`stream`]: the frame loop on the CPU and the exact mode; the Bevy stages
 //!   (`crate::streaming`) run the same steps on the GPU's feedback.
 
+pub mod lod_control;
 pub mod lru;
 pub mod stream;
 pub mod volume_cache;
 
+pub use lod_control::LodControl;
 pub use lru::Lru;
 pub use stream::{FeedbackMode, LIST_LEN, NODE_LIST_WINDOW, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
 pub use volume_cache::{Insert, ProducedTile, VolumeCache, produce_children, produce_children_on};

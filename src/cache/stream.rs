@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use bevy::math::{Affine3A, Vec3};
 
+use super::lod_control::LodControl;
 use super::volume_cache::{Insert, ProducedTile, VolumeCache, produce_children};
 use crate::production::BrickProducer;
 use crate::reference::camera::{Camera, CameraFrame};
@@ -85,13 +86,16 @@ pub struct StreamedVolume {
     pub producer: Arc<dyn BrickProducer>,
     pub world_from_volume: Affine3A,
     pub transfer: Option<Arc<(TransferFunction, PreIntegratedTable)>>,
+    /// The LOD coarsening under pool pressure (fault F4), updated after each frame's
+    /// insertions.
+    pub lod: LodControl,
 }
 
 impl StreamedVolume {
     /// An empty cache (root only) for `producer`.
     pub fn new(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, limits: TreeLimits) -> Result<Self, TreeError> {
         let cache = VolumeCache::new(producer.as_ref(), limits)?;
-        Ok(StreamedVolume { cache, producer, world_from_volume, transfer: None })
+        Ok(StreamedVolume { cache, producer, world_from_volume, transfer: None, lod: LodControl::default() })
     }
     /// The same volume as the preload's instance type, drawing the resident tree.
     pub fn instance(&self) -> VolumeInstance {
@@ -100,6 +104,7 @@ impl StreamedVolume {
             producer: self.producer.clone(),
             world_from_volume: self.world_from_volume,
             transfer: self.transfer.clone(),
+            lod_scale: self.lod.scale(),
         }
     }
 }
@@ -240,6 +245,12 @@ pub struct StreamFrame {
     pub resident_bricks: u64,
     /// Insertions refused because the pools held only current data.
     pub pool_full: u64,
+    /// The largest LOD scale of the volumes after this frame (fault F4; 1 = the camera's).
+    pub lod_scale: f32,
+    /// Every volume's LOD scale is final for a still camera ([`LodControl::settled`]).
+    pub lod_settled: bool,
+    /// A volume refused insertions at the largest LOD scale: the pools cannot hold the view.
+    pub lod_capped: bool,
     /// The rays of the frame this feedback came from (`frame`): nodes integrated, node
     /// fetches, samples and iteration-cap hits, summed over all rays, and the CPU threads
     /// that cast them.
@@ -277,7 +288,7 @@ pub fn apply_feedback(
     camera: &CameraFrame,
     config: &StreamingConfig,
 ) -> StreamFrame {
-    let mut out = StreamFrame { frame: frame_no, ..Default::default() };
+    let mut out = StreamFrame { frame: frame_no, lod_scale: 1.0, lod_settled: true, ..Default::default() };
     for (v, fb) in volumes.iter_mut().zip(feedback) {
         let before = v.cache.counters;
         v.cache.begin_frame(frame_no);
@@ -320,7 +331,12 @@ pub fn apply_feedback(
         let after = v.cache.counters;
         out.produced += after.bricks_produced - before.bricks_produced;
         out.evicted += after.tiles_evicted - before.tiles_evicted;
-        out.pool_full += after.pool_full - before.pool_full;
+        let refused = after.pool_full - before.pool_full;
+        out.pool_full += refused;
+        v.lod.update(refused);
+        out.lod_scale = out.lod_scale.max(v.lod.scale());
+        out.lod_settled &= v.lod.settled();
+        out.lod_capped |= refused > 0 && v.lod.at_cap();
         out.resident_nodes += v.cache.resident_tiles() as u64 * n.pow(3) as u64;
         out.resident_bricks += v.cache.resident_bricks() as u64;
     }

@@ -26,6 +26,10 @@ pub struct VolumeInstance {
     pub world_from_volume: Affine3A,
     /// Transfer function of scalar volumes, with its pre-integration table.
     pub transfer: Option<Arc<(TransferFunction, PreIntegratedTable)>>,
+    /// Multiplies the cone slope of this volume's rays (1: the camera's LOD). The streaming
+    /// caches raise it when the working set does not fit the pools (fault F4,
+    /// [`crate::cache::lod_control`] — set there, read here and by WGSL `volume_ray`).
+    pub lod_scale: f32,
 }
 
 /// Why a transform cannot be used (H13).
@@ -63,7 +67,7 @@ impl VolumeInstance {
     /// Builds the tree of `producer` refined where `policy` asks, placed by `world_from_volume`.
     pub fn build(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, policy: &dyn RefinePolicy, limits: TreeLimits) -> Result<Self, TreeError> {
         let tree = VolumeTree::build(producer.as_ref(), policy, limits)?;
-        Ok(VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None })
+        Ok(VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None, lod_scale: 1.0 })
     }
 
     /// Inverse transpose of the linear part, for normals.

@@ -69,7 +69,7 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
             hits.push(VolumeHit {
                 volume: i,
                 world_entry: t_start / k,
-                ray: LocalRay { origin: o, dir: d, t_start, t_end: t1, t_near, slope: ray.slope * lod_bias },
+                ray: LocalRay { origin: o, dir: d, t_start, t_end: t1, t_near, slope: ray.slope * lod_bias * v.lod_scale },
             });
         }
     }

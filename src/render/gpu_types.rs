@@ -8,7 +8,7 @@
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
 //!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug 48 preintegration
-//!  160  scale_free pad pad pad
+//!  160  scale_free max_level lod_scale pad
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -40,7 +40,8 @@ pub struct GpuVolume {
     /// The tree's deepest level ([`crate::production::VolumeInfo::max_level`]): no descent
     /// goes below it, whatever a (corrupt) node says (testing.md F8).
     pub max_level: u32,
-    pub pad_b: u32,
+    /// Multiplies the cone slope of this volume's rays ([`crate::reference::instance::VolumeInstance::lod_scale`]).
+    pub lod_scale: f32,
     pub pad_c: u32,
 }
 

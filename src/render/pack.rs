@@ -129,6 +129,7 @@ pub fn layout_volumes(volumes: &[LayoutVolume], limits: PoolLimits) -> Result<Po
             brick_offset: layout.slots,
             scale_free: v.info.scale_free as u32,
             max_level: v.info.max_level,
+            lod_scale: 1.0,
             ..GpuVolume::default()
         });
         layout.nodes += v.tiles * v.info.n.pow(3);
@@ -180,6 +181,7 @@ pub fn pack_scene(volumes: &[VolumeInstance], limits: PoolLimits) -> Result<Pack
         }
         let mut gpu = *gpu;
         set_transform(&mut gpu, v.world_from_volume);
+        gpu.lod_scale = v.lod_scale;
         packed.volumes.push(gpu);
     }
     Ok(packed)

@@ -64,6 +64,8 @@ pub struct ExtractedStreams {
     pub layout: Option<std::sync::Arc<PoolLayout>>,
     /// `world_from_volume` of each laid-out volume.
     pub transforms: Vec<Affine3A>,
+    /// LOD scale of each laid-out volume (fault F4: coarsened while its pools overflow).
+    pub lod_scales: Vec<f32>,
     pub uploads: Vec<VolumeUpload>,
     pub frame: u32,
     pub readback: Option<Handle<ShaderBuffer>>,

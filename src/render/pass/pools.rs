@@ -245,8 +245,9 @@ fn produce_on_gpu(
 
 fn write_stream_frame(pools: &mut GpuPools, queue: &RenderQueue, streams: &mut ExtractedStreams, layout: &PoolLayout) {
     let mut table = layout.volumes.clone();
-    for (g, xf) in table.iter_mut().zip(&streams.transforms) {
+    for (i, (g, xf)) in table.iter_mut().zip(&streams.transforms).enumerate() {
         set_transform(g, *xf);
+        g.lod_scale = streams.lod_scales.get(i).copied().unwrap_or(1.0);
     }
     queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
     pools.frames = table.iter().zip(&streams.transforms).map(|(g, xf)| (g.n, *xf)).collect();
