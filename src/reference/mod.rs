@@ -11,6 +11,7 @@ pub mod camera;
 pub mod debug_view;
 pub mod image;
 pub mod instance;
+pub mod lattice;
 pub mod oracle;
 pub mod origin;
 pub mod preload;

@@ -5,26 +5,59 @@
 //! field ([`BrickProducer::sample_f64`]) at each step's midpoint in f64, and composites
 //! with `α = 1 − e^{−σ·dt}` without early termination. Shading uses the same model as the
 //! mirror with a central-difference gradient of the field (half a finest voxel).
+//!
+//! The field is the producer's analytic one ([`OracleField::Analytic`], the *area*
+//! reference's truth) or its finest voxels reconstructed trilinearly as the bricks hold them
+//! ([`OracleField::FinestLattice`], the *matched* reference, [`super::lattice`]).
 
 use bevy::math::{DVec3, Vec3};
 
 use super::camera::Camera;
 use super::image::Image;
 use super::instance::VolumeInstance;
+use super::lattice::FinestLattice;
 use super::raycast::{Accum, RayStats};
 use super::render::{RenderError, for_each_pixel, volume_hits};
 use super::settings::RenderSettings;
 use super::shading::{ShadeParams, shade};
 use crate::structure::VoxelKind;
 
-/// Integrates one volume hit in f64; returns (premultiplied colour, transmittance factor).
+/// Which field the oracle integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OracleField {
+    /// [`crate::production::BrickProducer::sample_f64`]: the producer's analytic field.
+    Analytic,
+    /// The finest level's voxels of that field, interpolated trilinearly ([`FinestLattice`]).
+    FinestLattice,
+}
+
+/// Integrates one volume hit in f64 (the analytic field); returns the steps taken.
 pub fn oracle_volume(v: &VolumeInstance, origin: DVec3, dir: DVec3, t0: f64, t1: f64, oversample: f64, shade_p: &ShadeParams, acc: &mut (DVec3, f64)) -> u64 {
+    oracle_volume_in(v, None, origin, dir, t0, t1, oversample, shade_p, acc)
+}
+
+/// [`oracle_volume`] in the trilinear field of `lattice` where one is given.
+#[allow(clippy::too_many_arguments)]
+fn oracle_volume_in(
+    v: &VolumeInstance,
+    lattice: Option<&FinestLattice>,
+    origin: DVec3,
+    dir: DVec3,
+    t0: f64,
+    t1: f64,
+    oversample: f64,
+    shade_p: &ShadeParams,
+    acc: &mut (DVec3, f64),
+) -> u64 {
     let info = v.producer.info();
     let voxel = 1.0 / info.voxels_per_axis(info.max_level) as f64;
     let dt_max = voxel / oversample;
     let steps = ((t1 - t0) / dt_max).ceil().max(1.0) as u64;
     let dt = (t1 - t0) / steps as f64;
-    let field = |p: DVec3| v.producer.sample_f64(p.to_array());
+    let field = |p: DVec3| match lattice {
+        Some(l) => l.sample(p.to_array()),
+        None => v.producer.sample_f64(p.to_array()),
+    };
     let channel = if info.kind == VoxelKind::Material { 3 } else { 0 };
     let grad = |p: DVec3| {
         let h = 0.5 * voxel;
@@ -60,9 +93,24 @@ pub fn oracle_volume(v: &VolumeInstance, origin: DVec3, dir: DVec3, t0: f64, t1:
     steps
 }
 
-/// Renders the ground truth of a frame: `oversample` steps per finest voxel.
+/// Renders the ground truth of a frame: `oversample` steps per finest voxel, the analytic field.
 pub fn render_oracle(volumes: &[VolumeInstance], camera: &Camera, settings: &RenderSettings, oversample: f64) -> Result<Image, RenderError> {
+    render_oracle_field(volumes, camera, settings, oversample, OracleField::Analytic)
+}
+
+/// [`render_oracle`] integrating `field`.
+pub fn render_oracle_field(
+    volumes: &[VolumeInstance],
+    camera: &Camera,
+    settings: &RenderSettings,
+    oversample: f64,
+    field: OracleField,
+) -> Result<Image, RenderError> {
     settings.validate()?;
+    let lattices: Vec<FinestLattice> = match field {
+        OracleField::Analytic => Vec::new(),
+        OracleField::FinestLattice => volumes.iter().map(|v| FinestLattice::new(v.producer.as_ref())).collect(),
+    };
     let frame = camera.frame()?;
     let light = Vec3::from(settings.light_dir).normalize_or_zero();
     let (image, _, _) = for_each_pixel(&frame, settings, |_, ray| {
@@ -72,7 +120,8 @@ pub fn render_oracle(volumes: &[VolumeInstance], camera: &Camera, settings: &Ren
             let v = &volumes[hit.volume];
             let sp = ShadeParams { enabled: settings.shading, light, view: -ray.dir, normal_from_local: v.normal_from_local() };
             let r = &hit.ray;
-            stats.samples += oracle_volume(v, r.origin, r.dir.as_dvec3(), r.t_start as f64, r.t_end as f64, oversample, &sp, &mut acc);
+            stats.samples +=
+                oracle_volume_in(v, lattices.get(hit.volume), r.origin, r.dir.as_dvec3(), r.t_start as f64, r.t_end as f64, oversample, &sp, &mut acc);
         }
         (Accum { colour: acc.0.as_vec3(), transmittance: acc.1 as f32 }, stats)
     });
