@@ -108,6 +108,10 @@ fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
     let status = std::process::Command::new(exe()).args(["bench", "--quick", "--out"]).arg(&out).status().expect("gigavoxels runs");
     assert!(status.success(), "gigavoxels bench --quick failed (see its output above)");
     let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    for column in ["psnr_db", "flip_mean", "matched_psnr_db", "matched_flip_mean", "twin_flip_mean"] {
+        assert!(header.contains(&column), "bench.csv has no {column} column");
+    }
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     for name in gigavoxels::bench::SCENES {
         for view in VIEW_NAMES {

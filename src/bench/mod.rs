@@ -39,6 +39,7 @@ pub mod mesh_sdf;
 pub mod metrics;
 pub mod plot;
 pub mod producers;
+pub mod references;
 pub mod report;
 pub mod sweep;
 pub mod views;
@@ -53,6 +54,7 @@ use crate::headless::{GpuOptions, HeadlessSession};
 use crate::reference::image::Image;
 use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};
 use metrics::{ImageError, image_error, median_p95};
+pub use references::{Truth, box_downsample};
 
 /// What a bench run measures.
 #[derive(Clone, Debug)]
@@ -140,7 +142,10 @@ pub struct Row {
     pub pool_bytes_allocated: u64,
     /// A dense RGBA16F volume at every volume's finest level.
     pub dense_finest_bytes: u64,
+    /// Error against the *area* reference (the pixel's area, [`references`]).
     pub error: ImageError,
+    /// Error against the *matched* reference (the pixel centre, the finest voxels).
+    pub matched: ImageError,
     /// The reference session's time (the overview at the scene's settings) over the same,
     /// interleaved frames; NaN when not paired.
     pub paired_ms: f64,
@@ -149,6 +154,10 @@ pub struct Row {
     pub relative_time: f64,
     /// On the Pareto front of this scene's sweep (relative time, FLIP mean).
     pub pareto: bool,
+    /// CPU rows: FLIP mean of the GPU's picture at the same view against the CPU twin's (this
+    /// renderer with the bricks rounded through f16, as the atlas holds them) — a check on the
+    /// pictures, both ways at once, not on their errors.
+    pub twin_flip: Option<f64>,
 }
 
 impl Row {
@@ -174,6 +183,9 @@ pub struct SceneResult {
     pub rows: Vec<Row>,
     /// RMSE between the overview's oracle at `oversample` and at half of it.
     pub oracle_self_rmse: f64,
+    /// The area reference's own convergence at the overview: FLIP mean of `supersample`
+    /// against `2·supersample` rays per axis (full mode; `None` in quick mode).
+    pub area_self_flip: Option<f64>,
     /// The process's resident set before and after the scene ([`bench_all`]), and its peak
     /// during the scene where the kernel lets it be reset; bytes, 0 where unknown. All
     /// scenes run in one process: after − before is what the scene left behind.
@@ -200,9 +212,12 @@ pub fn quick_budget(scene: &str) -> f64 {
     }
 }
 
-/// Most a GPU view's FLIP against the oracle may exceed the CPU mirror's (the streamed GPU
-/// picture equals the preload's; the twin defines "correct").
-pub const TWIN_MARGIN: f64 = 0.01;
+/// Most a GPU view's picture may differ from the CPU twin's at the same view, FLIP mean,
+/// checked on the two pictures (both ways: a GPU picture *better* than the twin's is as wrong
+/// as a worse one; the twin defines "correct"). Measured at 40² on llvmpipe (Mesa 25.0.7):
+/// 0.0028 at the overviews (the 8-bit capture's rounding against the f32 twin), up to 0.0101
+/// at the sphere's deep zoom; twice that is the bound.
+pub const TWIN_MARGIN: f64 = 0.02;
 
 fn scene_dir() -> PathBuf {
     PathBuf::from(".")
@@ -219,41 +234,6 @@ fn dense_finest_bytes(desc: &SceneDesc) -> Result<u64, String> {
     Ok(total)
 }
 
-/// The oracle's picture of `desc`: `supersample²` rays per pixel on a regular grid, averaged
-/// in linear colour (the pixel's area, as the LOD's cone assumes).
-fn oracle(desc: &SceneDesc, oversample: f64, supersample: u32) -> Result<Image, String> {
-    let k = supersample.max(1);
-    // The oracle reads the producers only: build the trees for a 1-pixel camera.
-    let mut tiny = desc.clone();
-    (tiny.settings.width, tiny.settings.height) = (1, 1);
-    let scene = crate::scene::load::build_scene(tiny, &scene_dir()).map_err(|e| e.to_string())?;
-    let mut fine = desc.settings;
-    (fine.width, fine.height) = (desc.settings.width * k, desc.settings.height * k);
-    let fine = crate::reference::oracle::render_oracle(&scene.volumes, &desc.camera, &fine, oversample).map_err(|e| e.to_string())?;
-    Ok(box_downsample(&fine, k))
-}
-
-/// Averages `k × k` pixel blocks (linear colour).
-pub fn box_downsample(fine: &Image, k: u32) -> Image {
-    let (w, h) = (fine.width / k, fine.height / k);
-    let mut out = Image::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            let mut sum = [0.0f32; 4];
-            for dy in 0..k {
-                for dx in 0..k {
-                    let p = fine.get(x * k + dx, y * k + dy);
-                    for c in 0..4 {
-                        sum[c] += p[c];
-                    }
-                }
-            }
-            out.pixels[(y * w + x) as usize] = sum.map(|s| s / (k * k) as f32);
-        }
-    }
-    out
-}
-
 /// Measures one converged setting of a session: converge, capture, warm up, time. With
 /// `paired` (the reference session, converged at the overview's baseline) the two are
 /// stepped alternately frame by frame, so both see the same machine load; the row keeps the
@@ -261,7 +241,7 @@ pub fn box_downsample(fine: &Image, k: u32) -> Image {
 fn measure(
     session: &mut HeadlessSession,
     cfg: &BenchConfig,
-    reference: &Image,
+    reference: &Truth,
     row: &mut Row,
     mut paired: Option<&mut HeadlessSession>,
 ) -> Result<Image, String> {
@@ -311,7 +291,8 @@ fn measure(
     row.pool_bytes_in_use = pools.iter().map(|p| p.bytes_in_use).sum();
     row.pool_bytes_allocated = pools.iter().map(|p| p.bytes_allocated).sum();
     row.adapter = session.adapter.clone();
-    row.error = image_error(reference, &image);
+    row.error = image_error(&reference.area, &image);
+    row.matched = image_error(&reference.matched, &image);
     Ok(image)
 }
 
@@ -397,11 +378,16 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     let mut truth = Vec::new();
     for v in &views {
         let t = std::time::Instant::now();
-        truth.push(oracle(&v.apply(&desc), cfg.oversample, cfg.supersample)?);
-        log(&format!("{name}/{}: oracle in {:.1} s", v.name, t.elapsed().as_secs_f64()));
+        let (t_, cached) = references::truth(&v.apply(&desc), cfg.oversample, cfg.supersample)?;
+        truth.push(t_);
+        log(&format!("{name}/{}: references in {:.1} s{}", v.name, t.elapsed().as_secs_f64(), if cached { " (cached)" } else { "" }));
     }
-    let half = oracle(&views[0].apply(&desc), cfg.oversample / 2.0, cfg.supersample)?;
-    result.oracle_self_rmse = half.srgb_error(&truth[0]).0;
+    let (half, _) = references::area(&views[0].apply(&desc), cfg.oversample / 2.0, cfg.supersample)?;
+    result.oracle_self_rmse = half.srgb_error(&truth[0].area).0;
+    if !cfg.quick {
+        let (double, _) = references::area(&views[0].apply(&desc), cfg.oversample, 2 * cfg.supersample)?;
+        result.area_self_flip = Some(metrics::flip(&double, &truth[0].area).0);
+    }
     let dir = cfg.out.join(name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
 
@@ -417,6 +403,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     // gigavoxels over the views (the first again from empty pools), then the sweeps at the overview.
     let mut session = new_session(&overview, Residency::Streaming(desc.streaming))?;
     let mut offset = views[0].offset;
+    let mut gpu_images = Vec::new();
     for (v, reference) in views.iter().zip(&truth) {
         let d = v.apply(&desc);
         if v.offset != offset {
@@ -427,7 +414,9 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         let mut row = base_row("gigavoxels", v.name, "baseline", "scene".into());
         let image = measure(&mut session, cfg, reference, &mut row, Some(&mut reference_session))?;
         image.save_png(&dir.join(format!("{}.png", v.name))).map_err(|e| e.to_string())?;
-        reference.save_png(&dir.join(format!("{}-oracle.png", v.name))).map_err(|e| e.to_string())?;
+        gpu_images.push(image);
+        reference.area.save_png(&dir.join(format!("{}-oracle.png", v.name))).map_err(|e| e.to_string())?;
+        reference.matched.save_png(&dir.join(format!("{}-matched.png", v.name))).map_err(|e| e.to_string())?;
         log(&describe(&row));
         result.rows.push(row);
     }
@@ -487,7 +476,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     drop(reference_session);
 
     // The CPU mirror per view (from the preload), for comparison.
-    for (v, reference) in views.iter().zip(&truth) {
+    for ((v, reference), gpu) in views.iter().zip(&truth).zip(&gpu_images) {
         let d = v.apply(&desc);
         let scene = crate::scene::load::build_scene(d, &scene_dir()).map_err(|e| e.to_string())?;
         let (image, stats) = crate::reference::render::render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?;
@@ -497,7 +486,12 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         row.wall_p95_ms = stats.time_ms;
         row.frames_measured = 1;
         row.converged = true;
-        row.error = image_error(reference, &image);
+        row.error = image_error(&reference.area, &image);
+        row.matched = image_error(&reference.matched, &image);
+        // The twin of the GPU frame reads the bricks through f16, as the atlas holds them.
+        let twin: Vec<_> = scene.volumes.iter().map(|v| v.clone().with_gpu_bricks()).collect();
+        let (twin, _) = crate::reference::render::render_cpu(&twin, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?;
+        row.twin_flip = Some(metrics::flip(&twin, gpu).0);
         log(&describe(&row));
         result.rows.push(row);
     }
@@ -526,7 +520,7 @@ fn mark_pareto(rows: &mut [Row]) {
 
 fn describe(r: &Row) -> String {
     format!(
-        "{}/{} {} {}={}: {:.2} ms ({}, ×{:.2} of the reference), FLIP {:.4}/{:.4}, PSNR {:.1} dB, {} frames to converge, {} bricks resident",
+        "{}/{} {} {}={}: {:.2} ms ({}, ×{:.2} of the reference), area FLIP {:.4}/{:.4}, PSNR {:.1} dB; matched FLIP {:.4}, PSNR {:.1} dB; {} frames to converge, {} bricks resident",
         r.scene,
         r.view,
         r.renderer,
@@ -538,13 +532,15 @@ fn describe(r: &Row) -> String {
         r.error.flip_mean,
         r.error.flip_p95,
         r.error.psnr,
+        r.matched.flip_mean,
+        r.matched.psnr,
         r.frames_to_converge.map_or("-".into(), |f| f.to_string()),
         r.bricks_resident
     )
 }
 
-/// Checks the quick mode's budgets: every view converged, within [`quick_budget`], and
-/// within [`TWIN_MARGIN`] of the CPU mirror at the same view.
+/// Checks the quick mode's budgets: every view converged, within [`quick_budget`], and its
+/// picture within [`TWIN_MARGIN`] of the CPU twin's at the same view.
 pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
     let mut out = Vec::new();
     for s in results {
@@ -556,13 +552,12 @@ pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
             if !(r.error.flip_mean <= budget) {
                 out.push(BudgetFailure(format!("{}/{}: FLIP mean {:.4} against the oracle exceeds the budget {budget}", r.scene, r.view, r.error.flip_mean)));
             }
-            match s.rows.iter().find(|c| c.renderer == "cpu" && c.view == r.view) {
-                Some(c) if r.error.flip_mean <= c.error.flip_mean + TWIN_MARGIN => {}
-                Some(c) => out.push(BudgetFailure(format!(
-                    "{}/{}: GPU FLIP {:.4} is more than {TWIN_MARGIN} above the CPU mirror's {:.4}",
-                    r.scene, r.view, r.error.flip_mean, c.error.flip_mean
-                ))),
-                None => out.push(BudgetFailure(format!("{}/{}: no CPU mirror row", r.scene, r.view))),
+            match s.rows.iter().find(|c| c.renderer == "cpu" && c.view == r.view).and_then(|c| c.twin_flip) {
+                Some(f) if f <= TWIN_MARGIN => {}
+                Some(f) => {
+                    out.push(BudgetFailure(format!("{}/{}: the GPU picture differs from the CPU twin's by FLIP {f:.4} > {TWIN_MARGIN}", r.scene, r.view)))
+                }
+                None => out.push(BudgetFailure(format!("{}/{}: no CPU twin picture to compare", r.scene, r.view))),
             }
         }
     }

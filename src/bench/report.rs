@@ -40,6 +40,11 @@ const COLUMNS: &[&str] = &[
     "psnr_db",
     "flip_mean",
     "flip_p95",
+    "matched_rmse",
+    "matched_psnr_db",
+    "matched_flip_mean",
+    "matched_flip_p95",
+    "twin_flip_mean",
     "pareto",
 ];
 
@@ -86,6 +91,11 @@ pub fn csv(results: &[SceneResult]) -> String {
             f(r.error.psnr),
             f(r.error.flip_mean),
             f(r.error.flip_p95),
+            f(r.matched.rmse),
+            f(r.matched.psnr),
+            f(r.matched.flip_mean),
+            f(r.matched.flip_p95),
+            r.twin_flip.map_or(String::new(), f),
             r.pareto.to_string(),
         ];
         out += &fields.join(",");
@@ -115,7 +125,7 @@ pub fn dense_at_equal_error<'a>(rows: &'a [Row], target: f64) -> (Option<&'a Row
 /// The summary table (one line per scene) that the README shows.
 pub fn summary_table(results: &[SceneResult]) -> String {
     let mut out = String::from(
-        "| scene | gigavoxels ms | FLIP mean | dense at equal error | dense ms | time ratio gv/dense | pool in use | dense at finest level | frames to converge | Pareto front (overview sweep) |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | gigavoxels ms | FLIP mean (area) | PSNR dB (matched) | dense at equal error | dense ms | time ratio gv/dense | pool in use | dense at finest level | frames to converge | Pareto front (overview sweep) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for s in results {
         let Some(gv) = s.rows.iter().find(|r| r.renderer == "gigavoxels" && r.view == "overview" && r.knob == "reference") else { continue };
@@ -133,10 +143,11 @@ pub fn summary_table(results: &[SceneResult]) -> String {
             .collect();
         let _ = writeln!(
             out,
-            "| {} | {} | {:.4} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {:.4} | {:.1} | {} | {} | {} | {} | {} | {} | {} |",
             s.scene,
             ms(gv.time_ms()),
             gv.error.flip_mean,
+            gv.matched.psnr,
             dlabel,
             dms,
             ratio,
@@ -189,13 +200,13 @@ fn rss(s: &SceneResult) -> String {
 
 fn detail_table(rows: &[&Row]) -> String {
     let mut out = String::from(
-        "| renderer | view | knob | value | time ms (clock) | p95 ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| renderer | view | knob | value | time ms (clock) | p95 ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | PSNR dB (matched) | FLIP mean (matched) | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let p95 = if r.gpu_p95_ms.is_finite() { r.gpu_p95_ms } else { r.wall_p95_ms };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {} |",
+            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {:.1} | {:.4} | {} |",
             r.renderer,
             r.view,
             r.knob,
@@ -222,6 +233,8 @@ fn detail_table(rows: &[&Row]) -> String {
             r.error.psnr,
             r.error.flip_mean,
             r.error.flip_p95,
+            r.matched.psnr,
+            r.matched.flip_mean,
             if r.pareto { "●" } else { "" }
         );
     }
@@ -238,8 +251,10 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
          Times are GPU timestamps of the engine's passes where the adapter has them (`gpu`), else the synchronised wall time of a frame (`wall`); \
          compare them only as ratios within this run: every measurement after the first steps its frames alternately with a reference session \
          (gigavoxels at the overview with the scene's settings), and `× reference` is the ratio over those same frames, so a change of the machine's load \
-         between measurements cancels. Errors are against the oracle, on the 8-bit sRGB picture.\n",
-        cfg.size, cfg.size, cfg.frames, cfg.warmup, cfg.oversample, cfg.supersample, cfg.supersample
+         between measurements cancels. Errors are on the 8-bit sRGB picture, against two f64 references: the *area* one (the analytic field, \
+         {}×{} rays per pixel: what the LOD's anti-aliasing aims at; RMSE, PSNR and FLIP columns without a suffix) and the *matched* one (the \
+         producer's finest voxels reconstructed trilinearly, one ray through each pixel centre, as the renderers sample: the engine's own error).\n",
+        cfg.size, cfg.size, cfg.frames, cfg.warmup, cfg.oversample, cfg.supersample, cfg.supersample, cfg.supersample, cfg.supersample
     );
     out += "## Summary (overview view)\n\n";
     out += &summary_table(results);
@@ -248,11 +263,18 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
     for s in results {
         let _ = writeln!(
             out,
-            "\n## {}\n\nOracle self-check: RMSE {:.5} between {} and {} steps per voxel at the overview.\n",
+            "\n## {}\n\nOracle self-check: RMSE {:.5} between {} and {} steps per voxel at the overview.{}\n",
             s.scene,
             s.oracle_self_rmse,
             cfg.oversample / 2.0,
-            cfg.oversample
+            cfg.oversample,
+            s.area_self_flip.map_or(String::new(), |f| format!(
+                " Area reference's own convergence: FLIP mean {f:.4} between {}×{} and {}×{} rays per pixel.",
+                cfg.supersample,
+                cfg.supersample,
+                2 * cfg.supersample,
+                2 * cfg.supersample
+            ))
         );
         let views: Vec<&Row> = s.rows.iter().filter(|r| r.knob == "baseline" || r.knob == "reference").collect();
         out += "### Views\n\n";
