@@ -105,7 +105,13 @@ fn resident_set_follows_touched_memory() {
 fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
     let out = std::env::temp_dir().join(format!("gigavoxels-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let status = std::process::Command::new(exe()).args(["bench", "--quick", "--out"]).arg(&out).status().expect("gigavoxels runs");
+    let status = std::process::Command::new(exe())
+        .args(["bench", "--quick", "--out"])
+        .arg(&out)
+        // A fresh reference cache: a test must not read pictures an older build cached.
+        .env("GIGAVOXELS_REFERENCE_CACHE", out.join("references"))
+        .status()
+        .expect("gigavoxels runs");
     assert!(status.success(), "gigavoxels bench --quick failed (see its output above)");
     let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
@@ -142,6 +148,7 @@ fn isolated_scenes_write_the_same_outputs() {
     let status = std::process::Command::new(exe())
         .args(["bench", "--quick", "--isolate-scenes", "--scenes", "slab", "--out"])
         .arg(&out)
+        .env("GIGAVOXELS_REFERENCE_CACHE", out.join("references"))
         .status()
         .expect("gigavoxels runs");
     assert!(status.success(), "gigavoxels bench --quick --isolate-scenes failed (see its output above)");
