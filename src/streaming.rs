@@ -31,7 +31,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use crate::cache::stream::screen_score;
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
 use crate::components::{GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VoxelCamera, VoxelVolume};
-use crate::reference::instance::VolumeInstance;
+use crate::reference::instance::{VolumeInstance, placement_of_entity};
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick_texels, layout_volumes};
 use crate::render::pass::ExtractedStreams;
@@ -191,7 +191,10 @@ fn extract_streams(mut main: ResMut<MainWorld>, out: Option<ResMut<ExtractedStre
     out.transforms = layout
         .key
         .iter()
-        .map(|(e, _)| main.get::<GlobalTransform>(*e).map_or(Affine3A::IDENTITY, |xf| xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5))))
+        .map(|(e, _)| {
+            let xf = main.get::<GlobalTransform>(*e).map_or(Affine3A::from_translation(Vec3::splat(0.5)), |xf| xf.affine());
+            (xf * Affine3A::from_translation(Vec3::splat(-0.5)), placement_of_entity(xf))
+        })
         .collect();
     out.lod_scales = layout.key.iter().map(|(e, _)| main.get::<VolumeStream>(*e).map_or(1.0, |s| s.volume.lod.scale())).collect();
     out.uploads = std::mem::take(&mut main.resource_mut::<StreamUploads>().0);
@@ -265,10 +268,10 @@ fn init_streams(
     }
     for (entity, volume, xf, pool) in &volumes {
         let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
-            let world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
             let kind = producer.info().kind;
             config.validate()?;
-            let mut v = StreamedVolume::new(producer, world_from_volume, shrink.apply(pool.map_or(config.pool, |p| p.0))).map_err(|e| e.to_string())?;
+            let mut v = StreamedVolume::new(producer, Affine3A::IDENTITY, shrink.apply(pool.map_or(config.pool, |p| p.0))).map_err(|e| e.to_string())?;
+            v.place(xf.affine());
             if kind == VoxelKind::Scalar {
                 v.transfer = VolumeInstance::with_transfer_table(tf.unwrap_or_else(crate::reference::transfer::TransferFunction::default_scan));
             }
@@ -373,7 +376,7 @@ fn request_production(
     let frame = cameras.iter().find(|(c, _)| c.is_active).map(|(_, v)| v.frame);
     let pool = AsyncComputeTaskPool::get();
     for (mut s, xf) in &mut streams {
-        s.volume.world_from_volume = xf.affine() * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
+        s.volume.place(xf.affine());
         let (n, wfv) = (s.volume.cache.info().n, s.volume.world_from_volume);
         let room = config.max_requests.saturating_sub(s.tasks.len() + s.ready.len());
         let taken = s.volume.cache.take_requests(room, |k| frame.as_ref().map_or(0.0, |f| screen_score(f, &wfv, n, k)));

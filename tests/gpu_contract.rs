@@ -31,7 +31,14 @@ use wgpu::util::DeviceExt;
 fn volume(producer: Arc<dyn BrickProducer>, depth: u32) -> VolumeInstance {
     let mut tree = VolumeTree::build(producer.as_ref(), &UpToLevel(depth), common::big_limits()).unwrap();
     quantize_bricks_f16(&mut tree);
-    VolumeInstance { tree: Arc::new(tree), producer, world_from_volume: Affine3A::IDENTITY, transfer: None, lod_scale: 1.0 }
+    VolumeInstance {
+        tree: Arc::new(tree),
+        producer,
+        world_from_volume: Affine3A::IDENTITY,
+        placement: bevy::math::DAffine3::IDENTITY,
+        transfer: None,
+        lod_scale: 1.0,
+    }
 }
 
 fn scene() -> Vec<VolumeInstance> {
@@ -326,7 +333,7 @@ fn pass_ray_setup_matches_at(offset: [f32; 3]) {
     };
     let (pb, vb) = (uniform(bytemuck::bytes_of(&params)), storage(bytemuck::cast_slice(&packed.volumes)));
     let (view_b, out) = (uniform(bytemuck::bytes_of(&view)), storage(&vec![0u8; n * std::mem::size_of::<GpuContractRay>()]));
-    let frames: Vec<_> = volumes.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect();
+    let frames: Vec<_> = volumes.iter().map(|v| (v.tree.info.n, v.placement)).collect();
     let ob = storage(&gigavoxels::render::pass::eye_origins(&frames, volumes.len(), bevy::math::DVec3::from(cam.position)));
     let g0 = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,
@@ -407,7 +414,14 @@ fn f8_child_pointer_loops_end_at_the_iteration_cap_on_the_gpu_as_on_the_mirror()
         let mut tree = common::child_loop_tree(n, self_loop);
         quantize_bricks_f16(&mut tree);
         let producer: Arc<dyn BrickProducer> = Arc::new(Shape::default());
-        let v = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume: Affine3A::IDENTITY, transfer: None, lod_scale: 1.0 };
+        let v = VolumeInstance {
+            tree: Arc::new(tree),
+            producer,
+            world_from_volume: Affine3A::IDENTITY,
+            placement: bevy::math::DAffine3::IDENTITY,
+            transfer: None,
+            lod_scale: 1.0,
+        };
         let mut batch = rays(&mut rng, 1);
         for (i, (_, r)) in batch.iter_mut().enumerate() {
             // The pass's cones of 1/64 .. 1/512 per unit length, and finer ones (1e-5) that

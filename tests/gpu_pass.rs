@@ -79,7 +79,7 @@ fn fragment_image(name: &str, size: u32, tweak: impl Fn(&mut gigavoxels::referen
     });
     let (depth_view, target_view) = (depth.create_view(&Default::default()), target.create_view(&Default::default()));
     let viewb = uniform(bytemuck::bytes_of(&view));
-    let frames: Vec<_> = volumes.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect();
+    let frames: Vec<_> = volumes.iter().map(|v| (v.tree.info.n, v.placement)).collect();
     let origins = gigavoxels::render::pass::eye_origins(&frames, volumes.len(), bevy::math::DVec3::from(cam.position));
     let g0 = gpu::pools_bind_group(&device, &queue, &pipeline.get_bind_group_layout(0), &packed, &params, &origins);
     let g1 = device.create_bind_group(&wgpu::BindGroupDescriptor {

@@ -643,6 +643,7 @@ fn watertight_shells_on_the_gpu_kernel() {
                 tree: std::sync::Arc::new(t),
                 producer: shell.clone(),
                 world_from_volume: bevy::math::Affine3A::IDENTITY,
+                placement: bevy::math::DAffine3::IDENTITY,
                 transfer: None,
                 lod_scale: 1.0,
             }
@@ -776,7 +777,9 @@ fn h10_dolly_across_three_levels_has_no_lod_pops() {
     const FRAMES: usize = 200;
     let (cloud, xf, settings) = h10_volume();
     let info = cloud.info();
-    let lods: Vec<CameraLod> = (0..FRAMES).map(|k| CameraLod::new(dolly(k, FRAMES).frame().unwrap(), xf, 32, 32, settings.lod_bias, info.n, info.m)).collect();
+    let lods: Vec<CameraLod> = (0..FRAMES)
+        .map(|k| CameraLod::new(dolly(k, FRAMES).frame().unwrap(), gigavoxels::reference::instance::affine_f64(&xf), 32, 32, settings.lod_bias, info.n, info.m))
+        .collect();
     let all = |key: NodeKey| lods.iter().any(|l| l.refine(key));
     let volume = common::instance(cloud.clone(), xf, &all);
     let jumps = |mip: bool| -> (Vec<f64>, Vec<Image>) {
@@ -895,11 +898,12 @@ fn translated(desc: &SceneDesc, offset: [f64; 3]) -> SceneDesc {
     d
 }
 
-/// The H5 scenes and the largest offset each is checked at: a cloud and a sphere of edge 4
-/// whose corners and centres lie on even integers (so at every offset up to 2^24, where f32
-/// steps by 2, the f32 volume transforms hold them exactly), and a unit cube at the origin,
-/// whose corner −½ − 2^k (z is moved by −2^k) is an f32 up to 2^22 only.
-fn h5_scenes() -> [(&'static str, SceneDesc, u32); 2] {
+/// The H5 scenes: a cloud and a sphere of edge 4 whose corners and centres lie on even
+/// integers (so at every offset up to 2^24, where f32 steps by 2, even the f32 volume
+/// transforms hold them exactly), and a unit cube at the origin, whose corner −½ − 2^k (z is
+/// moved by −2^k) is an f32 up to 2^22 only: past it only the f64 placement
+/// (`VolumeInstance::placement`) keeps the cube where its entity is.
+fn h5_scenes() -> [(&'static str, SceneDesc); 2] {
     let mut grid = SceneDesc::default();
     grid.camera = Camera { position: [0.3, 1.7, 11.1], look_at: [0.1, 0.2, 0.0], fov_y_degrees: 40.0, ..Camera::default() };
     grid.settings.width = 64;
@@ -916,48 +920,48 @@ fn h5_scenes() -> [(&'static str, SceneDesc, u32); 2] {
     unit.settings.width = 64;
     unit.settings.height = 64;
     unit.volumes.push(VolumeDesc { producer: ProducerDesc::Noise(NoiseCloud::default()), ..VolumeDesc::default() });
-    [("grid scene", grid, 24), ("unit cube", unit, 22)]
+    [("grid scene", grid), ("unit cube", unit)]
 }
 
 /// H5 (testing.md): scene and camera translated together by 2^10 … 2^24 (f64 camera, f32
-/// volume transforms placed exactly): the mirror's picture does not change, FLIP mean ≤
-/// 0.001 against the untranslated one at every offset (measured: bitwise equal).
-/// Not gated, reported: the unit cube beyond 2^22. Its entity translation stays an f32
-/// (0 + 2^k), but `world_from_volume` bakes the cube's −½ corner into an f32 translation,
-/// and −2^23 − ½ is no f32: the engine moves the volume by ½ (a documented limit of the
-/// f32 volume transform; see the report).
+/// entity translations, the volumes' placement in f64): the mirror's picture does not
+/// change, FLIP mean ≤ 0.001 against the untranslated one at every offset. Before the f64
+/// placement the unit cube moved by ½ past 2^22 (its −½ corner was baked into an f32
+/// `world_from_volume`, and −2^23 − ½ is no f32).
 #[test]
 fn h5_translating_scene_and_camera_together_changes_nothing() {
-    for (name, desc, max_k) in h5_scenes() {
+    for (name, desc) in h5_scenes() {
         let base = render(&desc);
         let mut report = Vec::new();
         for k in 10..=24 {
             let o = 2f64.powi(k as i32);
             let moved = render(&translated(&desc, [o, o, -o]));
             let (mean, _) = common::flip(&base, &moved);
-            report.push(format!("2^{k}: {mean:.1e}/{:.0e}{}", max_abs(&base, &moved), if k > max_k { " (not gated)" } else { "" }));
-            assert!(k > max_k || mean <= 0.001, "{name} moved by 2^{k}: FLIP mean {mean}");
+            report.push(format!("2^{k}: {mean:.1e}/{:.0e}", max_abs(&base, &moved)));
+            assert!(mean <= 0.001, "{name} moved by 2^{k}: FLIP mean {mean}");
         }
         println!("H5 {name} (FLIP mean / max |Δ| vs the untranslated picture): {}", report.join(", "));
     }
 }
 
-/// H5 on the GPU pass (headless Bevy app, f64 eye): the grid scene moved by 2^24 draws the
-/// same picture as at the origin, FLIP mean ≤ 0.001 (8-bit target).
+/// H5 on the GPU pass (headless Bevy app, f64 eye, the pass's origin tables from the f64
+/// placement): both scenes moved by 2^24 draw the same picture as at the origin, FLIP mean
+/// ≤ 0.001 (8-bit target) — the unit cube too, whose f32 corner does not exist there.
 #[test]
 fn h5_gpu_pass_is_translation_invariant_at_2_pow_24() {
-    let [(_, desc, _), _] = h5_scenes();
     let o = 2f64.powi(24);
-    let base = gigavoxels::headless::render_gpu(&desc, 0, false).unwrap_or_else(|e| panic!("GPU: {e}"));
-    let moved = gigavoxels::headless::render_gpu(&translated(&desc, [o, o, -o]), 0, false).unwrap();
-    let (mean, p95) = common::flip(&base.image, &moved.image);
-    println!(
-        "H5 GPU ({}): grid scene at 2^24 vs the origin: FLIP mean {mean:.1e}, p95 {p95:.1e}, max |Δ| {:.1e}",
-        base.adapter,
-        max_abs(&base.image, &moved.image)
-    );
-    let bg = base.image.pixels[0];
-    let drawn = base.image.pixels.iter().filter(|p| (0..3).any(|c| (p[c] - bg[c]).abs() > 0.05)).count();
-    assert!(drawn > 500, "only {drawn} pixels show a volume");
-    assert!(mean <= 0.001, "GPU picture moved by 2^24 differs: FLIP mean {mean}");
+    for (name, desc) in h5_scenes() {
+        let base = gigavoxels::headless::render_gpu(&desc, 0, false).unwrap_or_else(|e| panic!("GPU: {e}"));
+        let moved = gigavoxels::headless::render_gpu(&translated(&desc, [o, o, -o]), 0, false).unwrap();
+        let (mean, p95) = common::flip(&base.image, &moved.image);
+        println!(
+            "H5 GPU ({}): {name} at 2^24 vs the origin: FLIP mean {mean:.1e}, p95 {p95:.1e}, max |Δ| {:.1e}",
+            base.adapter,
+            max_abs(&base.image, &moved.image)
+        );
+        let bg = base.image.pixels[0];
+        let drawn = base.image.pixels.iter().filter(|p| (0..3).any(|c| (p[c] - bg[c]).abs() > 0.05)).count();
+        assert!(drawn > 500, "{name}: only {drawn} pixels show a volume");
+        assert!(mean <= 0.001, "{name}: GPU picture moved by 2^24 differs: FLIP mean {mean}");
+    }
 }

@@ -14,14 +14,14 @@ use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use bevy::math::{Affine3A, Vec3};
+use bevy::math::{Affine3A, DAffine3, Vec3};
 
 use super::lod_control::LodControl;
 use super::volume_cache::{Insert, ProducedTile, VolumeCache, produce_children};
 use crate::production::BrickProducer;
 use crate::reference::camera::{Camera, CameraFrame};
 use crate::reference::image::Image;
-use crate::reference::instance::VolumeInstance;
+use crate::reference::instance::{VolumeInstance, affine_f64, placement_of_entity};
 use crate::reference::raycast::{Accum, NO_SLOT, RayStats};
 use crate::reference::render::{for_each_pixel, trace_volume, volume_hits};
 use crate::reference::settings::RenderSettings;
@@ -85,6 +85,8 @@ pub struct StreamedVolume {
     pub cache: VolumeCache,
     pub producer: Arc<dyn BrickProducer>,
     pub world_from_volume: Affine3A,
+    /// `world_from_volume` in f64, exact ([`VolumeInstance::placement`]).
+    pub placement: DAffine3,
     pub transfer: Option<Arc<(TransferFunction, PreIntegratedTable)>>,
     /// The LOD coarsening under pool pressure (fault F4), updated after each frame's
     /// insertions.
@@ -95,14 +97,20 @@ impl StreamedVolume {
     /// An empty cache (root only) for `producer`.
     pub fn new(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, limits: TreeLimits) -> Result<Self, TreeError> {
         let cache = VolumeCache::new(producer.as_ref(), limits)?;
-        Ok(StreamedVolume { cache, producer, world_from_volume, transfer: None, lod: LodControl::default() })
+        Ok(StreamedVolume { cache, producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod: LodControl::default() })
     }
     /// The same volume as the preload's instance type, drawing the resident tree.
+    /// Places the volume by its entity's transform (f32 for the rays, exact f64 for the eye).
+    pub fn place(&mut self, world_from_entity: Affine3A) {
+        self.world_from_volume = world_from_entity * Affine3A::from_translation(Vec3::splat(-0.5));
+        self.placement = placement_of_entity(world_from_entity);
+    }
     pub fn instance(&self) -> VolumeInstance {
         VolumeInstance {
             tree: self.cache.tree.clone(),
             producer: self.producer.clone(),
             world_from_volume: self.world_from_volume,
+            placement: self.placement,
             transfer: self.transfer.clone(),
             lod_scale: self.lod.scale(),
         }

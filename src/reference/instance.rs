@@ -8,7 +8,7 @@
 
 use std::sync::Arc;
 
-use bevy::math::{Affine3A, Mat3, Vec3};
+use bevy::math::{Affine3A, DAffine3, DMat3, DVec3, Mat3, Vec3};
 
 use super::transfer::{PreIntegratedTable, TransferFunction};
 use crate::production::BrickProducer;
@@ -26,6 +26,11 @@ pub struct VolumeInstance {
     pub world_from_volume: Affine3A,
     /// Transfer function of scalar volumes, with its pre-integration table.
     pub transfer: Option<Arc<(TransferFunction, PreIntegratedTable)>>,
+    /// `world_from_volume` in f64 with the unit cube's −½ corner applied in f64 to the entity's
+    /// transform ([`placement_of_entity`]): the eye's local origin is taken through it, so a
+    /// volume far from the world origin stays exact where the f32 corner rounds (an entity at
+    /// 2^23 has no f32 corner at 2^23 − ½; testing.md H5).
+    pub placement: DAffine3,
     /// Multiplies the cone slope of this volume's rays (1: the camera's LOD). The streaming
     /// caches raise it when the working set does not fit the pools (fault F4,
     /// [`crate::cache::lod_control`] — set there, read here and by WGSL `volume_ray`).
@@ -39,6 +44,22 @@ pub enum TransformError {
     NotFinite,
     #[error("volume transform is singular (a zero scale)")]
     Singular,
+}
+
+/// An f32 affine map in f64 (its f32 entries are exact in f64).
+pub fn affine_f64(a: &Affine3A) -> DAffine3 {
+    let m = a.matrix3;
+    DAffine3::from_mat3_translation(DMat3::from_cols(m.x_axis.as_dvec3(), m.y_axis.as_dvec3(), m.z_axis.as_dvec3()), a.translation.as_dvec3())
+}
+
+/// The f64 placement of a volume whose entity transform is `world_from_entity`.
+pub fn placement_of_entity(world_from_entity: Affine3A) -> DAffine3 {
+    affine_f64(&world_from_entity) * DAffine3::from_translation(DVec3::splat(-0.5))
+}
+
+/// [`placement_of_entity`] for a transform given as translation, rotation and scale.
+pub fn placement(translation: Vec3, rotation: bevy::math::Quat, scale: Vec3) -> DAffine3 {
+    placement_of_entity(Affine3A::from_scale_rotation_translation(scale, rotation.normalize(), translation))
 }
 
 /// `world_from_volume` for an entity transform given as translation, rotation (quaternion
@@ -67,7 +88,7 @@ impl VolumeInstance {
     /// Builds the tree of `producer` refined where `policy` asks, placed by `world_from_volume`.
     pub fn build(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, policy: &dyn RefinePolicy, limits: TreeLimits) -> Result<Self, TreeError> {
         let tree = VolumeTree::build(producer.as_ref(), policy, limits)?;
-        Ok(VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None, lod_scale: 1.0 })
+        Ok(VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod_scale: 1.0 })
     }
 
     /// Inverse transpose of the linear part, for normals.

@@ -7,7 +7,7 @@
 //! of the mirror descends). Without streaming this is what the renderers draw; with it,
 //! the same set is what the rays converge to.
 
-use bevy::math::{Affine3A, DVec3};
+use bevy::math::{DAffine3, DVec3};
 
 use super::camera::CameraFrame;
 use crate::structure::{NodeKey, RefinePolicy};
@@ -15,7 +15,8 @@ use crate::structure::{NodeKey, RefinePolicy};
 /// Refine what a camera sees, down to one voxel per `lod_bias` pixels.
 pub struct CameraLod {
     pub frame: CameraFrame,
-    pub world_from_volume: Affine3A,
+    /// The volume's f64 placement ([`super::instance::VolumeInstance::placement`]).
+    pub placement: DAffine3,
     /// Cone spread per unit distance (`2·tan(fov/2)/height`) times the LOD bias.
     pub slope: f32,
     /// Half-angle of the cone around `forward` that contains the image (radians).
@@ -25,10 +26,10 @@ pub struct CameraLod {
 }
 
 impl CameraLod {
-    pub fn new(frame: CameraFrame, world_from_volume: Affine3A, width: u32, height: u32, lod_bias: f32, n: u32, m: u32) -> Self {
+    pub fn new(frame: CameraFrame, placement: DAffine3, width: u32, height: u32, lod_bias: f32, n: u32, m: u32) -> Self {
         let aspect = width as f32 / height as f32;
         let half_diag = (frame.tan_half * (1.0 + aspect * aspect).sqrt()).atan();
-        CameraLod { frame, world_from_volume, slope: 2.0 * frame.tan_half / height as f32 * lod_bias, half_angle: half_diag, n, m }
+        CameraLod { frame, placement, slope: 2.0 * frame.tan_half / height as f32 * lod_bias, half_angle: half_diag, n, m }
     }
 }
 
@@ -37,9 +38,9 @@ impl RefinePolicy for CameraLod {
     fn refine(&self, key: NodeKey) -> bool {
         let size = key.size(self.n);
         let centre_local = DVec3::from(key.min_corner(self.n)) + DVec3::splat(0.5 * size);
-        let m3 = self.world_from_volume.matrix3;
-        let s_max = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length()) as f64;
-        let centre = super::render::world_point(&self.world_from_volume, centre_local);
+        let m3 = self.placement.matrix3;
+        let s_max = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length());
+        let centre = self.placement.transform_point3(centre_local);
         let radius = 0.5 * size * 3f64.sqrt() * s_max;
         let to = centre - self.frame.position;
         let dist = to.length();

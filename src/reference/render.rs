@@ -55,7 +55,7 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
     let mut hits = Vec::with_capacity(volumes.len());
     for (i, v) in volumes.iter().enumerate() {
         let volume_from_world = v.world_from_volume.inverse();
-        let o = local_origin(&v.world_from_volume, ray.origin);
+        let o = local_origin(&v.placement, ray.origin);
         let d = volume_from_world.transform_vector3(ray.dir);
         let k = d.length();
         if !(k > 0.0 && k.is_finite()) {
@@ -77,16 +77,12 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
     hits
 }
 
-/// `world_from_volume` in f64 (its f32 entries are exact in f64).
-pub fn affine_f64(world_from_volume: &bevy::math::Affine3A) -> bevy::math::DAffine3 {
-    let m = world_from_volume.matrix3;
-    let m = bevy::math::DMat3::from_cols(m.x_axis.as_dvec3(), m.y_axis.as_dvec3(), m.z_axis.as_dvec3());
-    bevy::math::DAffine3::from_mat3_translation(m, world_from_volume.translation.as_dvec3())
-}
+pub use super::instance::affine_f64;
 
-/// A world point in a volume's local coordinates, in f64 (the camera of a deep zoom).
-pub fn local_origin(world_from_volume: &bevy::math::Affine3A, p: bevy::math::DVec3) -> bevy::math::DVec3 {
-    affine_f64(world_from_volume).inverse().transform_point3(p)
+/// A world point in a volume's local coordinates, in f64 through its f64 placement
+/// ([`VolumeInstance::placement`]; the camera of a deep zoom, a scene far from the origin).
+pub fn local_origin(placement: &bevy::math::DAffine3, p: bevy::math::DVec3) -> bevy::math::DVec3 {
+    placement.inverse().transform_point3(p)
 }
 
 /// A local point in world coordinates, in f64.

@@ -12,7 +12,7 @@ use crate::production::explicit::ExplicitVolume;
 use crate::production::hypertexture::{Hypertexture, HypertextureMaterial, SdfField, SdfShape, mesh_grid};
 use crate::production::volume_file::{VolumeError, load_volume};
 use crate::reference::camera::CameraError;
-use crate::reference::instance::{TransformError, VolumeInstance, world_from_volume};
+use crate::reference::instance::{TransformError, VolumeInstance, placement, world_from_volume};
 use crate::reference::preload::CameraLod;
 use crate::reference::settings::SettingsError;
 use crate::reference::transfer::TransferFunction;
@@ -165,12 +165,13 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
         let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
         let world_from_volume =
             world_from_volume(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
+        let placement = placement(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale));
         let info = producer.info();
         let s = &desc.settings;
-        let policy = CameraLod::new(frame, world_from_volume, s.width, s.height, s.lod_bias, info.n, info.m);
+        let policy = CameraLod::new(frame, placement, s.width, s.height, s.lod_bias, info.n, info.m);
         let limits = desc.limits;
         let tree = VolumeTree::build(producer.as_ref(), &policy, limits).map_err(|source| SceneError::Tree { index, source })?;
-        let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, transfer: None, lod_scale: 1.0 };
+        let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, placement, transfer: None, lod_scale: 1.0 };
         let instance = match (info.kind, tf) {
             (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),
             (VoxelKind::Scalar, None) => return Err(SceneError::NoTransfer { index }),
@@ -194,6 +195,7 @@ pub fn stream_scene(desc: &SceneDesc, scene_dir: &Path) -> Result<Vec<crate::cac
         let kind = producer.info().kind;
         let mut sv = crate::cache::StreamedVolume::new(producer, world_from_volume, v.pool.unwrap_or(desc.streaming.pool))
             .map_err(|source| SceneError::Tree { index, source })?;
+        sv.placement = placement(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale));
         match (kind, tf) {
             (VoxelKind::Scalar, Some(tf)) => sv.transfer = VolumeInstance::with_transfer_table(tf),
             (VoxelKind::Scalar, None) => return Err(SceneError::NoTransfer { index }),

@@ -30,6 +30,7 @@ pub(super) fn extract_volumes(
         }
         let mut instance = ws.0.clone();
         instance.world_from_volume = xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5));
+        instance.placement = crate::reference::instance::placement_of_entity(xf.affine());
         out.volumes.push((e, instance));
     }
     out.volumes.sort_by_key(|(e, _)| *e);
@@ -62,8 +63,9 @@ pub(super) fn extract_voxel_cameras(mut commands: Commands, cameras: Extract<Que
 pub struct ExtractedStreams {
     pub generation: u64,
     pub layout: Option<std::sync::Arc<PoolLayout>>,
-    /// `world_from_volume` of each laid-out volume.
-    pub transforms: Vec<Affine3A>,
+    /// `world_from_volume` of each laid-out volume, and the same exact in f64
+    /// ([`VolumeInstance::placement`]).
+    pub transforms: Vec<(Affine3A, bevy::math::DAffine3)>,
     /// LOD scale of each laid-out volume (fault F4: coarsened while its pools overflow).
     pub lod_scales: Vec<f32>,
     pub uploads: Vec<VolumeUpload>,

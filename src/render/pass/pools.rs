@@ -8,7 +8,6 @@
 //!   when the layout changes; each frame the GPU producer fills the bricks left to it, then
 //!   the uploads are written tile by tile (`write_buffer`) and slot by slot (`write_texture`).
 
-use bevy::math::Affine3A;
 use bevy::prelude::*;
 use bevy::render::render_resource::*;
 use bevy::render::renderer::{RenderDevice, RenderQueue};
@@ -44,7 +43,7 @@ pub struct GpuPools {
     pub(super) volume_templates: Vec<GpuVolume>,
     /// `(N, world_from_volume)` per volume, for the views' origin tables (made in f64 from
     /// the f32 transform, as the CPU twin makes them, not from the f32 inverse above).
-    pub(super) frames: Vec<(u32, Affine3A)>,
+    pub(super) frames: Vec<(u32, bevy::math::DAffine3)>,
     pub(super) atlas_view: TextureView,
     pub(super) sampler: Sampler,
     pub(super) tf: Buffer,
@@ -74,7 +73,7 @@ pub(super) fn prepare_pools(
             }
             queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
             pools.volume_templates = table;
-            pools.frames = instances.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect();
+            pools.frames = instances.iter().map(|v| (v.tree.info.n, v.placement)).collect();
             return;
         }
     }
@@ -105,7 +104,7 @@ pub(super) fn prepare_pools(
         nodes,
         volumes,
         volume_templates: packed.volumes.clone(),
-        frames: instances.iter().map(|v| (v.tree.info.n, v.world_from_volume)).collect(),
+        frames: instances.iter().map(|v| (v.tree.info.n, v.placement)).collect(),
         sampler,
         tf,
     });
@@ -245,12 +244,12 @@ fn produce_on_gpu(
 
 fn write_stream_frame(pools: &mut GpuPools, queue: &RenderQueue, streams: &mut ExtractedStreams, layout: &PoolLayout) {
     let mut table = layout.volumes.clone();
-    for (i, (g, xf)) in table.iter_mut().zip(&streams.transforms).enumerate() {
+    for (i, (g, (xf, _))) in table.iter_mut().zip(&streams.transforms).enumerate() {
         set_transform(g, *xf);
         g.lod_scale = streams.lod_scales.get(i).copied().unwrap_or(1.0);
     }
     queue.write_buffer(&pools.volumes, 0, bytemuck::cast_slice(&table));
-    pools.frames = table.iter().zip(&streams.transforms).map(|(g, xf)| (g.n, *xf)).collect();
+    pools.frames = table.iter().zip(&streams.transforms).map(|(g, (_, exact))| (g.n, *exact)).collect();
     for up in streams.uploads.drain(..) {
         let Some(gpu) = layout.volumes.get(up.volume) else { continue };
         let tl = gpu.n.pow(3);

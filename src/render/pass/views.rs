@@ -174,13 +174,13 @@ fn make_main_groups(
 }
 
 /// The eye's origin table in every volume (`ORIGIN_LEVELS` entries each, in volume order):
-/// `eye` (world) taken into each volume by the f64 inverse of its `(N, world_from_volume)`,
+/// `eye` (world) taken into each volume by the f64 inverse of its `(N, placement)`,
 /// as the CPU twin does ([`local_origin`]). At least `count`
 /// tables (volumes without a frame yet get the root's), and at least one.
-pub fn eye_origins(frames: &[(u32, Affine3A)], count: usize, eye: bevy::math::DVec3) -> Vec<u8> {
+pub fn eye_origins(frames: &[(u32, bevy::math::DAffine3)], count: usize, eye: bevy::math::DVec3) -> Vec<u8> {
     let mut out = Vec::with_capacity(count.max(frames.len()).max(1) * ORIGIN_LEVELS * std::mem::size_of::<OriginLevel>());
-    for (n, world_from_volume) in frames {
-        let local = local_origin(world_from_volume, eye);
+    for (n, placement) in frames {
+        let local = local_origin(placement, eye);
         out.extend_from_slice(bytemuck::cast_slice(&origin_table(local, *n)));
     }
     for _ in frames.len()..count.max(1) {
