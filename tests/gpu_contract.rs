@@ -265,9 +265,15 @@ fn camera_contract(name: &str) -> (usize, f32, f32) {
     (mismatched, worst_t, worst_c)
 }
 
+/// Every pixel's rays of the six built-in scenes of the bench (64², preloaded trees, the
+/// same local rays on both sides) match the mirror within 1e-4 in transmittance and colour
+/// and visit the same nodes. Measured on llvmpipe (Mesa 25.0.7): worst |ΔT| ≤ 1.3e-6,
+/// |Δcolour| ≤ 9.3e-6 (menger). The fragment pass's own rays (`tests/gpu_pass.rs`) are
+/// unprojected by the GPU, an ulp off the CPU's, which the steep scenes amplify; here both
+/// sides trace the identical ray, so all six are held to 1e-4.
 #[test]
 fn camera_rays_over_preloaded_trees_match_the_mirror() {
-    for name in ["default", "cloud", "brain"] {
+    for name in ["default", "sphere", "slab", "menger", "cloud", "brain"] {
         let (mismatched, worst_t, worst_c) = camera_contract(name);
         assert_eq!(mismatched, 0, "{name}: worst |ΔT| {worst_t}, |Δcolour| {worst_c}");
     }
