@@ -115,10 +115,17 @@ fn quick_bench_holds_its_error_budgets_and_writes_every_output() {
     assert!(status.success(), "gigavoxels bench --quick failed (see its output above)");
     let csv = std::fs::read_to_string(out.join("bench.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    for column in ["psnr_db", "flip_mean", "matched_psnr_db", "matched_flip_mean", "twin_flip_mean"] {
+    for column in ["psnr_db", "flip_mean", "matched_psnr_db", "matched_flip_mean", "twin_flip_mean", "samples_per_ray", "node_fetches_per_ray"] {
         assert!(header.contains(&column), "bench.csv has no {column} column");
     }
     let rows: Vec<&str> = csv.lines().skip(1).collect();
+    // The CPU twin's per-ray counters fill every gigavoxels and CPU row (a view without a
+    // sample would not be a bench view).
+    let samples = header.iter().position(|c| *c == "samples_per_ray").unwrap();
+    for r in rows.iter().filter(|r| r.contains(",gigavoxels,") || r.contains(",cpu,")) {
+        let v: f64 = csv_fields(r).get(samples).and_then(|x| x.parse().ok()).unwrap_or_else(|| panic!("no samples per ray in {r}"));
+        assert!(v > 0.0, "0 samples per ray in {r}");
+    }
     for name in gigavoxels::bench::SCENES {
         for view in VIEW_NAMES {
             for renderer in ["gigavoxels", "cpu"] {
@@ -160,4 +167,22 @@ fn isolated_scenes_write_the_same_outputs() {
     assert!(md.lines().any(|l| l.starts_with("| slab |") && l.contains(" → ") && l.trim_end().ends_with("iB) |")), "no RSS cell for slab");
     assert!(!out.join("slab.ron").exists(), "the child's results file is removed");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The fields of one CSV line (double-quoted fields may hold commas; `""` is a quote).
+fn csv_fields(line: &str) -> Vec<String> {
+    let (mut out, mut field, mut quoted, mut chars) = (Vec::new(), String::new(), false, line.chars().peekable());
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                field.push('"');
+                chars.next();
+            }
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut field)),
+            c => field.push(c),
+        }
+    }
+    out.push(field);
+    out
 }

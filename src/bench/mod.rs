@@ -35,6 +35,7 @@
 //! each scene in a child process instead, for drivers whose memory grows per frame (Mesa
 //! 22.3's lavapipe, which `scripts/setup.sh` falls back to: about 5 MB per frame).
 
+pub mod counters;
 pub mod mesh_sdf;
 pub mod metrics;
 pub mod plot;
@@ -158,6 +159,9 @@ pub struct Row {
     /// renderer with the bricks rounded through f16, as the atlas holds them) — a check on the
     /// pictures, both ways at once, not on their errors.
     pub twin_flip: Option<f64>,
+    /// Per-ray work at this row's view and settings, counted by the CPU twin (gigavoxels and
+    /// CPU rows; the dense march has no twin).
+    pub counters: Option<counters::RayCounters>,
 }
 
 impl Row {
@@ -397,6 +401,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     let mut reference_session = new_session(&overview, Residency::Streaming(desc.streaming))?;
     let mut row = base_row("gigavoxels", "overview", "reference", "scene".into());
     measure(&mut reference_session, cfg, &truth[0], &mut row, None)?;
+    row.counters = Some(counters::twin_counters(&overview)?);
     log(&describe(&row));
     result.rows.push(row);
 
@@ -413,6 +418,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         session.set_view(&d.camera, &d.settings, FeedbackMode::UsageStamps);
         let mut row = base_row("gigavoxels", v.name, "baseline", "scene".into());
         let image = measure(&mut session, cfg, reference, &mut row, Some(&mut reference_session))?;
+        row.counters = Some(counters::twin_counters(&d)?);
         image.save_png(&dir.join(format!("{}.png", v.name))).map_err(|e| e.to_string())?;
         gpu_images.push(image);
         reference.area.save_png(&dir.join(format!("{}-oracle.png", v.name))).map_err(|e| e.to_string())?;
@@ -434,6 +440,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
             session.set_view(&point.desc.camera, &point.desc.settings, point.feedback);
             let mut row = base_row("gigavoxels", "overview", point.knob, point.value.clone());
             measure(&mut session, cfg, &truth[0], &mut row, Some(&mut reference_session))?;
+            row.counters = Some(counters::twin_counters(&point.desc)?);
             log(&describe(&row));
             result.rows.push(row);
         }
@@ -492,6 +499,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         let twin: Vec<_> = scene.volumes.iter().map(|v| v.clone().with_gpu_bricks()).collect();
         let (twin, _) = crate::reference::render::render_cpu(&twin, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?;
         row.twin_flip = Some(metrics::flip(&twin, gpu).0);
+        row.counters = Some(counters::from_frame(&stats));
         log(&describe(&row));
         result.rows.push(row);
     }

@@ -45,6 +45,10 @@ const COLUMNS: &[&str] = &[
     "matched_flip_mean",
     "matched_flip_p95",
     "twin_flip_mean",
+    "nodes_per_ray",
+    "node_fetches_per_ray",
+    "samples_per_ray",
+    "iteration_cap_hits",
     "pareto",
 ];
 
@@ -96,6 +100,10 @@ pub fn csv(results: &[SceneResult]) -> String {
             f(r.matched.flip_mean),
             f(r.matched.flip_p95),
             r.twin_flip.map_or(String::new(), f),
+            r.counters.map_or(String::new(), |c| f(c.nodes)),
+            r.counters.map_or(String::new(), |c| f(c.fetches)),
+            r.counters.map_or(String::new(), |c| f(c.samples)),
+            r.counters.map_or(String::new(), |c| c.cap_hits.to_string()),
             r.pareto.to_string(),
         ];
         out += &fields.join(",");
@@ -200,13 +208,13 @@ fn rss(s: &SceneResult) -> String {
 
 fn detail_table(rows: &[&Row]) -> String {
     let mut out = String::from(
-        "| renderer | view | knob | value | time ms (clock) | p95 ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | PSNR dB (matched) | FLIP mean (matched) | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| renderer | view | knob | value | time ms (clock) | p95 ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | PSNR dB (matched) | FLIP mean (matched) | nodes / fetches / samples per ray | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let p95 = if r.gpu_p95_ms.is_finite() { r.gpu_p95_ms } else { r.wall_p95_ms };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {:.1} | {:.4} | {} |",
+            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {:.1} | {:.4} | {} | {} |",
             r.renderer,
             r.view,
             r.knob,
@@ -235,6 +243,7 @@ fn detail_table(rows: &[&Row]) -> String {
             r.error.flip_p95,
             r.matched.psnr,
             r.matched.flip_mean,
+            r.counters.map_or("–".into(), |c| format!("{:.1} / {:.1} / {:.1}", c.nodes, c.fetches, c.samples)),
             if r.pareto { "●" } else { "" }
         );
     }
