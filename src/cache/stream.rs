@@ -99,12 +99,12 @@ impl StreamedVolume {
         let cache = VolumeCache::new(producer.as_ref(), limits)?;
         Ok(StreamedVolume { cache, producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod: LodControl::default() })
     }
-    /// The same volume as the preload's instance type, drawing the resident tree.
     /// Places the volume by its entity's transform (f32 for the rays, exact f64 for the eye).
     pub fn place(&mut self, world_from_entity: Affine3A) {
         self.world_from_volume = world_from_entity * Affine3A::from_translation(Vec3::splat(-0.5));
         self.placement = placement_of_entity(world_from_entity);
     }
+    /// The same volume as the preload's instance type, drawing the resident tree.
     pub fn instance(&self) -> VolumeInstance {
         VolumeInstance {
             tree: self.cache.tree.clone(),
