@@ -8,9 +8,11 @@
 //! (a one-voxel density ramp is not trilinear), which is the producer's resolution, not the
 //! engine's error; the *area* reference keeps the analytic field.
 //!
-//! Lattice values are computed once each, on first use, and kept in sharded maps (the
-//! oracle's threads share them): a ray's steps and gradient taps revisit the same eight
-//! corners many times.
+//! Lattice values are computed on first use and kept in sharded maps (the oracle's threads
+//! share them): a ray's steps and gradient taps revisit the same eight corners many times.
+//! The maps are a bounded cache, not a copy of the lattice: a shard that reaches
+//! [`SHARD_ENTRIES`] is cleared (at a 1024³ finest level a 128² picture touches ~10^8
+//! corners, gigabytes if all were kept), so values are at worst computed again.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -18,6 +20,8 @@ use std::sync::Mutex;
 use crate::production::BrickProducer;
 
 const SHARDS: usize = 64;
+/// Entries one shard keeps before it is cleared: 64 × 2^16 corners, ≈ 230 MB at most.
+pub const SHARD_ENTRIES: usize = 1 << 16;
 
 /// The trilinear reconstruction of a producer's finest voxels, in f64.
 pub struct FinestLattice<'a> {
@@ -45,7 +49,11 @@ impl<'a> FinestLattice<'a> {
         }
         let r = self.res as f64;
         let v = self.producer.sample_f64(i.map(|c| (c as f64 + 0.5) / r));
-        self.shards[shard].lock().unwrap_or_else(|e| e.into_inner()).insert(i, v);
+        let mut map = self.shards[shard].lock().unwrap_or_else(|e| e.into_inner());
+        if map.len() >= SHARD_ENTRIES {
+            map.clear();
+        }
+        map.insert(i, v);
         v
     }
 
