@@ -192,7 +192,7 @@ pub fn build_working_set(
     let info = producer.info();
     let policy = CameraLod::new(frame, placement, size.x, size.y, lod_bias, info.n, info.m);
     let tree = VolumeTree::build(producer.as_ref(), &policy, limits.0).map_err(|e| e.to_string())?;
-    let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, placement, transfer: None, lod_scale: 1.0 };
+    let instance = VolumeInstance { placement, ..VolumeInstance::new(Arc::new(tree), producer, world_from_volume) };
     Ok(match (info.kind, tf) {
         (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),
         (VoxelKind::Scalar, None) => instance.with_transfer(TransferFunction::default_scan()),

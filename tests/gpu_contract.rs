@@ -31,14 +31,7 @@ use wgpu::util::DeviceExt;
 fn volume(producer: Arc<dyn BrickProducer>, depth: u32) -> VolumeInstance {
     let mut tree = VolumeTree::build(producer.as_ref(), &UpToLevel(depth), common::big_limits()).unwrap();
     quantize_bricks_f16(&mut tree);
-    VolumeInstance {
-        tree: Arc::new(tree),
-        producer,
-        world_from_volume: Affine3A::IDENTITY,
-        placement: bevy::math::DAffine3::IDENTITY,
-        transfer: None,
-        lod_scale: 1.0,
-    }
+    VolumeInstance::new(Arc::new(tree), producer, Affine3A::IDENTITY)
 }
 
 fn scene() -> Vec<VolumeInstance> {
@@ -420,14 +413,7 @@ fn f8_child_pointer_loops_end_at_the_iteration_cap_on_the_gpu_as_on_the_mirror()
         let mut tree = common::child_loop_tree(n, self_loop);
         quantize_bricks_f16(&mut tree);
         let producer: Arc<dyn BrickProducer> = Arc::new(Shape::default());
-        let v = VolumeInstance {
-            tree: Arc::new(tree),
-            producer,
-            world_from_volume: Affine3A::IDENTITY,
-            placement: bevy::math::DAffine3::IDENTITY,
-            transfer: None,
-            lod_scale: 1.0,
-        };
+        let v = VolumeInstance::new(Arc::new(tree), producer, Affine3A::IDENTITY);
         let mut batch = rays(&mut rng, 1);
         for (i, (_, r)) in batch.iter_mut().enumerate() {
             // The pass's cones of 1/64 .. 1/512 per unit length, and finer ones (1e-5) that

@@ -639,15 +639,8 @@ fn watertight_shells_on_the_gpu_kernel() {
             let shell = std::sync::Arc::new(shell);
             let t = tree(shell.as_ref(), &|_: NodeKey| true);
             let (origins, rays) = shell_rays(&shell, &mut rng, SHELL_ORIGINS, SHELL_DIRS);
-            let volume = gigavoxels::reference::instance::VolumeInstance {
-                tree: std::sync::Arc::new(t),
-                producer: shell.clone(),
-                world_from_volume: bevy::math::Affine3A::IDENTITY,
-                placement: bevy::math::DAffine3::IDENTITY,
-                transfer: None,
-                lod_scale: 1.0,
-            }
-            .with_gpu_bricks();
+            let volume =
+                gigavoxels::reference::instance::VolumeInstance::new(std::sync::Arc::new(t), shell.clone(), bevy::math::Affine3A::IDENTITY).with_gpu_bricks();
             let packed = gigavoxels::render::pack::pack_scene(&[volume], gpu::pool_limits(&adapter)).unwrap();
             let tables: Vec<OriginLevel> = origins.iter().flat_map(|o| origin_table(*o, 2)).collect();
             let gpu_rays: Vec<GpuContractRay> = rays

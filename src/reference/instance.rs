@@ -85,10 +85,16 @@ pub fn check_world_from_volume(t: Affine3A) -> Result<Affine3A, TransformError> 
 }
 
 impl VolumeInstance {
+    /// `tree` of `producer` placed by `world_from_volume` (its f64 placement the same map),
+    /// without a transfer function, at the camera's LOD.
+    pub fn new(tree: Arc<VolumeTree>, producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A) -> Self {
+        VolumeInstance { tree, producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod_scale: 1.0 }
+    }
+
     /// Builds the tree of `producer` refined where `policy` asks, placed by `world_from_volume`.
     pub fn build(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, policy: &dyn RefinePolicy, limits: TreeLimits) -> Result<Self, TreeError> {
         let tree = VolumeTree::build(producer.as_ref(), policy, limits)?;
-        Ok(VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod_scale: 1.0 })
+        Ok(VolumeInstance::new(Arc::new(tree), producer, world_from_volume))
     }
 
     /// Inverse transpose of the linear part, for normals.

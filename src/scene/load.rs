@@ -171,7 +171,7 @@ pub fn build_scene(desc: SceneDesc, scene_dir: &Path) -> Result<Scene, SceneErro
         let policy = CameraLod::new(frame, placement, s.width, s.height, s.lod_bias, info.n, info.m);
         let limits = desc.limits;
         let tree = VolumeTree::build(producer.as_ref(), &policy, limits).map_err(|source| SceneError::Tree { index, source })?;
-        let instance = VolumeInstance { tree: Arc::new(tree), producer, world_from_volume, placement, transfer: None, lod_scale: 1.0 };
+        let instance = VolumeInstance { placement, ..VolumeInstance::new(Arc::new(tree), producer, world_from_volume) };
         let instance = match (info.kind, tf) {
             (VoxelKind::Scalar, Some(tf)) => instance.with_transfer(tf),
             (VoxelKind::Scalar, None) => return Err(SceneError::NoTransfer { index }),
