@@ -1,9 +1,9 @@
-// GPU brick producer of the Menger sponge (src/production/menger.rs): its one shared brick
-// (`Menger::shared_brick`, used by every non-empty node of every level) written to each
-// job's slot. Integer-only: stored voxel `local` is solid iff its clamped index
+// GPU brick producer of the Menger sponge (src/production/menger.rs): its shared brick of
+// one level (`Menger::shared_brick`, used by every non-empty node of that level) written to
+// each job's slot. Integer-only: stored voxel `local` is solid iff its clamped index
 // v = clamp(local − apron, 0, m − 1) keeps, at each of the brick's `levels` base-3 digits,
 // fewer than two digits equal to 1 (`in_sponge(v, brick_levels)`); the solid value is the
-// host's `material(colour, sigma)`, so the bricks equal the CPU's bit for bit. Compiled
+// host's `Menger::solid(level)`, so the bricks equal the CPU's bit for bit. Compiled
 // after produce_common.wgsl (`f16_rounded`, `thread_voxel`).
 //
 // Bindings (group 0):
@@ -14,7 +14,7 @@
 
 // 32 bytes, Rust `GpuMengerParams`.
 struct MengerParams {
-    // material(colour, sigma) of a solid voxel.                          offset 0
+    // Menger::solid(level): a solid voxel of the batch's level.           offset 0
     solid: vec4<f32>,
     // x: m = 3^levels, y: side = m + 2·apron, z: levels, w: jobs.         offset 16
     dims: vec4<u32>,

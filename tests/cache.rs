@@ -150,7 +150,7 @@ proptest! {
         run_cache(&cloud, TreeLimits { node_tiles: 6, brick_slots: 30 }, ops, seed)?;
     }
 
-    /// 27-tree with one instanced brick: reference counts, never evicted while used.
+    /// 27-tree with one instanced brick per level: reference counts, never evicted while used.
     #[test]
     fn cache_invariants_menger(ops in cache_ops(), seed in any::<u64>()) {
         let sponge = Menger { max_level: 3, ..Menger::default() };

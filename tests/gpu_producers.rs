@@ -709,21 +709,18 @@ fn producers_share_one_copy_of_the_helpers() {
     assert!(ght::SHADER.contains("const MAX_BALLS: u32 = 16u;"));
 }
 
-/// Distinct non-empty nodes of `menger`, level by level from the root (all of a level before
-/// the next), at most `count`.
-fn sponge_keys(menger: &Menger, count: usize) -> Vec<NodeKey> {
+/// Distinct non-empty nodes of a sponge at `level`, at most `count`.
+fn sponge_keys(level: u32, count: usize) -> Vec<NodeKey> {
     let mut keys = Vec::new();
-    for level in 0..=menger.max_level {
-        let cells = cells_per_axis(3, level);
-        for z in 0..cells {
-            for y in 0..cells {
-                for x in 0..cells {
-                    if keys.len() == count {
-                        return keys;
-                    }
-                    if gigavoxels::production::menger::in_sponge([x, y, z], level) {
-                        keys.push(NodeKey { level, coord: [x, y, z] });
-                    }
+    let cells = cells_per_axis(3, level);
+    for z in 0..cells {
+        for y in 0..cells {
+            for x in 0..cells {
+                if keys.len() == count {
+                    return keys;
+                }
+                if gigavoxels::production::menger::in_sponge([x, y, z], level) {
+                    keys.push(NodeKey { level, coord: [x, y, z] });
                 }
             }
         }
@@ -739,14 +736,15 @@ struct MengerRun {
     brick: Vec<[f32; 4]>,
 }
 
-/// `jobs` copies of `menger`'s brick, one per distinct non-empty node, at distinct slots:
-/// every job's f32 buffer output and f16 atlas slot against the CPU's `produce` of its node.
-/// Panics unless the GPU brick is the sponge itself: of the m³ voxels inside the apron
-/// exactly 20^k solid (each `material(colour, sigma)`, non-zero) and the rest empty.
-fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, jobs: usize) -> MengerRun {
+/// `jobs` copies of `menger`'s brick of `level`, one per distinct non-empty node of that
+/// level, at distinct slots: every job's f32 buffer output and f16 atlas slot against the
+/// CPU's `produce` of its node. Panics unless the GPU brick is the sponge itself: of the m³
+/// voxels inside the apron exactly 20^k solid (each `material(colour, σ·(20/27)^(max_level −
+/// level))`, the box filter of the finest cells, non-zero) and the rest empty.
+fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level: u32, jobs: usize) -> MengerRun {
     let info = menger.info();
     let (side, m) = (info.brick_side(), menger.m() as usize);
-    let keys = sponge_keys(menger, jobs);
+    let keys = sponge_keys(level, jobs);
     assert_eq!(keys.len(), jobs, "M = {m}: not enough non-empty nodes");
     let cpu: Vec<Vec<[f32; 4]>> = keys
         .iter()
@@ -756,7 +754,7 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, jobs: 
             b
         })
         .collect();
-    let params = gpu_menger::params(menger, jobs as u32).unwrap();
+    let params = gpu_menger::params(menger, level, jobs as u32).unwrap();
     let (slot, size) = slots(jobs, side);
     let gpu_jobs: Vec<_> = slot.iter().map(|&s| gpu_menger::job(s)).collect();
     let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&gpu_jobs), extra: &[], bricks: jobs, side };
@@ -771,8 +769,10 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, jobs: 
             }
         }
     }
-    // The sponge, independently of the CPU twin: 20 of every 27 sub-cubes kept, k times.
-    let solid = gigavoxels::structure::voxel::material(menger.colour, menger.sigma);
+    // The sponge, independently of the CPU twin: 20 of every 27 sub-cubes kept, k times, each
+    // solid voxel holding the solid fraction of its finest cells, 20/27 per level below it.
+    let fill = (20.0f64 / 27.0).powi((menger.max_level - level) as i32);
+    let solid = gigavoxels::structure::voxel::material(menger.colour, (menger.sigma as f64 * fill) as f32);
     assert!(solid.iter().all(|&c| c > 0.0), "M = {m}: a solid voxel must be non-zero: {solid:?}");
     let s = side as usize;
     let inside = |i: usize| [i % s, i / s % s, i / (s * s)].iter().all(|&c| (1..=m).contains(&c));
@@ -792,30 +792,31 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, jobs: 
     MengerRun { f32s, f16s, brick }
 }
 
-/// The Menger kernel has no key among its inputs: every non-empty node of a sponge has the
-/// same brick (`Menger::shared_brick`; `brick_instance` is 0 for all), so comparing more
-/// nodes of one sponge compares one brick again. What the kernel does read is the sponge's
-/// configuration — M = 3^brick_levels and the solid voxel `material(colour, sigma)` — and each
-/// job's slot. So: five configurations that differ in M (3, 9, 27, 81: the paper's) or, at
-/// equal M, in material, each dispatched for many jobs at distinct slots (8192 at M = 3,
-/// several workgroup rows) against the CPU brick of a distinct node; each GPU brick must be
-/// the sponge (non-empty, [`menger_run`]), and the five bricks must differ from one another.
+/// The Menger kernel has no key among its inputs: every non-empty node of a level has the
+/// same brick (`Menger::shared_brick`; `brick_instance` is the level), so comparing more
+/// nodes of one level compares one brick again. What the kernel does read is the sponge's
+/// configuration — M = 3^brick_levels and the level's solid voxel `Menger::solid(level)` —
+/// and each job's slot. So: five configurations that differ in M (3, 9, 27, 81: the paper's)
+/// or, at equal M, in material or level, each dispatched for many jobs at distinct slots
+/// (8192 at M = 3, several workgroup rows) against the CPU brick of a distinct node; each
+/// GPU brick must be the filtered sponge (non-empty, [`menger_run`]), and the five bricks
+/// must differ from one another.
 #[test]
 fn gpu_menger_equals_cpu_twin() {
     let gpu = Gpu::new();
     let p = [gpu.pipeline(gpu_menger::SHADER, "produce_menger_buffer"), gpu.pipeline(gpu_menger::SHADER, "produce_menger_atlas")];
     let configs = [
-        (Menger { brick_levels: 1, max_level: 4, ..Menger::default() }, 8192),
-        (Menger { brick_levels: 2, max_level: 3, ..Menger::default() }, 400),
-        (Menger { brick_levels: 2, max_level: 3, colour: [0.2, 0.45, 0.9], sigma: 37.5, ..Menger::default() }, 400),
-        (Menger { brick_levels: 3, max_level: 2, colour: [0.6, 0.3, 0.1], sigma: 900.0, ..Menger::default() }, 64),
-        (Menger { brick_levels: 4, max_level: 1, colour: [0.9, 0.9, 0.85], sigma: 1200.0, ..Menger::default() }, 6),
+        (Menger { brick_levels: 1, max_level: 4, ..Menger::default() }, 4, 8192),
+        (Menger { brick_levels: 2, max_level: 3, ..Menger::default() }, 2, 400),
+        (Menger { brick_levels: 2, max_level: 3, colour: [0.2, 0.45, 0.9], sigma: 37.5, ..Menger::default() }, 3, 400),
+        (Menger { brick_levels: 3, max_level: 2, colour: [0.6, 0.3, 0.1], sigma: 900.0, ..Menger::default() }, 2, 64),
+        (Menger { brick_levels: 4, max_level: 1, colour: [0.9, 0.9, 0.85], sigma: 1200.0, ..Menger::default() }, 1, 6),
     ];
     let mut bricks: Vec<(String, Vec<[f32; 4]>)> = Vec::new();
     let mut failures = Vec::new();
-    for (menger, jobs) in &configs {
-        let run = menger_run(&gpu, &p, menger, *jobs);
-        let name = format!("M={} colour={:?} sigma={}", menger.m(), menger.colour, menger.sigma);
+    for (menger, level, jobs) in &configs {
+        let run = menger_run(&gpu, &p, menger, *level, *jobs);
+        let name = format!("M={} colour={:?} sigma={} level {level}", menger.m(), menger.colour, menger.sigma);
         println!("menger {name}: {jobs} jobs at distinct slots: buffer f32 {} | atlas f16 {}", run.f32s, run.f16s);
         if run.f32s.equal != run.f32s.values || run.f16s.equal != run.f16s.values {
             failures.push(name.clone());

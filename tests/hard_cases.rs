@@ -39,7 +39,7 @@ impl SphereField {
 
 impl BrickProducer for SphereField {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma0, scale_free: false }
+        VolumeInfo { n: 2, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma0, scale_free: false, surface_steps: false }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let info = self.info();
@@ -171,7 +171,8 @@ fn h12_gradients_at_brick_borders_follow_the_sphere_normal() {
         }
         centre_bricks += 1;
         let g = brick_gradient(&tree, slot, u.as_vec3(), 3);
-        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, || g);
+        // Material, at the finest level (surface weight 1 wherever the gradient counts).
+        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, 1.0, 1.0, || g);
         assert!(g.is_finite() && lit.is_finite(), "{key:?}: gradient {g:?}, lit {lit:?}");
         assert!(g.length() <= 1e-5 * field.sigma0, "{key:?}: gradient {g:?} at the centre");
     }
@@ -355,7 +356,7 @@ impl ShellBox {
 
 impl BrickProducer for ShellBox {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: 1.0, scale_free: true }
+        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: 1.0, scale_free: true, surface_steps: false }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let span = 1u64 << (self.level - key.level);
@@ -714,7 +715,7 @@ impl MipChecker {
 
 impl BrickProducer for MipChecker {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: 8, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: 2000.0, scale_free: false }
+        VolumeInfo { n: 2, m: 8, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: 2000.0, scale_free: false, surface_steps: false }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let info = self.info();

@@ -221,8 +221,57 @@ fn producers_are_deterministic_across_threads() {
 fn menger_shares_one_brick_and_removes_seven_of_27() {
     let m = Menger { max_level: 2, ..Menger::default() };
     let t = common::tree(&m, &gigavoxels::structure::UpToLevel(2));
-    assert_eq!(t.bricks.slots(), 1, "one instanced brick for every node");
+    assert_eq!(t.bricks.slots(), 3, "one instanced brick for every node of a level");
     let level1 = (0..27).filter(|&i| t.nodes.get(27 + i).brick_slot().is_some()).count();
     assert_eq!(level1, 20, "20 of 27 children survive");
     assert_eq!(t.node_count(), 1 + 27 + 20 * 27);
+}
+
+/// Paper §4–5.2: a coarse level is the box filter of the one below. Every voxel of the
+/// sponge's level-`L` brick of a node equals the mean of the 27 voxels it covers in its
+/// children's level-`L + 1` bricks (an empty child's voxels are 0), to f32 rounding, for
+/// the root and a level-1 node; and the finest level holds the full `σ`.
+#[test]
+fn menger_coarse_levels_are_the_box_filter_of_the_finer() {
+    let g = Menger { max_level: 2, brick_levels: 2, ..Menger::default() };
+    let info = g.info();
+    let (m, side) = (g.m() as usize, info.brick_side() as usize);
+    let brick = |key: NodeKey| {
+        let mut b = vec![[0.0f32; 4]; info.brick_len()];
+        let p = g.produce(key, &mut b);
+        (p.content == NodeContent::Brick).then_some(b)
+    };
+    let at = |b: &[[f32; 4]], v: [usize; 3]| b[((v[2] + APRON as usize) * side + v[1] + APRON as usize) * side + v[0] + APRON as usize];
+    for parent in [NodeKey::ROOT, NodeKey { level: 1, coord: [0, 2, 0] }] {
+        let coarse = brick(parent).expect("a node in the sponge has a brick");
+        let children: Vec<Option<Vec<[f32; 4]>>> = (0..27u32).map(|c| brick(parent.child(3, [c % 3, c / 3 % 3, c / 9]))).collect();
+        let mut worst = 0.0f32;
+        for z in 0..m {
+            for y in 0..m {
+                for x in 0..m {
+                    let mut mean = [0.0f64; 4];
+                    for dz in 0..3 {
+                        for dy in 0..3 {
+                            for dx in 0..3 {
+                                let f = [3 * x + dx, 3 * y + dy, 3 * z + dz];
+                                let c = f.map(|f| f / m);
+                                if let Some(b) = &children[c[0] + 3 * c[1] + 9 * c[2]] {
+                                    let v = at(b, f.map(|f| f % m));
+                                    (0..4).for_each(|ch| mean[ch] += v[ch] as f64 / 27.0);
+                                }
+                            }
+                        }
+                    }
+                    let v = at(&coarse, [x, y, z]);
+                    for ch in 0..4 {
+                        let err = (v[ch] as f64 - mean[ch]).abs() / g.sigma as f64;
+                        worst = worst.max(err as f32);
+                    }
+                }
+            }
+        }
+        assert!(worst <= 1e-6, "{parent:?}: a coarse voxel differs from the mean of its 27 finer ones by {worst} σ");
+    }
+    let finest = brick(NodeKey { level: 2, coord: [0, 0, 0] }).unwrap();
+    assert_eq!(at(&finest, [0, 0, 0]), material(g.colour, g.sigma), "the finest level is the sponge itself");
 }

@@ -71,6 +71,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("scale_free", offset_of!(GpuVolume, scale_free)),
             ("max_level", offset_of!(GpuVolume, max_level)),
             ("lod_scale", offset_of!(GpuVolume, lod_scale)),
+            ("finest_inv", offset_of!(GpuVolume, finest_inv)),
         ],
         size_of::<GpuVolume>(),
     );

@@ -19,7 +19,8 @@ struct GpuVolume {
     scale_free: u32,
     max_level: u32,
     lod_scale: f32,
-    pad_c: u32,
+    // N^-max_level, 0 when scale-free (src/reference/shading.rs finest_inv).
+    finest_inv: f32,
 }
 
 struct GpuRayParams {

@@ -1,4 +1,5 @@
-// Mirrors src/reference/shading.rs: pseudo-Phong with the density gradient as the normal.
+// Mirrors src/reference/shading.rs: pseudo-Phong with the density gradient as the normal,
+// weighted by the surface weight (one model for constant nodes, bricks and every level).
 #define_import_path gv::shading
 
 const AMBIENT: f32 = 0.25;
@@ -8,7 +9,9 @@ const SHININESS: f32 = 32.0;
 const MIN_GRADIENT2: f32 = 1e-20;
 
 // `gradient` is per unit of its brick's node, `scale` (N^L) times the per-length one.
-fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
+// `depth` turns |gradient| into the one-voxel ramp's optical depth b (`surface_depth`),
+// `rel` is finest voxel / level voxel (`surface_rel`), negative for a scalar sample (s = 1).
+fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, depth: f32, rel: f32, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
     if !enabled {
         return albedo;
     }
@@ -17,6 +20,7 @@ fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, norm
     if !(g2 * (scale * scale) > MIN_GRADIENT2) {
         return albedo;
     }
+    let s = surface_weight(length(gradient) * depth, rel);
     let nrm = -g * inverseSqrt(g2);
     let diffuse = max(dot(nrm, light), 0.0);
     let hv = light + view;
@@ -25,5 +29,51 @@ fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, norm
     if diffuse > 0.0 && hl > 0.0 {
         spec = pow(max(dot(nrm, hv * inverseSqrt(hl)), 0.0), SHININESS);
     }
-    return albedo * (AMBIENT + DIFFUSE * diffuse) + vec3(SPECULAR * spec);
+    return albedo * ((1.0 - s) + s * (AMBIENT + DIFFUSE * diffuse)) + vec3(s * SPECULAR * spec);
+}
+
+// 1 − e^{−x}, by its series below 1e-3.
+fn one_minus_exp(x: f32) -> f32 {
+    if x < 1e-3 {
+        return x - 0.5 * x * x;
+    }
+    return 1.0 - exp(-x);
+}
+
+// s = (1 − e^{−b·rel}) / (1 − e^{−b}); 1 when rel < 0 (scalar), rel where b underflows.
+fn surface_weight(b: f32, rel: f32) -> f32 {
+    if rel < 0.0 {
+        return 1.0;
+    }
+    if !(b > 0.0) {
+        return rel;
+    }
+    return min(one_minus_exp(b * rel) / one_minus_exp(b), 1.0);
+}
+
+// ℓ/w of a level of scale `scale`: min(1, scale·finest_inv), 1 when scale-free (finest_inv 0).
+fn surface_rel(finest_inv: f32, scale: f32) -> f32 {
+    if finest_inv > 0.0 {
+        return min(scale * finest_inv, 1.0);
+    }
+    return 1.0;
+}
+
+// shading.rs `surface_terms`: (depth, rel) of a blend whose finer entry has scale `scale`
+// and weight `w`, its voxel w_f·N^(1−w).
+fn surface_terms(finest_inv: f32, scale: f32, n: u32, m: u32, scale_free: bool, w: f32) -> vec2<f32> {
+    var q = 1.0;
+    if w < 1.0 && finest_inv > 0.0 {
+        q = pow(f32(n), 1.0 - w);
+    }
+    return vec2(surface_depth(scale, m, scale_free) * (q * q), surface_rel(finest_inv, scale) / q);
+}
+
+// 1/(m²·scale), or 1/m² when scale-free: |gradient| times it is the ramp's optical depth.
+fn surface_depth(scale: f32, m: u32, scale_free: bool) -> f32 {
+    let m2 = f32(m * m);
+    if scale_free {
+        return 1.0 / m2;
+    }
+    return 1.0 / (m2 * scale);
 }

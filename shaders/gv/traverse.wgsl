@@ -12,7 +12,7 @@
 #import gv::addressing::child_index
 #import gv::brick::{BrickPacking, atlas_uvw}
 #import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
-#import gv::shading::shade
+#import gv::shading::{shade, surface_terms}
 #import gv::transfer::segment
 
 // Float constants travel as bit patterns (bitcast is not a WGSL constant expression).
@@ -162,9 +162,13 @@ fn sample_entry(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, du: vec3<
     return textureSampleLevel(atlas, atlas_sampler, atlas_uvw(vol.packing, vol.m, e.slot, u, size), 0.0);
 }
 
+// raycast.rs `MipPick` with the value: `coarse` weighs 1 − w, `entry` (the finer) w; w = 1
+// for a sample of one entry.
 struct MipSample {
     v: vec4<f32>,
     entry: QueueEntry,
+    coarse: QueueEntry,
+    w: f32,
 }
 
 // Scale-free volumes: a level-L voxel's σ (and premultiplied colour) is per node size.
@@ -178,7 +182,7 @@ fn sample_scaled(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32) -> vec4<
 
 fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, dir: vec3<f32>, t: f32, lambda: f32, mip: bool) -> MipSample {
     if !mip || lambda >= f32(q0.level) {
-        return MipSample(sample_scaled(vol, q0, dir, t), q0);
+        return MipSample(sample_scaled(vol, q0, dir, t), q0, q0, 1.0);
     }
     let coarse_level = u32(max(floor(lambda), 0.0));
     var fine = q0;
@@ -196,22 +200,38 @@ fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, di
         var last = q0;
         if q1.valid { last = q1; }
         if q2.valid { last = q2; }
-        return MipSample(sample_scaled(vol, last, dir, t), last);
+        return MipSample(sample_scaled(vol, last, dir, t), last, last, 1.0);
     }
     let w = clamp(lambda - f32(coarse_level), 0.0, 1.0);
     let a = sample_scaled(vol, coarse, dir, t);
     let b = sample_scaled(vol, fine, dir, t);
-    return MipSample(a + (b - a) * w, fine);
+    return MipSample(a + (b - a) * w, fine, coarse, w);
 }
 
 // Central differences at the point at `t`, ½ voxel, per unit of the brick's node (e.scale
 // times smaller than per unit of local length; `shade` takes both).
-fn gradient(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, ch: u32) -> vec3<f32> {
+fn entry_gradient(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, ch: u32) -> vec3<f32> {
     let h = 0.5 / f32(vol.m);
     let gx = sample_entry(vol, e, dir, t, vec3(h, 0.0, 0.0))[ch] - sample_entry(vol, e, dir, t, vec3(-h, 0.0, 0.0))[ch];
     let gy = sample_entry(vol, e, dir, t, vec3(0.0, h, 0.0))[ch] - sample_entry(vol, e, dir, t, vec3(0.0, -h, 0.0))[ch];
     let gz = sample_entry(vol, e, dir, t, vec3(0.0, 0.0, h))[ch] - sample_entry(vol, e, dir, t, vec3(0.0, 0.0, -h))[ch];
     return vec3<f32>(gx, gy, gz) / (2.0 * h);
+}
+
+// raycast.rs `gradient`: the blended bricks' gradients with the sample's weights, per unit
+// of the finer brick's node (the coarser one's scaled by scale_c / scale_f, squared when
+// scale-free), so the normal is continuous where the LOD crosses a level.
+fn gradient(vol: GpuVolume, ms: MipSample, dir: vec3<f32>, t: f32, ch: u32) -> vec3<f32> {
+    let fine = entry_gradient(vol, ms.entry, dir, t, ch);
+    if ms.w >= 1.0 {
+        return fine;
+    }
+    var k = ms.coarse.scale / ms.entry.scale;
+    if vol.scale_free != 0u {
+        k = k * k;
+    }
+    let coarse = entry_gradient(vol, ms.coarse, dir, t, ch) * k;
+    return coarse + (fine - coarse) * ms.w;
 }
 
 struct Shade {
@@ -267,9 +287,10 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             let albedo = ms.v.xyz / sigma;
             var g = vec3(0.0);
             if shading {
-                g = gradient(vol, ms.entry, ray.dir, tm, 3u);
+                g = gradient(vol, ms, ray.dir, tm, 3u);
             }
-            c = shade(shading, albedo, g, ms.entry.scale, vol.normal_from_local, sh.light, sh.view) * alpha;
+            let terms = surface_terms(vol.finest_inv, ms.entry.scale, vol.n, vol.m, vol.scale_free != 0u, ms.w);
+            c = shade(shading, albedo, g, ms.entry.scale, terms.x, terms.y, vol.normal_from_local, sh.light, sh.view) * alpha;
         } else if params.preintegration == 0u {
             // Post-classification: the midpoint's value over the whole step.
             let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
@@ -277,9 +298,9 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             let seg = segment(vol.tf_offset, mm.v.x, mm.v.x, dt);
             var g = vec3(0.0);
             if shading {
-                g = gradient(vol, mm.entry, ray.dir, tm, 0u);
+                g = gradient(vol, mm, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, 0.0, -1.0, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         } else {
             if !have_front {
@@ -293,9 +314,9 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             s_front = mb.v.x;
             var g = vec3(0.0);
             if shading {
-                g = gradient(vol, mb.entry, ray.dir, tm, 0u);
+                g = gradient(vol, mb, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, 0.0, -1.0, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         }
         (*acc).colour += (*acc).transmittance * c;

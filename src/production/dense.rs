@@ -105,7 +105,15 @@ impl Dense {
 impl BrickProducer for Dense {
     fn info(&self) -> VolumeInfo {
         let inner = self.inner.info();
-        VolumeInfo { n: 2, m: self.side, max_level: 0, kind: inner.kind, sigma_scale: inner.sigma_scale, scale_free: inner.scale_free }
+        VolumeInfo {
+            n: 2,
+            m: self.side,
+            max_level: 0,
+            kind: inner.kind,
+            sigma_scale: inner.sigma_scale,
+            scale_free: inner.scale_free,
+            surface_steps: inner.surface_steps,
+        }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

@@ -1,7 +1,7 @@
 //! Host side of the GPU Menger-sponge producer (`shaders/produce_menger.wgsl`): the sponge's
-//! one shared brick (`Menger::shared_brick`, which every non-empty node of every level
-//! uses) written to a batch of slots. Occupancy is integer-only (the base-3 digits of the
-//! clamped voxel index) and the solid voxel is the CPU's own `material(colour, sigma)`,
+//! shared brick of one level (`Menger::shared_brick`, which every non-empty node of that
+//! level uses) written to a batch of slots. Occupancy is integer-only (the base-3 digits of
+//! the clamped voxel index) and the solid voxel is the CPU's own `Menger::solid(level)`,
 //! computed here on the host, so the GPU bricks equal the CPU's bit for bit by construction.
 //! Which nodes are non-empty (`in_sponge(key.coord, key.level)`) stays the caller's business.
 //!
@@ -12,7 +12,6 @@ use bytemuck::{Pod, Zeroable};
 
 use super::menger::Menger;
 use crate::structure::APRON;
-use crate::structure::voxel::material;
 
 /// The WGSL source, `produce_common.wgsl` followed by `produce_menger.wgsl` (entries `produce_menger_buffer`, `produce_menger_atlas`).
 pub const SHADER: &str = concat!(include_str!("../../shaders/produce_common.wgsl"), "\n", include_str!("../../shaders/produce_menger.wgsl"));
@@ -25,7 +24,7 @@ pub const MAX_BRICK_LEVELS: u32 = 19;
 ///
 /// | offset | WGSL               | Rust       | meaning |
 /// |-------:|--------------------|------------|---------|
-/// |      0 | `solid: vec4<f32>` | `[f32; 4]` | `material(colour, sigma)`: a solid voxel |
+/// |      0 | `solid: vec4<f32>` | `[f32; 4]` | `Menger::solid(level)`: a solid voxel of the batch's level |
 /// |     16 | `dims: vec4<u32>`  | `[u32; 4]` | m = 3^brick_levels, side = m + 2·APRON, brick_levels, jobs |
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
@@ -47,14 +46,14 @@ pub struct GpuMengerJob {
     pub pad: u32,
 }
 
-/// The dispatch constants for `jobs` copies of `menger`'s shared brick, or `None` when
-/// `brick_levels` exceeds [`MAX_BRICK_LEVELS`].
-pub fn params(menger: &Menger, jobs: u32) -> Option<GpuMengerParams> {
+/// The dispatch constants for `jobs` copies of `menger`'s shared brick of level `level`, or
+/// `None` when `brick_levels` exceeds [`MAX_BRICK_LEVELS`].
+pub fn params(menger: &Menger, level: u32, jobs: u32) -> Option<GpuMengerParams> {
     if menger.brick_levels > MAX_BRICK_LEVELS {
         return None;
     }
     let m = menger.m();
-    Some(GpuMengerParams { solid: material(menger.colour, menger.sigma), dims: [m, m + 2 * APRON, menger.brick_levels, jobs] })
+    Some(GpuMengerParams { solid: menger.solid(level), dims: [m, m + 2 * APRON, menger.brick_levels, jobs] })
 }
 
 pub fn job(slot: [u32; 3]) -> GpuMengerJob {
@@ -74,8 +73,9 @@ mod tests {
         assert_eq!(size_of::<GpuMengerJob>(), 16);
         assert_eq!(offset_of!(GpuMengerJob, slot), 0);
         assert_eq!(offset_of!(GpuMengerJob, pad), 12);
-        let p = params(&Menger::default(), 5).unwrap();
+        let p = params(&Menger::default(), 2, 5).unwrap();
         assert_eq!(p.dims, [27, 29, 3, 5]);
-        assert!(params(&Menger { brick_levels: 20, ..Menger::default() }, 1).is_none());
+        assert_eq!(p.solid, Menger::default().solid(2));
+        assert!(params(&Menger { brick_levels: 20, ..Menger::default() }, 0, 1).is_none());
     }
 }

@@ -267,7 +267,15 @@ impl Hypertexture {
 
 impl BrickProducer for Hypertexture {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.material.sigma, scale_free: false }
+        VolumeInfo {
+            n: self.n,
+            m: self.m,
+            max_level: self.max_level,
+            kind: VoxelKind::Material,
+            sigma_scale: self.material.sigma,
+            scale_free: false,
+            surface_steps: false,
+        }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

@@ -1,15 +1,25 @@
-//! The Menger sponge with N = 3 and one instanced brick (paper §7 Example 2).
+//! The Menger sponge with N = 3 and one instanced brick per level (paper §7 Example 2).
 //!
 //! A cell at level `L` is in the sponge iff at no level `1..=L` two or more of its three
 //! base-3 digits equal 1 (those are the 7 sub-cubes removed from each cube). The sponge is
-//! self-similar: every non-empty node holds the same pattern, so all bricks are one shared
-//! brick of `M = 3^k` voxels per axis (the paper used 81^3, k = 4) — [`BrickProducer::brick_instance`]
-//! returns the same id for every node and the pool stores it once.
+//! self-similar: every non-empty node holds the same pattern, so all bricks of a level are
+//! one shared brick of `M = 3^k` voxels per axis (the paper used 81^3, k = 4) —
+//! [`BrickProducer::brick_instance`] returns the same id for every node of a level and the
+//! pool stores it once.
 //!
-//! A brick voxel is solid iff its `k` further digits keep it in the sponge: each level of
-//! detail is the sponge truncated at its voxel resolution (the classic rendering of the
-//! fractal; the mass-conserving box filter of a measure-zero set would fade to nothing).
-//! The shared brick's apron is clamp-to-edge: where the neighbour node exists its face
+//! **Coarse levels are the box filter of the finest** (paper §4–5.2: a level is the mip of
+//! the one below). The sponge is finite: its finest cells are those of level
+//! `D = max_level + k`. A level-`L` brick voxel (a cell of level `L + k`) is either outside
+//! the sponge at its own resolution (empty) or in it, and then, by self-similarity, exactly
+//! `(20/27)^(D − L − k) = (20/27)^(max_level − L)` of its finest cells are solid: its
+//! filtered extinction is `σ` times that fraction ([`Menger::fill`]). So every level's brick
+//! is the same pattern with one density, and instancing survives: one shared brick per level
+//! (`brick_instance` = the level; `max_level + 1` bricks in all). Truncating instead (every
+//! in-sponge voxel at full `σ`, the classic rendering) made the far sponge too opaque: at
+//! level 0 of a depth-3 tree it carries 2.5× the mass of the finest data.
+//! The scale-free sponge of the deep zoom has no finest field to filter (its `σ` is per node
+//! size, the same at every level by definition): it keeps one truncated brick.
+//! The brick's apron is clamp-to-edge: where the neighbour node exists its face
 //! layer is the same Sierpinski carpet, so the apron equals the neighbour's voxels exactly;
 //! where the neighbour is a removed cube the sponge ends with a crisp face.
 
@@ -59,11 +69,22 @@ impl Menger {
         3u32.pow(self.brick_levels)
     }
 
-    /// The one shared brick.
-    pub fn shared_brick(&self, brick: &mut [Voxel]) {
+    /// The fraction of a level-`level` voxel's finest cells that are solid when the voxel is
+    /// in the sponge at its own resolution: `(20/27)^(max_level − level)`; 1 when scale-free.
+    pub fn fill(&self, level: u32) -> f64 {
+        if self.scale_free { 1.0 } else { (20.0f64 / 27.0).powi(self.max_level.saturating_sub(level) as i32) }
+    }
+
+    /// A solid voxel of the level-`level` brick: `material(colour, σ · fill(level))`.
+    pub fn solid(&self, level: u32) -> Voxel {
+        material(self.colour, (self.sigma as f64 * self.fill(level)) as f32)
+    }
+
+    /// The shared brick of level `level` (of every level when scale-free).
+    pub fn shared_brick(&self, level: u32, brick: &mut [Voxel]) {
         let m = self.m() as i64;
         let side = m + 2 * APRON as i64;
-        let solid = material(self.colour, self.sigma);
+        let solid = self.solid(level);
         let mut i = 0;
         for z in 0..side {
             for y in 0..side {
@@ -79,19 +100,27 @@ impl Menger {
 
 impl BrickProducer for Menger {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 3, m: self.m(), max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: self.scale_free }
+        VolumeInfo {
+            n: 3,
+            m: self.m(),
+            max_level: self.max_level,
+            kind: VoxelKind::Material,
+            sigma_scale: self.sigma,
+            scale_free: self.scale_free,
+            surface_steps: true,
+        }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         if !in_sponge(key.coord, key.level) {
             return Produced { content: NodeContent::Empty, terminal: true };
         }
-        self.shared_brick(brick);
+        self.shared_brick(key.level, brick);
         Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
     }
 
-    fn brick_instance(&self, _key: NodeKey) -> Option<u64> {
-        Some(0)
+    fn brick_instance(&self, key: NodeKey) -> Option<u64> {
+        Some(if self.scale_free { 0 } else { key.level as u64 })
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {

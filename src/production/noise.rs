@@ -142,7 +142,15 @@ pub fn centre_f32(g: u64, r: u64) -> f32 {
 
 impl BrickProducer for NoiseCloud {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: false }
+        VolumeInfo {
+            n: self.n,
+            m: self.m,
+            max_level: self.max_level,
+            kind: VoxelKind::Material,
+            sigma_scale: self.sigma,
+            scale_free: false,
+            surface_steps: false,
+        }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

@@ -148,7 +148,15 @@ fn norm(d: [f64; 3]) -> f64 {
 
 impl BrickProducer for Shape {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: self.n, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma, scale_free: false }
+        VolumeInfo {
+            n: self.n,
+            m: self.m,
+            max_level: self.max_level,
+            kind: VoxelKind::Material,
+            sigma_scale: self.sigma,
+            scale_free: false,
+            surface_steps: true,
+        }
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

@@ -86,7 +86,10 @@ fn oracle_volume_in(
             continue;
         }
         let alpha = 1.0 - (-sigma * dt).exp();
-        let lit = shade(shade_p, albedo.as_vec3(), 1.0, || grad(p).as_vec3()).as_dvec3();
+        // The finest field: its voxel is ℓ, so a material sample's surface weight is 1
+        // wherever it has a gradient (scalar: 1 by definition).
+        let rel = if info.kind == VoxelKind::Material { 1.0 } else { -1.0 };
+        let lit = shade(shade_p, albedo.as_vec3(), 1.0, (voxel * voxel) as f32, rel, || grad(p).as_vec3()).as_dvec3();
         acc.0 += acc.1 * alpha * lit;
         acc.1 *= 1.0 - alpha;
     }

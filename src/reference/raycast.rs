@@ -28,7 +28,7 @@
 use bevy::math::{DVec3, Vec3};
 
 use super::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS, OriginLevel, child_delta, origin_table};
-use super::shading::{ShadeParams, shade};
+use super::shading::{ShadeParams, finest_inv, shade, surface_terms};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
 use crate::structure::voxel::decode_constant;
@@ -309,6 +309,8 @@ fn ulp(x: f32) -> f32 {
     f32::from_bits(x.to_bits() + 1) - x
 }
 
+/// A constant node in closed form. Its gradient is zero, so [`shade`] gives its albedo
+/// unshaded (surface weight 0), as it does for a brick's homogeneous interior.
 fn integrate_constant(mat: &VolumeMaterial, v: Voxel, len: f32, acc: &mut Accum) {
     if len <= 0.0 {
         return;
@@ -345,9 +347,24 @@ fn sample_entry(tree: &VolumeTree, e: &QueueEntry, dir: Vec3, t: f32, du: Vec3) 
     tree.bricks.sample(e.slot, u.to_array())
 }
 
+/// The queue entries a quadrilinear sample blended: `coarse` weighs `1 − w`, `entry` (the
+/// finer) weighs `w`; `w = 1` for a sample of one entry.
+#[derive(Clone, Copy)]
+struct MipPick {
+    entry: QueueEntry,
+    coarse: QueueEntry,
+    w: f32,
+}
+
+impl MipPick {
+    fn one(e: QueueEntry) -> Self {
+        MipPick { entry: e, coarse: e, w: 1.0 }
+    }
+}
+
 /// Quadrilinear sample at `p`: the two queue levels around `λ`, or the finest one.
-/// Returns the voxel and the queue entry used for the gradient (the finer of the two).
-fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: Vec3, t: f32, lambda: f32, mip: bool) -> (Voxel, QueueEntry) {
+/// Returns the voxel and the entries blended, for the gradient.
+fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: Vec3, t: f32, lambda: f32, mip: bool) -> (Voxel, MipPick) {
     let finest = queue[0].unwrap();
     // Scale-free volumes: a level-L voxel's σ (and premultiplied colour) is per node size.
     let at = |e: &QueueEntry| {
@@ -355,7 +372,7 @@ fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: V
         if tree.info.scale_free { v.map(|c| c * e.scale) } else { v }
     };
     if !mip || lambda >= finest.level as f32 {
-        return (at(&finest), finest);
+        return (at(&finest), MipPick::one(finest));
     }
     // Entry for level ℓ sits at queue index finest.level - ℓ, when present.
     let coarse_level = lambda.floor().max(0.0) as u32;
@@ -363,12 +380,12 @@ fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: V
     let (Some(fine), Some(coarse)) = (pick(coarse_level + 1), pick(coarse_level)) else {
         // Beyond the queue: the coarsest entry we hold.
         let e = queue.iter().flatten().last().copied().unwrap();
-        return (at(&e), e);
+        return (at(&e), MipPick::one(e));
     };
     let w = (lambda - coarse_level as f32).clamp(0.0, 1.0);
     let a = at(&coarse);
     let b = at(&fine);
-    (std::array::from_fn(|c| a[c] + (b[c] - a[c]) * w), fine)
+    (std::array::from_fn(|c| a[c] + (b[c] - a[c]) * w), MipPick { entry: fine, coarse, w })
 }
 
 /// Ray-marches `[t0, t1]` in a brick node; returns where it stopped (`t1` unless the ray
@@ -389,6 +406,7 @@ fn march_brick(
     stats: &mut RayStats,
 ) -> f32 {
     let (n, m) = (tree.info.n, tree.info.m);
+    let finest = finest_inv(&tree.info);
     let mut t = t0;
     let mut s_front: Option<f32> = None;
     let mut steps = 0;
@@ -408,7 +426,8 @@ fn march_brick(
                 }
                 let alpha = 1.0 - (-sigma * dt).exp();
                 let albedo = Vec3::new(v[0], v[1], v[2]) / sigma;
-                let lit = shade(&mat.shade, albedo, e.scale, || gradient(tree, &e, ray.dir, tm, 3));
+                let (depth, rel) = surface_terms(finest, e.entry.scale, n, m, tree.info.scale_free, e.w);
+                let lit = shade(&mat.shade, albedo, e.entry.scale, depth, rel, || gradient(tree, &e, ray.dir, tm, 3));
                 (lit * alpha, alpha)
             }
             VoxelKind::Scalar => {
@@ -419,7 +438,7 @@ fn march_brick(
                     let (vm, e) = scalar(tm);
                     stats.samples += 1;
                     let (c, alpha) = tf.segment(vm[0], vm[0], dt);
-                    let lit = shade(&mat.shade, Vec3::ONE, e.scale, || gradient(tree, &e, ray.dir, tm, 0));
+                    let lit = shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0));
                     acc.colour += acc.transmittance * Vec3::from(c) * lit;
                     acc.transmittance *= 1.0 - alpha;
                     t += dt;
@@ -436,7 +455,7 @@ fn march_brick(
                 stats.samples += 1;
                 s_front = Some(vb[0]);
                 let (c, alpha) = tf.segment(sf, vb[0], dt);
-                let lit = shade(&mat.shade, Vec3::ONE, e.scale, || gradient(tree, &e, ray.dir, tm, 0));
+                let lit = shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0));
                 (Vec3::from(c) * lit, alpha)
             }
         };
@@ -447,11 +466,24 @@ fn march_brick(
     if t < t1 { t } else { t1 }
 }
 
-/// Central-difference gradient of channel `ch` in one brick at the point at `t`, step ½
-/// voxel (stays inside the one-voxel apron, testing.md H12), per unit of the brick's node
-/// (`e.scale` times smaller than per unit of local length; [`shade`] takes both).
-fn gradient(tree: &VolumeTree, e: &QueueEntry, dir: Vec3, t: f32, ch: usize) -> Vec3 {
-    brick_gradient(tree, e.slot, e.rel + dir * (t * e.scale), ch)
+/// Central-difference gradient of channel `ch` at the point at `t` of a quadrilinear sample:
+/// each blended brick's, step ½ voxel (stays inside the one-voxel apron, testing.md H12),
+/// blended with the sample's own weights, per unit of the finer brick's node (`pick.entry.scale`
+/// times smaller than per unit of local length; [`shade`] takes both). Blending keeps the
+/// normal continuous where the LOD crosses a level (the finer brick's gradient alone jumped
+/// there: the popping of `tests/popping.rs`). The coarser brick's gradient is per unit of a
+/// node `N` times larger, so it is scaled by `scale_c / scale_f` into the finer units, and
+/// once more for a scale-free volume, whose values are `scale` times the stored ones.
+fn gradient(tree: &VolumeTree, pick: &MipPick, dir: Vec3, t: f32, ch: usize) -> Vec3 {
+    let at = |e: &QueueEntry| brick_gradient(tree, e.slot, e.rel + dir * (t * e.scale), ch);
+    let fine = at(&pick.entry);
+    if pick.w >= 1.0 {
+        return fine;
+    }
+    let k = pick.coarse.scale / pick.entry.scale;
+    let k = if tree.info.scale_free { k * k } else { k };
+    let coarse = at(&pick.coarse) * k;
+    coarse + (fine - coarse) * pick.w
 }
 
 /// The shading gradient of channel `ch` at node-local brick coordinate `u` of brick `slot`:

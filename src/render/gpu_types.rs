@@ -8,7 +8,7 @@
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
 //!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug 48 preintegration
-//!  160  scale_free max_level lod_scale pad
+//!  160  scale_free max_level lod_scale finest_inv
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -42,7 +42,9 @@ pub struct GpuVolume {
     pub max_level: u32,
     /// Multiplies the cone slope of this volume's rays ([`crate::reference::instance::VolumeInstance::lod_scale`]).
     pub lod_scale: f32,
-    pub pad_c: u32,
+    /// `N^-max_level`, 0 when scale-free: the surface weight's finest voxel
+    /// ([`crate::reference::shading::finest_inv`]).
+    pub finest_inv: f32,
 }
 
 /// Where a volume's brick slots sit in the atlas (`shaders/gv/brick.wgsl`).

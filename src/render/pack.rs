@@ -130,6 +130,7 @@ pub fn layout_volumes(volumes: &[LayoutVolume], limits: PoolLimits) -> Result<Po
             scale_free: v.info.scale_free as u32,
             max_level: v.info.max_level,
             lod_scale: 1.0,
+            finest_inv: crate::reference::shading::finest_inv(&v.info),
             ..GpuVolume::default()
         });
         layout.nodes += v.tiles * v.info.n.pow(3);

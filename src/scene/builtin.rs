@@ -5,7 +5,7 @@
 //! | `default` | a Menger sponge (N = 3) beside a noise cloud (N = 2) | the README's first command |
 //! | `sphere` | constant-density sphere, constant core + bricked shell | closed-form transmittance |
 //! | `slab` | a rotated homogeneous slab | closed form, grazing rays |
-//! | `menger` | Menger sponge, one instanced brick | holes along the axis |
+//! | `menger` | Menger sponge, one instanced brick per level | holes along the axis |
 //! | `cloud` | noise-amplified cloud, Perlin fBm | procedural bricks, mip blending |
 //! | `brain` | MNI152 T1 scan, 197×233×189, N = 2, M = 16 | explicit volume, transfer function |
 //! | `scan` | the brain tiled 2×2×2 (512^3) with Perlin detail (§7 Example 1) | tiling, procedural detail |
@@ -63,7 +63,7 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
             s.camera = camera([0.4, 0.9, 2.6]);
             // Pools sized for this view at the default 256²: the cloud's rays use 8977 bricks
             // of M = 8 there (measured on the cloud alone, streaming to convergence), so 12288
-            // slots (96 MiB); the sponge is one instanced brick of M = 27 and a few tiles, so
+            // slots (96 MiB); the sponge is one instanced brick of M = 27 per level and a few tiles, so
             // 64 slots (12 MiB) instead of the default 2048 (400 MiB).
             s.volumes = vec![
                 VolumeDesc {

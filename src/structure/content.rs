@@ -42,6 +42,11 @@ pub struct VolumeInfo {
     /// detail looks alike however deep the camera goes (the Menger deep zoom: a 2^-40 cube
     /// is as opaque as the whole sponge). The traversal multiplies a level-L sample by N^L.
     pub scale_free: bool,
+    /// Materials: every level holds unresolved steps band-limited to a one-voxel ramp (the
+    /// shapes' `σ·clamp(0.5 − sd/voxel)`, the Menger sponge's filtered solid voxels), not a
+    /// resolved field (noise, scans): a coarse level's gradient there is the filter's, and
+    /// shading lights only the share the finest voxel would ([`crate::reference::shading`]).
+    pub surface_steps: bool,
 }
 
 impl VolumeInfo {
