@@ -76,6 +76,13 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Convergence to the matched reference: PSNR of the CPU twin (128²) and the GPU pass
+    /// (64²) over a lod_bias/step sweep on the smooth scenes; writes OUT/convergence.md and
+    /// OUT/plots/convergence-<scene>.png.
+    Convergence {
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+    },
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
@@ -532,6 +539,7 @@ fn main() -> ExitCode {
         Some(Command::Render(args)) => render(args),
         Some(Command::Bench(args)) => bench(args),
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
+        Some(Command::Convergence { out }) => gigavoxels::bench::convergence::run(out, &mut |l| eprintln!("{l}")).map(|_| ()),
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
         Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),
         Some(Command::BenchMeshSdf { res, rounds, out }) => bench_mesh_sdf(*res, *rounds, out.as_deref()),

@@ -1,9 +1,9 @@
-//! Issue 14: convergence to the *matched* reference — the f64 oracle with the renderers' own
-//! pixel sampling (one ray through each pixel centre), the producer's finest voxels
-//! reconstructed trilinearly as the bricks hold them (`OracleField::FinestLattice`), a tiny
-//! step (8 per finest voxel) and the same shading model. Against it the error is the
-//! engine's integration, LOD and precision error alone, so it must fall as `lod_bias` and
-//! `step` shrink, on the CPU twin (128²) and on the GPU pass (64², lavapipe in CI).
+//! Issue 14: convergence to the *matched* reference ([`gigavoxels::bench::convergence`]) —
+//! the f64 oracle with the renderers' own pixel sampling, the producer's finest voxels
+//! trilinear, 8 steps per finest voxel and the same shading model. Against it the error is
+//! the engine's integration, LOD and precision error alone, so it must fall as `lod_bias`
+//! and `step` shrink, on the CPU twin (128²) and on the GPU pass (64², lavapipe in CI).
+//! `gigavoxels convergence` plots the same curves (`results/plots/convergence-<scene>.png`).
 //!
 //! Measured (CPU twin, 128², opacity threshold 1): PSNR along the sweep
 //! sphere 32.7 → 47.0 → 67.5 → 70.5 dB, slab 41.0 → 55.1 → 74.3 → 74.8, cloud
@@ -13,18 +13,10 @@
 //! not trilinear, and where the analytic field is flat (gradient 0, unlit) the trilinear one
 //! still has a gradient (lit) — the producer's resolution, not the engine's error.
 
-mod common;
-
-use std::path::Path;
-
+use gigavoxels::bench::convergence::{CPU_SIZE, GPU_SIZE, SCENES, SWEEP, cpu_curve, gpu_curve, matched, scene};
 use gigavoxels::reference::image::Image;
-use gigavoxels::reference::oracle::{OracleField, render_oracle_field};
-use gigavoxels::reference::render::render_cpu;
-use gigavoxels::scene::load::build_scene;
-use gigavoxels::scene::{SceneDesc, builtin};
+use gigavoxels::scene::SceneDesc;
 
-/// The sweep, coarse to fine: (lod_bias, step).
-const SWEEP: [(f32, f32); 4] = [(2.0, 1.0), (1.0, 0.5), (0.5, 0.25), (0.25, 0.125)];
 /// The error may rise by this much from one sweep point to the next (PSNR noise of a picture
 /// that has stopped improving, e.g. once the LOD reaches the finest level).
 const NOISE_DB: f64 = 0.5;
@@ -33,35 +25,13 @@ const FINEST_PSNR: f64 = 40.0;
 /// The matched reference's own convergence (4 against 8 steps per voxel) must be far finer
 /// than what it measures.
 const REFERENCE_PSNR: f64 = 60.0;
-const SCENES: [&str; 4] = ["sphere", "slab", "cloud", "brain"];
 
-fn scene(name: &str, size: u32) -> SceneDesc {
-    let mut desc = builtin::scene(name).unwrap();
-    desc.settings.width = size;
-    desc.settings.height = size;
-    // Early termination is an approximation of its own, not the engine's error.
-    desc.settings.opacity_threshold = 1.0;
-    desc
-}
-
-/// The matched reference at 8 steps per finest voxel; prints its own convergence.
-fn matched(desc: &SceneDesc) -> Image {
-    let mut tiny = desc.clone();
-    (tiny.settings.width, tiny.settings.height) = (1, 1);
-    let scene = build_scene(tiny, Path::new(".")).unwrap();
-    let at = |oversample| render_oracle_field(&scene.volumes, &desc.camera, &desc.settings, oversample, OracleField::FinestLattice).unwrap();
-    let (coarse, fine) = (at(4.0), at(8.0));
-    let own = coarse.psnr(&fine);
+/// The matched reference of `desc`, checked to have converged itself.
+fn truth(desc: &SceneDesc) -> Image {
+    let (fine, own) = matched(desc).unwrap();
     println!("matched reference: 4 against 8 steps per voxel PSNR {own:.1} dB");
     assert!(own >= REFERENCE_PSNR, "the matched reference has not converged itself: {own} dB");
     fine
-}
-
-fn sweep_desc(desc: &SceneDesc, (lod_bias, step): (f32, f32)) -> SceneDesc {
-    let mut d = desc.clone();
-    d.settings.lod_bias = lod_bias;
-    d.settings.step = step;
-    d
 }
 
 fn check_curve(label: &str, psnr: &[f64]) {
@@ -76,34 +46,17 @@ fn check_curve(label: &str, psnr: &[f64]) {
 #[test]
 fn cpu_twin_converges_to_the_matched_reference() {
     for name in SCENES {
-        let desc = scene(name, 128);
-        let truth = matched(&desc);
-        let psnr: Vec<f64> = SWEEP
-            .iter()
-            .map(|&point| {
-                let d = sweep_desc(&desc, point);
-                let scene = build_scene(d.clone(), Path::new(".")).unwrap();
-                render_cpu(&scene.volumes, &d.camera, &d.settings).unwrap().0.psnr(&truth)
-            })
-            .collect();
-        check_curve(&format!("{name} (CPU twin, 128²)"), &psnr);
+        let desc = scene(name, CPU_SIZE).unwrap();
+        let psnr = cpu_curve(&desc, &truth(&desc)).unwrap();
+        check_curve(&format!("{name} (CPU twin, {CPU_SIZE}²)"), &psnr);
     }
 }
 
 #[test]
 fn gpu_pass_converges_to_the_matched_reference() {
     for name in SCENES {
-        let desc = scene(name, 64);
-        let truth = matched(&desc);
-        let mut adapter = String::new();
-        let psnr: Vec<f64> = SWEEP
-            .iter()
-            .map(|&point| {
-                let frame = gigavoxels::headless::render_gpu(&sweep_desc(&desc, point), 0, false).unwrap_or_else(|e| panic!("GPU: {e}"));
-                adapter = frame.adapter.clone();
-                frame.image.psnr(&truth)
-            })
-            .collect();
-        check_curve(&format!("{name} (GPU {adapter}, 64², 8-bit capture)"), &psnr);
+        let desc = scene(name, GPU_SIZE).unwrap();
+        let (psnr, adapter) = gpu_curve(&desc, &truth(&desc)).unwrap_or_else(|e| panic!("{e}"));
+        check_curve(&format!("{name} (GPU {adapter}, {GPU_SIZE}², 8-bit capture)"), &psnr);
     }
 }

@@ -35,6 +35,7 @@
 //! each scene in a child process instead, for drivers whose memory grows per frame (Mesa
 //! 22.3's lavapipe, which `scripts/setup.sh` falls back to: about 5 MB per frame).
 
+pub mod convergence;
 pub mod counters;
 pub mod mesh_sdf;
 pub mod metrics;

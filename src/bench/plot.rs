@@ -16,11 +16,11 @@ const TOP: i32 = 40;
 const BOTTOM: i32 = 50;
 const SCALE: i32 = 2;
 
-const BG: Rgb<u8> = Rgb([255, 255, 255]);
-const AXIS: Rgb<u8> = Rgb([40, 40, 40]);
-const GRID: Rgb<u8> = Rgb([225, 225, 225]);
-const SWEEP: Rgb<u8> = Rgb([40, 90, 200]);
-const FRONT: Rgb<u8> = Rgb([240, 140, 20]);
+pub const BG: Rgb<u8> = Rgb([255, 255, 255]);
+pub const AXIS: Rgb<u8> = Rgb([40, 40, 40]);
+pub const GRID: Rgb<u8> = Rgb([225, 225, 225]);
+pub const SWEEP: Rgb<u8> = Rgb([40, 90, 200]);
+pub const FRONT: Rgb<u8> = Rgb([240, 140, 20]);
 const BASE: Rgb<u8> = Rgb([30, 160, 60]);
 const DENSE: Rgb<u8> = Rgb([210, 40, 40]);
 
@@ -101,11 +101,11 @@ pub fn text(img: &mut RgbImage, x: i32, y: i32, s: &str, c: Rgb<u8>) {
     }
 }
 
-fn text_width(s: &str) -> i32 {
+pub fn text_width(s: &str) -> i32 {
     s.chars().count() as i32 * 4 * SCALE
 }
 
-fn line(img: &mut RgbImage, (x0, y0): (i32, i32), (x1, y1): (i32, i32), c: Rgb<u8>) {
+pub fn line(img: &mut RgbImage, (x0, y0): (i32, i32), (x1, y1): (i32, i32), c: Rgb<u8>) {
     let n = (x1 - x0).abs().max((y1 - y0).abs()).max(1);
     for i in 0..=n {
         let t = i as f64 / n as f64;
@@ -115,7 +115,7 @@ fn line(img: &mut RgbImage, (x0, y0): (i32, i32), (x1, y1): (i32, i32), c: Rgb<u
     }
 }
 
-fn dot(img: &mut RgbImage, (x, y): (i32, i32), r: i32, c: Rgb<u8>, square: bool) {
+pub fn dot(img: &mut RgbImage, (x, y): (i32, i32), r: i32, c: Rgb<u8>, square: bool) {
     for dy in -r..=r {
         for dx in -r..=r {
             if square || dx * dx + dy * dy <= r * r {
