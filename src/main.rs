@@ -109,7 +109,7 @@ struct BenchArgs {
     /// Only these scenes (comma-separated built-in names).
     #[arg(long, value_delimiter = ',')]
     scenes: Option<Vec<String>>,
-    /// Image side in pixels (default: 96, quick 40).
+    /// Image side in pixels (default: 128, quick 96).
     #[arg(long)]
     size: Option<u32>,
     /// Frames timed per measurement (default: 30, quick 3).

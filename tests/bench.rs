@@ -99,6 +99,41 @@ fn resident_set_follows_touched_memory() {
     std::hint::black_box(&block);
 }
 
+/// `check_budgets`: a view passes only when converged, within its scene's area FLIP budget,
+/// above its matched PSNR floor and within the twin margin of the CPU twin's picture; each
+/// failure is named.
+#[test]
+fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
+    use gigavoxels::bench::metrics::ImageError;
+    use gigavoxels::bench::{Row, SceneResult, TWIN_MARGIN, check_budgets, matched_floor, quick_budget};
+    for name in gigavoxels::bench::SCENES {
+        assert!(quick_budget(name) <= 0.4 && matched_floor(name) > 10.0, "{name}");
+    }
+    assert_eq!(quick_budget("sphere"), 0.15, "issue 14: 0.15 against the area reference");
+    let row = |renderer: &str, flip: f64, psnr: f64| Row {
+        scene: "sphere".into(),
+        renderer: renderer.into(),
+        view: "overview".into(),
+        knob: "baseline".into(),
+        converged: true,
+        error: ImageError { flip_mean: flip, ..ImageError::default() },
+        matched: ImageError { psnr, ..ImageError::default() },
+        twin_flip: (renderer == "cpu").then_some(0.5 * TWIN_MARGIN),
+        ..Row::default()
+    };
+    let result = |gv: Row| vec![SceneResult { scene: "sphere".into(), rows: vec![gv, row("cpu", 0.0, 0.0)], ..SceneResult::default() }];
+    let floor = matched_floor("sphere");
+    assert!(check_budgets(&result(row("gigavoxels", 0.1, floor + 1.0))).is_empty());
+    let fails = |gv: Row, what: &str| {
+        let f = check_budgets(&result(gv));
+        assert!(f.len() == 1 && f[0].0.contains(what), "expected one failure about {what}: {f:?}");
+    };
+    fails(row("gigavoxels", 0.16, floor + 1.0), "area reference");
+    fails(row("gigavoxels", 0.1, floor - 0.1), "matched reference");
+    fails(row("gigavoxels", 0.1, f64::NAN), "matched reference");
+    fails(Row { converged: false, ..row("gigavoxels", 0.1, floor + 1.0) }, "did not converge");
+}
+
 /// The README's bench in CI mode: exits 0 (every view converged within its FLIP budget
 /// against the oracle) and writes the CSV, the Markdown naming the adapter, and a plot per scene.
 #[test]

@@ -35,6 +35,7 @@
 //! each scene in a child process instead, for drivers whose memory grows per frame (Mesa
 //! 22.3's lavapipe, which `scripts/setup.sh` falls back to: about 5 MB per frame).
 
+pub mod budgets;
 pub mod convergence;
 pub mod counters;
 pub mod mesh_sdf;
@@ -55,6 +56,7 @@ use crate::components::Residency;
 use crate::headless::{GpuOptions, HeadlessSession};
 use crate::reference::image::Image;
 use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};
+pub use budgets::{BudgetFailure, TWIN_MARGIN, check_budgets, matched_floor, quick_budget};
 use metrics::{ImageError, image_error, median_p95};
 pub use references::{Truth, box_downsample};
 
@@ -92,7 +94,7 @@ impl BenchConfig {
     pub fn full(out: PathBuf) -> Self {
         BenchConfig {
             scenes: SCENES.iter().map(|s| s.to_string()).collect(),
-            size: 96,
+            size: 128,
             frames: 30,
             warmup: 5,
             oversample: 4.0,
@@ -106,7 +108,7 @@ impl BenchConfig {
 
     /// The CI subset: every scene and view, small, few frames, one dense point.
     pub fn quick(out: PathBuf) -> Self {
-        BenchConfig { size: 40, frames: 3, warmup: 2, oversample: 2.0, supersample: 3, dense_budget: 64 << 20, quick: true, ..Self::full(out) }
+        BenchConfig { size: 96, frames: 3, warmup: 2, oversample: 2.0, supersample: 3, dense_budget: 64 << 20, quick: true, ..Self::full(out) }
     }
 }
 
@@ -198,31 +200,6 @@ pub struct SceneResult {
     pub rss_after: u64,
     pub rss_peak: Option<u64>,
 }
-
-/// A quick-mode error budget that failed.
-#[derive(Clone, Debug)]
-pub struct BudgetFailure(pub String);
-
-/// The CI error budgets (FLIP mean against the oracle) of the quick mode's converged views
-/// at 40²: regression gates above the largest view of each scene measured on llvmpipe (in
-/// every scene the LOD-transition view: default 0.382, menger 0.421, sphere 0.233, cloud
-/// 0.083, brain 0.073, slab 0.063), not quality goals. The Menger scenes carry sub-pixel
-/// fractal detail that even the 3×3 oracle aliases; the sphere's one-voxel shell is shaded
-/// differently once the LOD widens it (the mip of a step is not a step).
-pub fn quick_budget(scene: &str) -> f64 {
-    match scene {
-        "default" | "menger" => 0.45,
-        "sphere" => 0.25,
-        _ => 0.12,
-    }
-}
-
-/// Most a GPU view's picture may differ from the CPU twin's at the same view, FLIP mean,
-/// checked on the two pictures (both ways: a GPU picture *better* than the twin's is as wrong
-/// as a worse one; the twin defines "correct"). Measured at 40² on llvmpipe (Mesa 25.0.7):
-/// 0.0028 at the overviews (the 8-bit capture's rounding against the f32 twin), up to 0.0101
-/// at the sphere's deep zoom; twice that is the bound.
-pub const TWIN_MARGIN: f64 = 0.02;
 
 fn scene_dir() -> PathBuf {
     PathBuf::from(".")
@@ -546,29 +523,4 @@ fn describe(r: &Row) -> String {
         r.frames_to_converge.map_or("-".into(), |f| f.to_string()),
         r.bricks_resident
     )
-}
-
-/// Checks the quick mode's budgets: every view converged, within [`quick_budget`], and its
-/// picture within [`TWIN_MARGIN`] of the CPU twin's at the same view.
-pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
-    let mut out = Vec::new();
-    for s in results {
-        for r in s.rows.iter().filter(|r| r.renderer == "gigavoxels" && r.knob == "baseline") {
-            if !r.converged {
-                out.push(BudgetFailure(format!("{}/{}: did not converge", r.scene, r.view)));
-            }
-            let budget = quick_budget(&r.scene);
-            if !(r.error.flip_mean <= budget) {
-                out.push(BudgetFailure(format!("{}/{}: FLIP mean {:.4} against the oracle exceeds the budget {budget}", r.scene, r.view, r.error.flip_mean)));
-            }
-            match s.rows.iter().find(|c| c.renderer == "cpu" && c.view == r.view).and_then(|c| c.twin_flip) {
-                Some(f) if f <= TWIN_MARGIN => {}
-                Some(f) => {
-                    out.push(BudgetFailure(format!("{}/{}: the GPU picture differs from the CPU twin's by FLIP {f:.4} > {TWIN_MARGIN}", r.scene, r.view)))
-                }
-                None => out.push(BudgetFailure(format!("{}/{}: no CPU twin picture to compare", r.scene, r.view))),
-            }
-        }
-    }
-    out
 }

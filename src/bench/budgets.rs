@@ -1,0 +1,87 @@
+//! The quick bench's gates (`gigavoxels bench --quick`, run by `tests/bench.rs` in CI):
+//! every converged view within its scene's FLIP budget against the area reference, above
+//! its PSNR floor against the matched one, and its GPU picture within a FLIP margin of the
+//! CPU twin's (issue 14).
+
+use super::SceneResult;
+
+/// A quick-mode error budget that failed.
+#[derive(Clone, Debug)]
+pub struct BudgetFailure(pub String);
+
+/// The CI error budgets of the quick mode's converged views at 96², FLIP mean against the
+/// *area* reference: 0.15 at every view (issue 14). Measured on llvmpipe, the largest view
+/// of each scene: sphere 0.061 (deep zoom), slab 0.030, cloud 0.047, brain 0.024 (the
+/// LOD-transition or inside views). The two Menger scenes do not meet it yet: menger 0.321
+/// and default 0.347 at the inside view, 0.29 and 0.27 at the LOD transition (0.41 and 0.37
+/// before their coarse levels were filtered and lit by the surface weight). Their faces are
+/// opaque within one finest voxel (σ = 600, voxel 1/729), so a step-1 march and a coarse
+/// level's one gradient cannot carry the lighting of the sub-voxel faces the area reference
+/// averages; their gate is 0.40 (it was 0.45), a regression gate, not the goal.
+pub fn quick_budget(scene: &str) -> f64 {
+    match scene {
+        "default" | "menger" => 0.40,
+        _ => 0.15,
+    }
+}
+
+/// The quick mode's floor on every converged view's PSNR against the *matched* reference
+/// (the engine's own error), dB: 1.5 dB under the smallest view measured at 96² on
+/// llvmpipe (sphere 33.9, slab 47.1, cloud 34.8, brain 35.6, menger 15.6, default 15.0; the
+/// Menger scenes' filtered coarse levels are far from the point-sampled finest data at a
+/// distance, which is what the area reference is for).
+pub fn matched_floor(scene: &str) -> f64 {
+    match scene {
+        "sphere" => 32.4,
+        "slab" => 45.6,
+        "cloud" => 33.3,
+        "brain" => 34.1,
+        "menger" => 14.1,
+        "default" => 13.5,
+        _ => 0.0,
+    }
+}
+
+/// Most a GPU view's picture may differ from the CPU twin's at the same view, FLIP mean,
+/// checked on the two pictures (both ways: a GPU picture *better* than the twin's is as wrong
+/// as a worse one; the twin defines "correct"). Measured at 40² on llvmpipe (Mesa 25.0.7):
+/// 0.0028 at the overviews (the 8-bit capture's rounding against the f32 twin), up to 0.0101
+/// at the sphere's deep zoom; twice that is the bound. At 96²: 0.0003–0.0103 (the sphere's
+/// deep zoom again).
+pub const TWIN_MARGIN: f64 = 0.02;
+
+/// Checks the quick mode's budgets: every view converged, within [`quick_budget`] of the
+/// area reference and above [`matched_floor`] against the matched one, and its picture
+/// within [`TWIN_MARGIN`] of the CPU twin's at the same view.
+pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
+    let mut out = Vec::new();
+    for s in results {
+        for r in s.rows.iter().filter(|r| r.renderer == "gigavoxels" && r.knob == "baseline") {
+            if !r.converged {
+                out.push(BudgetFailure(format!("{}/{}: did not converge", r.scene, r.view)));
+            }
+            let budget = quick_budget(&r.scene);
+            if !(r.error.flip_mean <= budget) {
+                out.push(BudgetFailure(format!(
+                    "{}/{}: FLIP mean {:.4} against the area reference exceeds the budget {budget}",
+                    r.scene, r.view, r.error.flip_mean
+                )));
+            }
+            let floor = matched_floor(&r.scene);
+            if !(r.matched.psnr >= floor) {
+                out.push(BudgetFailure(format!(
+                    "{}/{}: PSNR {:.2} dB against the matched reference is under the floor {floor} dB",
+                    r.scene, r.view, r.matched.psnr
+                )));
+            }
+            match s.rows.iter().find(|c| c.renderer == "cpu" && c.view == r.view).and_then(|c| c.twin_flip) {
+                Some(f) if f <= TWIN_MARGIN => {}
+                Some(f) => {
+                    out.push(BudgetFailure(format!("{}/{}: the GPU picture differs from the CPU twin's by FLIP {f:.4} > {TWIN_MARGIN}", r.scene, r.view)))
+                }
+                None => out.push(BudgetFailure(format!("{}/{}: no CPU twin picture to compare", r.scene, r.view))),
+            }
+        }
+    }
+    out
+}
