@@ -189,7 +189,8 @@ pub fn run(out: &Path, log: &mut dyn FnMut(&str)) -> Result<Vec<Curves>, String>
     let mut curves = Vec::new();
     for name in SCENES {
         let c = measure(name)?;
-        log(&format!("{name}: CPU {:?} GPU {:?} dB", c.cpu, c.gpu));
+        let fmt = |v: &[f64]| v.iter().map(|p| format!("{p:.1}")).collect::<Vec<_>>().join(" → ");
+        log(&format!("{name}: PSNR against the matched reference, CPU twin {} dB; GPU {} dB", fmt(&c.cpu), fmt(&c.gpu)));
         let path = plots.join(format!("convergence-{name}.png"));
         plot(&c).save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         curves.push(c);
