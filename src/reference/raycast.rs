@@ -13,7 +13,8 @@
 //! 2. **Integrate the node's segment** up to its exit face: constant nodes in closed form
 //!    (`α = 1 − e^{−σ·ℓ}`), bricks by ray marching with steps of `step · max(footprint,
 //!    voxel)`, the last one clipped to the face, each sample quadrilinear: trilinear in the
-//!    two mip levels around `λ = log_N(1 / (M·footprint))`, blended by `λ − ⌊λ⌋`.
+//!    two mip levels around `λ = log_N(1 / (M·footprint))`, blended by `λ − ⌊λ⌋`; its
+//!    shading normal is the same blend of the two levels' gradients ([`super::shading`]).
 //! 3. **Restart** through the exit face in integer coordinates (testing.md H3/H4): the next
 //!    descent follows the digits of the same-level neighbour cell (all tied axes stepped at
 //!    once), so it can never land back in the node just left; floats choose only the digits
