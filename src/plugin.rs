@@ -187,8 +187,7 @@ pub fn build_working_set(
     limits: GigaVoxelsLimits,
 ) -> Result<VolumeInstance, String> {
     let (producer, tf): (Arc<dyn BrickProducer>, Option<TransferFunction>) = make_producer(producer, std::path::Path::new(".")).map_err(|e| e.to_string())?;
-    let world_from_volume = world_from_entity * bevy::math::Affine3A::from_translation(Vec3::splat(-0.5));
-    let placement = crate::reference::instance::placement_of_entity(world_from_entity);
+    let (world_from_volume, placement) = crate::reference::instance::volume_frames(world_from_entity);
     let info = producer.info();
     let policy = CameraLod::new(frame, placement, size.x, size.y, lod_bias, info.n, info.m);
     let tree = VolumeTree::build(producer.as_ref(), &policy, limits.0).map_err(|e| e.to_string())?;

@@ -31,7 +31,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use crate::cache::stream::screen_score;
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
 use crate::components::{GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VoxelCamera, VoxelVolume};
-use crate::reference::instance::{VolumeInstance, placement_of_entity};
+use crate::reference::instance::{VolumeInstance, volume_frames};
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick_texels, layout_volumes};
 use crate::render::pass::ExtractedStreams;
@@ -191,10 +191,7 @@ fn extract_streams(mut main: ResMut<MainWorld>, out: Option<ResMut<ExtractedStre
     out.transforms = layout
         .key
         .iter()
-        .map(|(e, _)| {
-            let xf = main.get::<GlobalTransform>(*e).map_or(Affine3A::from_translation(Vec3::splat(0.5)), |xf| xf.affine());
-            (xf * Affine3A::from_translation(Vec3::splat(-0.5)), placement_of_entity(xf))
-        })
+        .map(|(e, _)| main.get::<GlobalTransform>(*e).map_or((Affine3A::IDENTITY, bevy::math::DAffine3::IDENTITY), |xf| volume_frames(xf.affine())))
         .collect();
     out.lod_scales = layout.key.iter().map(|(e, _)| main.get::<VolumeStream>(*e).map_or(1.0, |s| s.volume.lod.scale())).collect();
     out.uploads = std::mem::take(&mut main.resource_mut::<StreamUploads>().0);

@@ -12,7 +12,7 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 
 use crate::reference::image::Image;
-use crate::reference::oracle::{OracleField, render_oracle_field};
+use crate::reference::oracle::OracleField;
 use crate::reference::render::render_cpu;
 use crate::scene::load::build_scene;
 use crate::scene::{SceneDesc, builtin};
@@ -44,12 +44,9 @@ pub fn at_point(desc: &SceneDesc, (lod_bias, step): (f32, f32)) -> SceneDesc {
 }
 
 /// The matched reference at 8 steps per finest voxel, and its own convergence: PSNR of 4
-/// against 8 steps.
+/// against 8 steps. Uncached: the tests must not read pictures an older build cached.
 pub fn matched(desc: &SceneDesc) -> Result<(Image, f64), String> {
-    let mut tiny = desc.clone();
-    (tiny.settings.width, tiny.settings.height) = (1, 1);
-    let scene = build_scene(tiny, Path::new(".")).map_err(|e| e.to_string())?;
-    let at = |oversample| render_oracle_field(&scene.volumes, &desc.camera, &desc.settings, oversample, OracleField::FinestLattice).map_err(|e| e.to_string());
+    let at = |oversample| super::references::oracle(desc, OracleField::FinestLattice, oversample, 1);
     let (coarse, fine) = (at(4.0)?, at(8.0)?);
     let own = coarse.psnr(&fine);
     Ok((fine, own))

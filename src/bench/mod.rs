@@ -379,7 +379,6 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     let mut reference_session = new_session(&overview, Residency::Streaming(desc.streaming))?;
     let mut row = base_row("gigavoxels", "overview", "reference", "scene".into());
     measure(&mut reference_session, cfg, &truth[0], &mut row, None)?;
-    row.counters = Some(counters::twin_counters(&overview)?);
     log(&describe(&row));
     result.rows.push(row);
 
@@ -396,7 +395,6 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         session.set_view(&d.camera, &d.settings, FeedbackMode::UsageStamps);
         let mut row = base_row("gigavoxels", v.name, "baseline", "scene".into());
         let image = measure(&mut session, cfg, reference, &mut row, Some(&mut reference_session))?;
-        row.counters = Some(counters::twin_counters(&d)?);
         image.save_png(&dir.join(format!("{}.png", v.name))).map_err(|e| e.to_string())?;
         gpu_images.push(image);
         reference.area.save_png(&dir.join(format!("{}-oracle.png", v.name))).map_err(|e| e.to_string())?;
@@ -478,6 +476,11 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         let (twin, _) = crate::reference::render::render_cpu(&twin, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?;
         row.twin_flip = Some(metrics::flip(&twin, gpu).0);
         row.counters = Some(counters::from_frame(&stats));
+        // The gigavoxels rows at this view and the scene's settings (the reference at the
+        // overview, each view's baseline) run the same traversal: the twin's counts are theirs.
+        for g in result.rows.iter_mut().filter(|g| g.renderer == "gigavoxels" && g.view == v.name && (g.knob == "baseline" || g.knob == "reference")) {
+            g.counters = row.counters;
+        }
         log(&describe(&row));
         result.rows.push(row);
     }

@@ -57,8 +57,8 @@ pub struct Truth {
 }
 
 /// The oracle's picture of `desc` in `field`, `rays`² rays per pixel on a regular grid
-/// averaged in linear colour (1: the pixel centre).
-fn oracle(desc: &SceneDesc, field: OracleField, oversample: f64, rays: u32) -> Result<Image, String> {
+/// averaged in linear colour (1: the pixel centre); uncached.
+pub fn oracle(desc: &SceneDesc, field: OracleField, oversample: f64, rays: u32) -> Result<Image, String> {
     let k = rays.max(1);
     // The oracle reads the producers only: build the trees for a 1-pixel camera.
     let mut tiny = desc.clone();

@@ -21,7 +21,7 @@ use super::volume_cache::{Insert, ProducedTile, VolumeCache, produce_children};
 use crate::production::BrickProducer;
 use crate::reference::camera::{Camera, CameraFrame};
 use crate::reference::image::Image;
-use crate::reference::instance::{VolumeInstance, affine_f64, placement_of_entity};
+use crate::reference::instance::{VolumeInstance, affine_f64, volume_frames};
 use crate::reference::raycast::{Accum, NO_SLOT, RayStats};
 use crate::reference::render::{for_each_pixel, trace_volume, volume_hits};
 use crate::reference::settings::RenderSettings;
@@ -101,8 +101,7 @@ impl StreamedVolume {
     }
     /// Places the volume by its entity's transform (f32 for the rays, exact f64 for the eye).
     pub fn place(&mut self, world_from_entity: Affine3A) {
-        self.world_from_volume = world_from_entity * Affine3A::from_translation(Vec3::splat(-0.5));
-        self.placement = placement_of_entity(world_from_entity);
+        (self.world_from_volume, self.placement) = volume_frames(world_from_entity);
     }
     /// The same volume as the preload's instance type, drawing the resident tree.
     pub fn instance(&self) -> VolumeInstance {

@@ -57,6 +57,13 @@ pub fn placement_of_entity(world_from_entity: Affine3A) -> DAffine3 {
     affine_f64(&world_from_entity) * DAffine3::from_translation(DVec3::splat(-0.5))
 }
 
+/// Both frames of a volume whose entity transform is `world_from_entity`: the f32
+/// `world_from_volume` (the unit cube's −½ corner applied in f32, for ray directions and
+/// normals) and the exact f64 [`placement_of_entity`] (for the eye's origin).
+pub fn volume_frames(world_from_entity: Affine3A) -> (Affine3A, DAffine3) {
+    (world_from_entity * Affine3A::from_translation(Vec3::splat(-0.5)), placement_of_entity(world_from_entity))
+}
+
 /// [`placement_of_entity`] for a transform given as translation, rotation and scale.
 pub fn placement(translation: Vec3, rotation: bevy::math::Quat, scale: Vec3) -> DAffine3 {
     placement_of_entity(Affine3A::from_scale_rotation_translation(scale, rotation.normalize(), translation))
@@ -89,6 +96,11 @@ impl VolumeInstance {
     /// without a transfer function, at the camera's LOD.
     pub fn new(tree: Arc<VolumeTree>, producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A) -> Self {
         VolumeInstance { tree, producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod_scale: 1.0 }
+    }
+
+    /// Places the volume by its entity's transform ([`volume_frames`]).
+    pub fn place(&mut self, world_from_entity: Affine3A) {
+        (self.world_from_volume, self.placement) = volume_frames(world_from_entity);
     }
 
     /// Builds the tree of `producer` refined where `policy` asks, placed by `world_from_volume`.

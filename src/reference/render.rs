@@ -77,7 +77,7 @@ pub fn volume_hits(volumes: &[VolumeInstance], ray: &PixelRay, lod_bias: f32) ->
     hits
 }
 
-pub use super::instance::affine_f64;
+use super::instance::affine_f64;
 
 /// A world point in a volume's local coordinates, in f64 through its f64 placement
 /// ([`VolumeInstance::placement`]; the camera of a deep zoom, a scene far from the origin).

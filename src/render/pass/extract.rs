@@ -29,8 +29,7 @@ pub(super) fn extract_volumes(
             continue; // hidden volumes and volumes without a usable transform are not drawn
         }
         let mut instance = ws.0.clone();
-        instance.world_from_volume = xf.affine() * Affine3A::from_translation(Vec3::splat(-0.5));
-        instance.placement = crate::reference::instance::placement_of_entity(xf.affine());
+        instance.place(xf.affine());
         out.volumes.push((e, instance));
     }
     out.volumes.sort_by_key(|(e, _)| *e);
