@@ -83,6 +83,9 @@ enum Command {
         #[arg(long, default_value = "results")]
         out: PathBuf,
     },
+    /// Write an OME-Zarr store (sharded, zstd, crc32c, box-filtered levels, min/max
+    /// summary) from a raw or NIfTI scan or a built-in producer baked at one level.
+    Import(gigavoxels::importer::ImportArgs),
     /// Open a window on a scene with a fly camera (WASD, QE, right-drag to look).
     View {
         /// A built-in scene or a .ron/.toml file.
@@ -342,6 +345,13 @@ fn render(args: &RenderArgs) -> Result<(), String> {
                         // Fault F4: above 1, the pools could not hold the view at the camera's
                         // LOD and the volumes were drawn coarser until it fit.
                         "lod_scale": frame.stream.last().map(|s| s.lod_scale),
+                        // The RAM tier between producers and GPU pools: tiles it served and
+                        // tiles a producer made, over the run, and the bytes it holds at the end.
+                        "ram_tier": {
+                            "hits": frame.stream.iter().map(|s| s.ram_hits).sum::<u64>(),
+                            "misses": frame.stream.iter().map(|s| s.ram_misses).sum::<u64>(),
+                            "bytes": frame.stream.last().map(|s| s.ram_bytes),
+                        },
                         "per_frame": frame.stream,
                     }));
                 }
@@ -449,7 +459,9 @@ fn render(args: &RenderArgs) -> Result<(), String> {
     if !stats.rays_per_second.is_finite() {
         frame["rays_per_second"] = serde_json::Value::Null;
     }
-    let json = serde_json::json!({ "scene": args.scene, "frame": frame, "build_ms": build_ms, "volumes": volumes, "adapter": adapter, "streaming": streaming });
+    let json = serde_json::json!({ "scene": args.scene, "frame": frame, "build_ms": build_ms, "volumes": volumes, "adapter": adapter, "streaming": streaming,
+        // The process's resident high-water mark (Linux), bytes.
+        "peak_rss_bytes": gigavoxels::bench::metrics::peak_rss_bytes() });
     println!("{}", serde_json::to_string_pretty(&json).unwrap());
     eprintln!("wrote {}", args.out.display());
     if let Some(path) = &args.stats {
@@ -539,6 +551,7 @@ fn main() -> ExitCode {
         Some(Command::Render(args)) => render(args),
         Some(Command::Bench(args)) => bench(args),
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
+        Some(Command::Import(args)) => gigavoxels::importer::run(args).map(|_| ()),
         Some(Command::Convergence { out }) => gigavoxels::bench::convergence::run(out, &mut |l| eprintln!("{l}")).map(|_| ()),
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
         Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),

@@ -29,7 +29,7 @@ use bevy::render::{ExtractSchedule, MainWorld, RenderApp};
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
-use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, StreamedVolume, produce_children_on};
+use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, RamTier, StreamedVolume, produce_tile};
 use crate::components::{GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VoxelCamera, VoxelVolume};
 use crate::reference::instance::{VolumeInstance, volume_frames};
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
@@ -113,6 +113,13 @@ pub struct StreamFrameStats {
     pub truncated: bool,
     /// Insertions refused because the pools held only current data.
     pub pool_full: u64,
+    /// Tiles collected this frame that the RAM tier served, and that a producer made.
+    pub ram_hits: u64,
+    pub ram_misses: u64,
+    /// Bytes the RAM tier holds (all volumes).
+    pub ram_bytes: u64,
+    /// Tiles whose production failed (a store's unreadable chunk): drawn coarser.
+    pub failed: u64,
     /// The largest LOD scale of the volumes (fault F4, [`crate::cache::lod_control`]).
     pub lod_scale: f32,
     /// Every volume's LOD scale is final for a still camera.
@@ -138,6 +145,12 @@ pub const UPLOAD_BYTES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/u
 pub const READBACK_BYTES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/readback_bytes");
 pub const RESIDENT_NODES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/resident_nodes");
 pub const RESIDENT_BRICKS: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/resident_bricks");
+/// Tiles the RAM tier served this frame, tiles it did not hold, and the bytes it holds.
+pub const RAM_HITS: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/ram_tier_hits");
+pub const RAM_MISSES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/ram_tier_misses");
+pub const RAM_BYTES: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/ram_tier_bytes");
+/// Tiles whose production failed this frame (a store's unreadable chunk).
+pub const FAILED: DiagnosticPath = DiagnosticPath::const_new("gigavoxels/tiles_failed");
 
 /// The streaming stages; part of [`crate::plugin::GigaVoxelsCorePlugin`].
 pub struct StreamingPlugin;
@@ -146,7 +159,7 @@ impl Plugin for StreamingPlugin {
     fn build(&self, app: &mut App) {
         use GigaVoxelsSystems::*;
         let streaming = |r: Res<Residency>| matches!(*r, Residency::Streaming(_));
-        for path in [REQUESTS, PRODUCED, EVICTED, UPLOAD_BYTES, READBACK_BYTES, RESIDENT_NODES, RESIDENT_BRICKS] {
+        for path in [REQUESTS, PRODUCED, EVICTED, UPLOAD_BYTES, READBACK_BYTES, RESIDENT_NODES, RESIDENT_BRICKS, RAM_HITS, RAM_MISSES, RAM_BYTES, FAILED] {
             app.register_diagnostic(Diagnostic::new(path));
         }
         app.init_resource::<Residency>()
@@ -156,6 +169,7 @@ impl Plugin for StreamingPlugin {
             .init_resource::<StreamLayout>()
             .init_resource::<StreamUploads>()
             .init_resource::<StreamStats>()
+            .init_resource::<RamTier>()
             .init_resource::<PoolShrink>()
             .add_systems(Startup, setup_readback)
             .add_systems(
@@ -255,19 +269,27 @@ fn init_streams(
         (Without<VolumeStream>, Without<VolumeError>, Without<InvalidTransform>, Without<crate::materials::AwaitingMaterial>),
     >,
     shrink: Res<PoolShrink>,
-    changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeStream>)>,
+    changed: Query<(Entity, &VolumeStream), Changed<VoxelVolume>>,
     mut next_id: Local<u64>,
+    mut tier: ResMut<RamTier>,
 ) {
     let Residency::Streaming(config) = &*residency else { return };
-    // A volume whose producer changed starts again from an empty cache (next frame).
-    for entity in &changed {
+    if tier.budget() != config.ram_tier_bytes {
+        *tier = RamTier::new(config.ram_tier_bytes);
+    }
+    // A volume whose producer changed starts again from an empty cache (next frame); the
+    // RAM tier drops its old tiles.
+    for (entity, s) in &changed {
+        tier.forget(s.volume.ram_key);
         commands.entity(entity).remove::<VolumeStream>();
     }
     for (entity, volume, xf, pool) in &volumes {
         let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
             let kind = producer.info().kind;
             config.validate()?;
-            let mut v = StreamedVolume::new(producer, Affine3A::IDENTITY, shrink.apply(pool.map_or(config.pool, |p| p.0))).map_err(|e| e.to_string())?;
+            let mut v = StreamedVolume::new(producer, Affine3A::IDENTITY, shrink.apply(pool.map_or(config.pool, |p| p.0)))
+                .map_err(|e| e.to_string())?
+                .with_ram_tier(tier.clone());
             v.place(xf.affine());
             if kind == VoxelKind::Scalar {
                 v.transfer = VolumeInstance::with_transfer_table(tf.unwrap_or_else(crate::reference::transfer::TransferFunction::default_scan));
@@ -380,8 +402,8 @@ fn request_production(
         stats.0.requests += taken.len() as u64;
         let gpu = config.gpu_producers;
         for (node, key) in taken {
-            let producer = s.volume.producer.clone();
-            s.tasks.push(pool.spawn(async move { produce_children_on(producer.as_ref(), node, key, gpu) }));
+            let (producer, tier, ram_key) = (s.volume.producer.clone(), s.volume.ram.clone(), s.volume.ram_key);
+            s.tasks.push(pool.spawn(async move { produce_tile(&tier, ram_key, producer.as_ref(), node, key, gpu) }));
         }
     }
 }
@@ -394,6 +416,11 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
         let mut i = 0;
         while i < s.tasks.len() {
             if let Some(done) = check_ready(&mut s.tasks[i]) {
+                if done.from_ram {
+                    stats.0.ram_hits += 1;
+                } else {
+                    stats.0.ram_misses += 1;
+                }
                 s.ready.push(done);
                 drop(s.tasks.swap_remove(i));
             } else {
@@ -432,6 +459,7 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
         stats.0.lod_capped |= refused > 0 && (config.exact || s.volume.lod.at_cap());
         stats.0.produced += after.bricks_produced - before.bricks_produced;
         stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
+        stats.0.failed += after.failed - before.failed;
         stats.0.in_flight += (s.tasks.len() + s.ready.len()) as u64;
     }
 }
@@ -449,6 +477,7 @@ fn upload(
     residency: Res<Residency>,
     mut exact_off: Local<ExactOff>,
     mut shrink: ResMut<PoolShrink>,
+    tier: Res<RamTier>,
 ) {
     // A volume without a usable transform is laid out as if it were absent.
     let mut visible: Vec<(Entity, u64)> = streams.iter().filter(|(_, _, v, bad)| v.get() && !bad).map(|(e, s, ..)| (e, s.id)).collect();
@@ -533,7 +562,12 @@ fn upload(
         }
         stats.0.exact = config.exact && !exact_off.0;
     }
+    stats.0.ram_bytes = tier.stats().bytes;
     let st = stats.0;
+    diagnostics.add_measurement(&RAM_HITS, || st.ram_hits as f64);
+    diagnostics.add_measurement(&RAM_MISSES, || st.ram_misses as f64);
+    diagnostics.add_measurement(&RAM_BYTES, || st.ram_bytes as f64);
+    diagnostics.add_measurement(&FAILED, || st.failed as f64);
     diagnostics.add_measurement(&REQUESTS, || st.requests as f64);
     diagnostics.add_measurement(&PRODUCED, || st.produced as f64);
     diagnostics.add_measurement(&EVICTED, || st.evicted as f64);

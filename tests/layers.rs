@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 const LAYERS: &[&str] = &[
     "structure",  // the data: node and brick pools, addressing, f16 bricks
     "production", // producers fill bricks; the tree build
+    "store",      // OME-Zarr stores: the brick producer over a store, the writer
     "reference",  // the CPU twin renders trees; the f64 oracle
     "cache",      // what stays resident; the streaming twin (uses the renderer)
     "scene",      // what to draw: scene files, built-in scenes
@@ -24,6 +25,7 @@ const LAYERS: &[&str] = &[
     "example",    // apps: the examples' runner
     "bench",      // apps: speed against error
     "soak",       // apps: the long camera path with tiny pools (uses the bench's metrics)
+    "importer",   // apps: `gigavoxels import` (uses the scenes' producers and the bench's metrics)
 ];
 
 /// The crate root and the binary, which may import anything.

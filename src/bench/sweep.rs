@@ -87,7 +87,7 @@ fn label(desc: &SceneDesc, what: &str) -> String {
             (ProducerDesc::Menger(_), _) => "3".into(),
             (ProducerDesc::Hypertexture(h), "M") => h.m.to_string(),
             (ProducerDesc::Hypertexture(h), _) => h.n.to_string(),
-            (ProducerDesc::Dense(_), _) => "-".into(),
+            (ProducerDesc::Dense(_) | ProducerDesc::Store(_), _) => "-".into(),
         })
         .collect();
     values.join(",")

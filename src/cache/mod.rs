@@ -3,16 +3,22 @@
 //!
 //! * [`lod_control`]: fault F4, the LOD coarsened until the working set fits the pools.
 //! * [`lru`]: an O(1) LRU of slots with frame stamps.
+//! * [`ram_tier`]: the system-memory tier of decoded tiles between the producers and the
+//!   GPU pools, with a byte budget.
+//! * [`produce`]: a tile's children, made by the producer.
 //! * [`volume_cache`]: one volume's resident tree, requests, insertion and eviction.
 //! * [`stream`]: the frame loop on the CPU and the exact mode; the Bevy stages
 //!   (`crate::streaming`) run the same steps on the GPU's feedback.
 
 pub mod lod_control;
 pub mod lru;
+pub mod produce;
+pub mod ram_tier;
 pub mod stream;
 pub mod volume_cache;
 
 pub use lod_control::LodControl;
 pub use lru::Lru;
 pub use stream::{FeedbackMode, LIST_LEN, NODE_LIST_WINDOW, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
-pub use volume_cache::{Insert, ProducedTile, VolumeCache, produce_children, produce_children_on};
+pub use ram_tier::{RamTier, RamTierStats, produce_tile};
+pub use volume_cache::{Insert, ProducedTile, TileChildren, VolumeCache, produce_children, produce_children_on};

@@ -17,7 +17,8 @@ use std::time::Instant;
 use bevy::math::{Affine3A, DAffine3, Vec3};
 
 use super::lod_control::LodControl;
-use super::volume_cache::{Insert, ProducedTile, VolumeCache, produce_children};
+use super::ram_tier::{DEFAULT_RAM_TIER_BYTES, RamTier, next_volume_key, produce_tile};
+use super::volume_cache::{Insert, ProducedTile, VolumeCache};
 use crate::production::BrickProducer;
 use crate::reference::camera::{Camera, CameraFrame};
 use crate::reference::image::Image;
@@ -51,6 +52,9 @@ pub struct StreamingConfig {
     /// a compute shader (`shaders/produce_noise.wgsl`, the same bits as the CPU's) instead
     /// of being filled on the CPU and uploaded. Bevy stages only. Default false.
     pub gpu_producers: bool,
+    /// Bytes of the RAM tier of decoded tiles between the producers and the GPU pools
+    /// ([`super::ram_tier`]), one tier for all volumes; 0 turns it off. Default 1 GiB.
+    pub ram_tier_bytes: u64,
 }
 
 impl StreamingConfig {
@@ -75,6 +79,7 @@ impl Default for StreamingConfig {
             produce_budget_ms: 8.0,
             exact: false,
             gpu_producers: false,
+            ram_tier_bytes: DEFAULT_RAM_TIER_BYTES,
         }
     }
 }
@@ -91,13 +96,36 @@ pub struct StreamedVolume {
     /// The LOD coarsening under pool pressure (fault F4), updated after each frame's
     /// insertions.
     pub lod: LodControl,
+    /// The RAM tier its tiles go through (shared by the volumes of one app or scene) and
+    /// its key there, fresh for every volume made. [`StreamedVolume::new`] gives it none (a
+    /// tier of 0 bytes); the scene loader and the Bevy stages give it the configured one.
+    pub ram: RamTier,
+    pub ram_key: u64,
 }
 
 impl StreamedVolume {
     /// An empty cache (root only) for `producer`.
     pub fn new(producer: Arc<dyn BrickProducer>, world_from_volume: Affine3A, limits: TreeLimits) -> Result<Self, TreeError> {
         let cache = VolumeCache::new(producer.as_ref(), limits)?;
-        Ok(StreamedVolume { cache, producer, world_from_volume, placement: affine_f64(&world_from_volume), transfer: None, lod: LodControl::default() })
+        Ok(StreamedVolume {
+            cache,
+            producer,
+            world_from_volume,
+            placement: affine_f64(&world_from_volume),
+            transfer: None,
+            lod: LodControl::default(),
+            ram: RamTier::new(0),
+            ram_key: next_volume_key(),
+        })
+    }
+    /// Draws its tiles through `tier` (shared with other volumes).
+    pub fn with_ram_tier(mut self, tier: RamTier) -> Self {
+        self.ram = tier;
+        self
+    }
+    /// The children of `key`, from the RAM tier or the producer.
+    pub fn produce(&self, node: u32, key: NodeKey, gpu: bool) -> ProducedTile {
+        produce_tile(&self.ram, self.ram_key, self.producer.as_ref(), node, key, gpu)
     }
     /// Places the volume by its entity's transform (f32 for the rays, exact f64 for the eye).
     pub fn place(&mut self, world_from_entity: Affine3A) {
@@ -252,6 +280,11 @@ pub struct StreamFrame {
     pub resident_bricks: u64,
     /// Insertions refused because the pools held only current data.
     pub pool_full: u64,
+    /// Tiles served by the RAM tier and tiles its producer had to make.
+    pub ram_hits: u64,
+    pub ram_misses: u64,
+    /// Tiles whose production failed (a store's unreadable chunk): drawn coarser.
+    pub failed: u64,
     /// The largest LOD scale of the volumes after this frame (fault F4; 1 = the camera's).
     pub lod_scale: f32,
     /// Every volume's LOD scale is final for a still camera ([`LodControl::settled`]).
@@ -319,7 +352,12 @@ pub fn apply_feedback(
         let start = Instant::now();
         let mut budget = config.max_upload_bytes;
         for (i, &(node, key)) in taken.iter().enumerate() {
-            let produced: ProducedTile = produce_children(v.producer.as_ref(), node, key);
+            let produced: ProducedTile = v.produce(node, key, false);
+            if produced.from_ram {
+                out.ram_hits += 1;
+            } else {
+                out.ram_misses += 1;
+            }
             let bytes = v.cache.upload_bytes(&produced);
             // The caps bind from the second insertion on, so a cap below one tile still progresses.
             let over_time = start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
@@ -338,6 +376,7 @@ pub fn apply_feedback(
         let after = v.cache.counters;
         out.produced += after.bricks_produced - before.bricks_produced;
         out.evicted += after.tiles_evicted - before.tiles_evicted;
+        out.failed += after.failed - before.failed;
         let refused = after.pool_full - before.pool_full;
         out.pool_full += refused;
         v.lod.update(refused);
@@ -456,7 +495,7 @@ pub fn render_exact(volumes: &mut [StreamedVolume], camera: &Camera, settings: &
                 v.cache.request(r);
             }
             for (node, key) in v.cache.take_requests(usize::MAX, |_| 0.0) {
-                let produced = produce_children(v.producer.as_ref(), node, key);
+                let produced = v.produce(node, key, false);
                 if let Insert::Inserted { .. } = v.cache.insert(&produced, v.producer.as_ref()) {
                     inserted += 1;
                 }

@@ -36,46 +36,9 @@ use crate::structure::node::GpuNode;
 use crate::structure::voxel::encode_constant;
 use crate::structure::{NodeKey, TreeError, TreeLimits, VolumeTree, Voxel};
 
+pub use super::produce::{ProducedTile, TileChildren, produce_children, produce_children_on};
+
 const NONE: u32 = u32::MAX;
-
-/// The children of one node, produced (in child-index order).
-#[derive(Clone, Debug)]
-pub struct ProducedTile {
-    /// Node index of the parent when it was requested.
-    pub parent: u32,
-    pub parent_key: NodeKey,
-    pub children: Vec<(Produced, Vec<Voxel>)>,
-}
-
-/// [`produce_children`], except that with `gpu` the bricks of a producer with a GPU twin
-/// whose kernel reproduces this level are only classified, their voxels left to the GPU
-/// (an empty voxel vector marks them; the upload stage sends a job instead of texels).
-pub fn produce_children_on(producer: &dyn BrickProducer, parent: u32, parent_key: NodeKey, gpu: bool) -> ProducedTile {
-    let info = producer.info();
-    let child_level = parent_key.level + 1;
-    let twin = producer.gpu_kernel().filter(|k| gpu && k.reproduces(child_level));
-    let Some(kernel) = twin else { return produce_children(producer, parent, parent_key) };
-    let children = (0..info.n.pow(3)).map(|c| (kernel.classify(parent_key.child(info.n, child_offset(info.n, c))), Vec::new())).collect();
-    ProducedTile { parent, parent_key, children }
-}
-
-/// Produces the `N^3` children of `key` on the calling thread.
-pub fn produce_children(producer: &dyn BrickProducer, parent: u32, parent_key: NodeKey) -> ProducedTile {
-    let info = producer.info();
-    let len = info.brick_len();
-    let children = (0..info.n.pow(3))
-        .map(|c| {
-            let key = parent_key.child(info.n, child_offset(info.n, c));
-            let mut brick = vec![[0f32; 4]; len];
-            let p = producer.produce(key, &mut brick);
-            if p.content != NodeContent::Brick {
-                brick = Vec::new();
-            }
-            (p, brick)
-        })
-        .collect();
-    ProducedTile { parent, parent_key, children }
-}
 
 /// What one insertion did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,6 +49,9 @@ pub enum Insert {
     Stale,
     /// Every evictable slot is in current use: nothing done.
     PoolFull,
+    /// The producer failed: the parent is now terminal (drawn with its own, coarser brick,
+    /// and never requested again while resident).
+    Failed,
 }
 
 /// Counters since the cache was made.
@@ -97,6 +63,8 @@ pub struct CacheCounters {
     pub bricks_evicted: u64,
     pub pool_full: u64,
     pub stale: u64,
+    /// Tiles whose production failed.
+    pub failed: u64,
 }
 
 /// The resident tree of one volume and its two LRU pools.
@@ -357,10 +325,17 @@ impl VolumeCache {
             && self.tree.nodes.get(parent).child_tile() == 0
             && !self.tree.nodes.get(parent).is_terminal()
             && !self.tree.nodes.get(parent).is_constant()
-            && produced.children.len() == tl as usize;
+            && (produced.failed.is_some() || produced.children.len() == tl as usize);
         if !valid {
             self.counters.stale += 1;
             return Insert::Stale;
+        }
+        if produced.failed.is_some() {
+            self.counters.failed += 1;
+            let node = self.tree.nodes.get(parent);
+            std::sync::Arc::make_mut(&mut self.tree).nodes.set(parent, GpuNode::brick(node.data, true));
+            self.dirty_tiles.insert(parent_tile);
+            return Insert::Failed;
         }
         let ancestors = self.ancestor_tiles(parent_tile);
         // The tile slot.

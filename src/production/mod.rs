@@ -52,6 +52,13 @@ pub trait BrickProducer: Send + Sync {
     /// voxels, x fastest, apron included).
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced;
 
+    /// [`BrickProducer::produce`] for producers whose reads can fail (a store's corrupt
+    /// chunk, a failing disk): the error names what failed. The streaming stages call this
+    /// one; a failed node keeps its coarser data and is not asked for again.
+    fn try_produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<Produced, String> {
+        Ok(self.produce(key, brick))
+    }
+
     /// Nodes that answer the same `Some(id)` share one brick slot (the paper's instancing,
     /// §7 Example 2). Asked only for nodes whose content is a brick.
     fn brick_instance(&self, _key: NodeKey) -> Option<u64> {

@@ -111,6 +111,8 @@ pub enum VolumeError {
     Detail(String),
     #[error("bad producer parameters: {0}")]
     Parameters(String),
+    #[error("{0}")]
+    Store(String),
 }
 
 fn io_error(path: &Path, e: std::io::Error) -> VolumeError {

@@ -115,6 +115,11 @@ pub fn make_producer(desc: &ProducerDesc, scene_dir: &Path) -> Result<(Arc<dyn B
             (volume, Some(transfer.clone().unwrap_or_else(TransferFunction::default_scan)))
         }
         ProducerDesc::Hypertexture(h) => (Arc::new(make_hypertexture(h, scene_dir).map_err(VolumeError::Hypertexture)?), None),
+        ProducerDesc::Store(s) => {
+            let volume = crate::store::StoreVolume::open(&resolve(&s.path, scene_dir)).map_err(|e| VolumeError::Store(e.to_string()))?;
+            let tf = (volume.info().kind == crate::structure::VoxelKind::Scalar).then(|| s.transfer.clone().unwrap_or_else(TransferFunction::default_scan));
+            (Arc::new(volume), tf)
+        }
         ProducerDesc::Dense(d) => {
             let (inner, tf) = make_producer(&d.of, scene_dir)?;
             (Arc::new(crate::production::dense::Dense::new(inner, d.level)?), tf)
@@ -188,13 +193,16 @@ pub fn stream_scene(desc: &SceneDesc, scene_dir: &Path) -> Result<Vec<crate::cac
     desc.settings.validate()?;
     desc.streaming.validate().map_err(SceneError::Streaming)?;
     let mut volumes = Vec::new();
+    // One RAM tier for the scene's volumes, as the Bevy stages share one.
+    let tier = crate::cache::RamTier::new(desc.streaming.ram_tier_bytes);
     for (index, v) in desc.volumes.iter().enumerate() {
         let (producer, tf) = make_producer(&v.producer, scene_dir).map_err(|source| SceneError::Volume { index, source })?;
         let world_from_volume =
             world_from_volume(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale)).map_err(|source| SceneError::Transform { index, source })?;
         let kind = producer.info().kind;
         let mut sv = crate::cache::StreamedVolume::new(producer, world_from_volume, v.pool.unwrap_or(desc.streaming.pool))
-            .map_err(|source| SceneError::Tree { index, source })?;
+            .map_err(|source| SceneError::Tree { index, source })?
+            .with_ram_tier(tier.clone());
         sv.placement = placement(Vec3::from(v.translation), v.rotation(), Vec3::from(v.scale));
         match (kind, tf) {
             (VoxelKind::Scalar, Some(tf)) => sv.transfer = VolumeInstance::with_transfer_table(tf),

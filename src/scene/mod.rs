@@ -108,6 +108,18 @@ pub enum ProducerDesc {
     /// The bench's dense baseline: another producer's level-`level` lattice as one 3D
     /// texture, marched without a tree ([`crate::production::dense`]).
     Dense(DenseDesc),
+    /// An OME-Zarr store read brick by brick ([`crate::store`]).
+    Store(StoreDesc),
+}
+
+/// An OME-Zarr store on the local filesystem.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StoreDesc {
+    /// The store's directory (`….zarr`), relative to the scene file. Required.
+    pub path: PathBuf,
+    /// Transfer function of a scalar store. Default [`TransferFunction::default_scan`].
+    pub transfer: Option<TransferFunction>,
 }
 
 /// A hypertexture: the surface it amplifies, its material, and the tree.
