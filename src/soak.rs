@@ -105,7 +105,16 @@ pub struct SceneSoak {
     /// Bytes of the CPU mirror of the pools when full (f32 bricks of every slot): resident
     /// memory may grow by this much after the warm-up, as slots are first written.
     pub pool_bytes: u64,
+    /// The RAM tier's budget ([`SOAK_RAM_TIER`]): it fills up too, by design.
+    pub ram_tier_bytes: u64,
+    /// What the RAM tier held at the end, and the tiles it served over the path.
+    pub ram_tier_end: u64,
+    pub ram_tier_hits: u64,
 }
+
+/// The soak's RAM tier: small, so the path's tiles cycle through it (its evictions are
+/// soaked too) and its growth is a fixed, stated part of the memory bound.
+pub const SOAK_RAM_TIER: u64 = 16 << 20;
 
 /// The CPU mirror's bytes of `volumes`' pools at full capacity.
 fn pool_bytes<'a>(caches: impl Iterator<Item = &'a crate::cache::VolumeCache>) -> u64 {
@@ -123,7 +132,8 @@ pub const MEMORY_BOUND: u64 = 32 << 20;
 
 impl SceneSoak {
     /// The end checks: the still view converged, its picture matches the preload (FLIP mean
-    /// ≤ [`END_FLIP`]), resident memory within the pools' growth + [`MEMORY_BOUND`].
+    /// ≤ [`END_FLIP`]), resident memory within the pools' and the RAM tier's growth +
+    /// [`MEMORY_BOUND`], the tier within its budget.
     pub fn verdict(&self) -> Result<(), String> {
         let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
         if self.end_converged_after.is_none() {
@@ -135,13 +145,17 @@ impl SceneSoak {
         if self.end_flip.0 > END_FLIP {
             return Err(format!("{}: end picture vs preload FLIP mean {:.4} > {END_FLIP}", self.scene, self.end_flip.0));
         }
-        if self.rss_end > self.rss_start + self.pool_bytes + MEMORY_BOUND {
+        if self.ram_tier_end > self.ram_tier_bytes {
+            return Err(format!("{}: the RAM tier holds {:.1} MiB over its {:.1} MiB budget", self.scene, mib(self.ram_tier_end), mib(self.ram_tier_bytes)));
+        }
+        if self.rss_end > self.rss_start + self.pool_bytes + self.ram_tier_bytes + MEMORY_BOUND {
             return Err(format!(
-                "{}: resident memory {:.1} → {:.1} MiB (pools {:.1} MiB)",
+                "{}: resident memory {:.1} → {:.1} MiB (pools {:.1} MiB, RAM tier {:.1} MiB)",
                 self.scene,
                 mib(self.rss_start),
                 mib(self.rss_end),
-                mib(self.pool_bytes)
+                mib(self.pool_bytes),
+                mib(self.ram_tier_bytes)
             ));
         }
         Ok(())
@@ -153,7 +167,7 @@ impl std::fmt::Display for SceneSoak {
         let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
         write!(
             f,
-            "{}: {} frames, {} tiles evicted, {} produced, max {} bricks resident, LOD scale up to {} (end {}), end converged after {:?}, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB (pools {:.1} MiB)",
+            "{}: {} frames, {} tiles evicted, {} produced, max {} bricks resident, LOD scale up to {} (end {}), end converged after {:?}, FLIP vs preload {:.4}/{:.4}, RSS {:.1} → {:.1} MiB (pools {:.1} MiB), RAM tier {} hits, {:.1} of {:.1} MiB",
             self.scene,
             self.frames,
             self.evicted,
@@ -166,7 +180,10 @@ impl std::fmt::Display for SceneSoak {
             self.end_flip.1,
             mib(self.rss_start),
             mib(self.rss_end),
-            mib(self.pool_bytes)
+            mib(self.pool_bytes),
+            self.ram_tier_hits,
+            mib(self.ram_tier_end),
+            mib(self.ram_tier_bytes)
         )
     }
 }
@@ -192,7 +209,7 @@ pub fn soak_scene(name: &str, size: u32) -> Result<SceneDesc, SoakError> {
     d.settings.width = size;
     d.settings.height = size;
     // A cap below one tile still inserts one tile per frame (the first insertion always goes).
-    d.streaming = StreamingConfig { pool: SOAK_POOL, max_upload_bytes: 1, ..StreamingConfig::default() };
+    d.streaming = StreamingConfig { pool: SOAK_POOL, max_upload_bytes: 1, ram_tier_bytes: SOAK_RAM_TIER, ..StreamingConfig::default() };
     for v in &mut d.volumes {
         v.pool = None;
     }
@@ -233,7 +250,7 @@ fn current_set(volumes: &[StreamedVolume], fb: &[VolumeFeedback]) -> Vec<(Vec<u3
 /// every check after every frame, then the still end view.
 pub fn soak_cpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakError> {
     let desc = soak_scene(name, size)?;
-    let mut report = SceneSoak { scene: name.to_string(), frames, ..Default::default() };
+    let mut report = SceneSoak { scene: name.to_string(), frames, ram_tier_bytes: desc.streaming.ram_tier_bytes, ..Default::default() };
     let mut volumes = stream_scene(&desc, Path::new(".")).map_err(|e| SoakError::Setup(e.to_string()))?;
     report.pool_bytes = pool_bytes(volumes.iter().map(|v| &v.cache));
     let config = desc.streaming.clone();
@@ -270,6 +287,7 @@ pub fn soak_cpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
             }
             report.evicted += st.evicted;
             report.produced += st.produced;
+            report.ram_tier_hits += st.ram_hits;
             report.max_resident_bricks = report.max_resident_bricks.max(st.resident_bricks);
             report.max_lod_scale = report.max_lod_scale.max(st.lod_scale);
             report.end_lod_scale = st.lod_scale;
@@ -284,6 +302,7 @@ pub fn soak_cpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
     }
     // Before the preload, which loads its own copy of the scene's data.
     report.rss_end = rss_bytes();
+    report.ram_tier_end = volumes.first().map_or(0, |v| v.ram.stats().bytes);
     report.end_flip = flip(&preload_image(&desc)?, &image);
     Ok(report)
 }
@@ -294,7 +313,7 @@ pub fn soak_gpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
     let desc = soak_scene(name, size)?;
     let opts = GpuOptions { residency: Residency::Streaming(desc.streaming.clone()), ..Default::default() };
     let mut session = HeadlessSession::new(&desc, &opts, |_| {}).map_err(|e| SoakError::Setup(e.to_string()))?;
-    let mut report = SceneSoak { scene: name.to_string(), frames, ..Default::default() };
+    let mut report = SceneSoak { scene: name.to_string(), frames, ram_tier_bytes: desc.streaming.ram_tier_bytes, ..Default::default() };
     let fail = |frame: u32, what: String| SoakError::Check { scene: name.to_string(), frame, what };
     for f in 1..=frames {
         session.set_view(&path_camera(&desc.camera, f, frames), &desc.settings, FeedbackMode::UsageStamps);
@@ -305,6 +324,7 @@ pub fn soak_gpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
         }
         report.evicted += st.evicted;
         report.produced += st.produced;
+        report.ram_tier_hits += st.ram_hits;
         report.max_resident_bricks = report.max_resident_bricks.max(st.resident_bricks);
         report.max_lod_scale = report.max_lod_scale.max(st.lod_scale);
     }
@@ -317,6 +337,7 @@ pub fn soak_gpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
     let image = session.capture().map_err(|e| fail(frames + conv.frames, e.to_string()))?;
     // Before the preload, which loads its own copy of the scene's data.
     report.rss_end = rss_bytes();
+    report.ram_tier_end = session.stream.last().map_or(0, |s| s.ram_bytes);
     report.end_flip = flip(&preload_image(&desc)?, &image);
     Ok(report)
 }

@@ -84,7 +84,7 @@ fn tier_keeps_the_recently_used_tiles_within_its_budget() {
     assert!(served.from_ram);
     for ((a, va), (b, vb)) in fresh.children.iter().zip(served.children.iter()) {
         assert_eq!(a, b);
-        assert!(va.iter().zip(vb).all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits)));
+        assert!(va.iter().zip(vb.iter()).all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits)));
     }
     // Another volume's key misses; a tier of 0 bytes keeps nothing.
     assert!(tier.get(8, ks[0]).is_none());

@@ -10,8 +10,9 @@ use crate::structure::{NodeKey, Voxel};
 
 /// A tile's children in child-index order: each one's answer and, for a brick, its voxels
 /// (apron included; empty when a GPU twin writes them). Shared, so the RAM tier
-/// ([`super::ram_tier`]) keeps the same allocation the insertion reads.
-pub type TileChildren = Arc<[(Produced, Vec<Voxel>)]>;
+/// ([`super::ram_tier`]) keeps the same allocation the insertion reads; children that are
+/// one instanced brick (the Menger sponge's 20 of 27) share one voxel buffer.
+pub type TileChildren = Arc<[(Produced, Arc<Vec<Voxel>>)]>;
 
 /// The children of one node, produced (in child-index order).
 #[derive(Clone, Debug)]
@@ -35,7 +36,7 @@ pub fn produce_children_on(producer: &dyn BrickProducer, parent: u32, parent_key
     let child_level = parent_key.level + 1;
     let twin = producer.gpu_kernel().filter(|k| gpu && k.reproduces(child_level));
     let Some(kernel) = twin else { return produce_children(producer, parent, parent_key) };
-    let children = (0..info.n.pow(3)).map(|c| (kernel.classify(parent_key.child(info.n, child_offset(info.n, c))), Vec::new())).collect();
+    let children = (0..info.n.pow(3)).map(|c| (kernel.classify(parent_key.child(info.n, child_offset(info.n, c))), Arc::new(Vec::new()))).collect();
     ProducedTile { parent, parent_key, children, from_ram: false, failed: None }
 }
 
@@ -45,6 +46,7 @@ pub fn produce_children(producer: &dyn BrickProducer, parent: u32, parent_key: N
     let info = producer.info();
     let len = info.brick_len();
     let mut failed = None;
+    let mut instances: Vec<(u64, Arc<Vec<Voxel>>)> = Vec::new();
     let children = (0..info.n.pow(3))
         .map_while(|c| {
             let key = parent_key.child(info.n, child_offset(info.n, c));
@@ -58,8 +60,15 @@ pub fn produce_children(producer: &dyn BrickProducer, parent: u32, parent_key: N
             };
             if p.content != NodeContent::Brick {
                 brick = Vec::new();
+            } else if let Some(id) = producer.brick_instance(key) {
+                if let Some((_, shared)) = instances.iter().find(|(i, _)| *i == id) {
+                    return Some((p, shared.clone()));
+                }
+                let shared = Arc::new(brick);
+                instances.push((id, shared.clone()));
+                return Some((p, shared));
             }
-            Some((p, brick))
+            Some((p, Arc::new(brick)))
         })
         .collect();
     ProducedTile { parent, parent_key, children, from_ram: false, failed }

@@ -26,7 +26,7 @@ use moka::policy::EvictionPolicy;
 
 use super::volume_cache::{ProducedTile, TileChildren, produce_children, produce_children_on};
 use crate::production::BrickProducer;
-use crate::structure::NodeKey;
+use crate::structure::{NodeKey, Voxel};
 
 /// The default budget: 1 GiB of decoded tiles.
 pub const DEFAULT_RAM_TIER_BYTES: u64 = 1 << 30;
@@ -78,9 +78,16 @@ impl Default for RamTier {
     }
 }
 
-/// Bytes a tile is charged.
+/// Bytes a tile is charged (a voxel buffer shared by instanced children once).
 pub fn tile_bytes(children: &TileChildren) -> u64 {
-    let voxels: u64 = children.iter().map(|(_, b)| std::mem::size_of_val(b.as_slice()) as u64).sum();
+    let mut seen: Vec<*const Voxel> = Vec::with_capacity(children.len());
+    let mut voxels = 0u64;
+    for (_, b) in children.iter() {
+        if !seen.contains(&b.as_ptr()) {
+            seen.push(b.as_ptr());
+            voxels += std::mem::size_of_val(b.as_slice()) as u64;
+        }
+    }
     voxels + ENTRY_OVERHEAD + children.len() as u64 * 32
 }
 
