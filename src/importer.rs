@@ -11,8 +11,8 @@ use crate::production::volume_file::{Endian, RawSpec, SampleType, load_nifti};
 /// per-brick min/max summary) from a scan or from a built-in producer baked at one level.
 #[derive(clap::Args, Debug)]
 pub struct ImportArgs {
-    /// A `.nii` / `.nii.gz` scan, or a headerless `.raw` / `.bin` file (with --dims and
-    /// --sample; read in place, row by row).
+    /// A `.nii` / `.nii.gz` scan, an OpenVDB fog volume `.vdb`, or a headerless `.raw` /
+    /// `.bin` file (with --dims and --sample; read in place, row by row).
     pub input: Option<PathBuf>,
     /// The store to write (must not exist; written as OUT.partial, renamed at the end).
     #[arg(long)]
@@ -67,8 +67,11 @@ fn source(args: &ImportArgs) -> Result<Box<dyn Source>, String> {
             if name.ends_with(".nii") || name.ends_with(".nii.gz") {
                 return Ok(Box::new(GridSource(load_nifti(path).map_err(|e| e.to_string())?)));
             }
+            if name.ends_with(".vdb") {
+                return Ok(Box::new(GridSource(crate::production::vdb::load_vdb_fog(path).map_err(|e| e.to_string())?)));
+            }
             if !(name.ends_with(".raw") || name.ends_with(".bin")) {
-                return Err(format!("{}: unsupported extension (expected .nii, .nii.gz, .raw or .bin)", path.display()));
+                return Err(format!("{}: unsupported extension (expected .nii, .nii.gz, .raw, .bin or .vdb)", path.display()));
             }
             let dims = match args.dims.as_deref() {
                 Some([x, y, z]) => [*x, *y, *z],

@@ -351,6 +351,8 @@ fn render(args: &RenderArgs) -> Result<(), String> {
                             "hits": frame.stream.iter().map(|s| s.ram_hits).sum::<u64>(),
                             "misses": frame.stream.iter().map(|s| s.ram_misses).sum::<u64>(),
                             "bytes": frame.stream.last().map(|s| s.ram_bytes),
+                            // What the stores behind them read from disk, over the run.
+                            "store_read_bytes": frame.stream.iter().map(|s| s.read_bytes).sum::<u64>(),
                         },
                         "per_frame": frame.stream,
                     }));

@@ -46,6 +46,8 @@ pub struct VolumeStream {
     tasks: Vec<Task<ProducedTile>>,
     ready: Vec<ProducedTile>,
     id: u64,
+    /// The producer's `bytes_read` when last counted.
+    read: u64,
 }
 
 /// The streaming frame counter; the GPU stamps feedback with it.
@@ -120,6 +122,8 @@ pub struct StreamFrameStats {
     pub ram_bytes: u64,
     /// Tiles whose production failed (a store's unreadable chunk): drawn coarser.
     pub failed: u64,
+    /// Bytes the producers read from storage since the last frame (stores' chunks).
+    pub read_bytes: u64,
     /// The largest LOD scale of the volumes (fault F4, [`crate::cache::lod_control`]).
     pub lod_scale: f32,
     /// Every volume's LOD scale is final for a still camera.
@@ -299,7 +303,7 @@ fn init_streams(
         match made {
             Ok(volume) => {
                 *next_id += 1;
-                commands.entity(entity).insert(VolumeStream { volume, tasks: Vec::new(), ready: Vec::new(), id: *next_id });
+                commands.entity(entity).insert(VolumeStream { volume, tasks: Vec::new(), ready: Vec::new(), id: *next_id, read: 0 });
             }
             Err(e) => {
                 error!("gigavoxels: volume {entity}: {e}");
@@ -460,6 +464,9 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
         stats.0.produced += after.bricks_produced - before.bricks_produced;
         stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
         stats.0.failed += after.failed - before.failed;
+        let read = s.volume.producer.bytes_read();
+        stats.0.read_bytes += read.saturating_sub(s.read);
+        s.read = read;
         stats.0.in_flight += (s.tasks.len() + s.ready.len()) as u64;
     }
 }

@@ -15,11 +15,12 @@ fn readme_example() -> String {
 #[test]
 fn the_readme_example_parses_into_every_producer() {
     let desc = parse_scene(&readme_example(), Path::new("readme.ron")).expect("README example parses");
-    assert_eq!(desc.volumes.len(), 5);
+    assert_eq!(desc.volumes.len(), 6);
     assert!(matches!(desc.volumes[0].producer, ProducerDesc::Menger(_)));
     assert!(matches!(desc.volumes[1].producer, ProducerDesc::Noise(_)));
     assert!(matches!(desc.volumes[2].producer, ProducerDesc::Shape(_)));
     assert!(matches!(desc.volumes[4].producer, ProducerDesc::File(ref f) if f.raw.is_some()));
+    assert!(matches!(desc.volumes[5].producer, ProducerDesc::Store(ref s) if s.path.ends_with("scan.zarr")));
     assert_eq!(desc.volumes[0].rotation_degrees, [0.0, 25.0, 0.0]);
 }
 

@@ -130,6 +130,25 @@ pub enum SdfShape {
     Mesh(MeshShape),
     /// A union of balls in the unit cube (exact distance).
     Balls(Vec<Ball>),
+    /// An OpenVDB float level set ([`super::vdb::load_vdb_level_set`]): exact in its narrow
+    /// band, clamped to the band's half-width beyond it.
+    Vdb(VdbShape),
+}
+
+/// An OpenVDB level set centred in the unit cube with `margin` on every side.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VdbShape {
+    /// `.vdb` file (resolved against the scene's folder, then `assets/`). Required.
+    pub path: PathBuf,
+    /// Empty border around the band's bounding box, unit-cube units. Default 0.12.
+    pub margin: f64,
+}
+
+impl Default for VdbShape {
+    fn default() -> Self {
+        VdbShape { path: PathBuf::new(), margin: 0.12 }
+    }
 }
 
 /// A mesh scaled to fit the unit cube with `margin` on every side, its signed distance

@@ -384,6 +384,15 @@ pub struct SdfGrid {
 }
 
 impl SdfGrid {
+    /// A grid of `res^3` samples at the cell centres (x fastest), with its gradient bound
+    /// measured as [`SdfGrid::build`] does.
+    pub fn from_values(res: u32, values: Vec<f32>) -> SdfGrid {
+        let res = res.max(1);
+        assert_eq!(values.len(), (res as usize).pow(3), "res^3 samples");
+        let lipschitz = neighbour_slope(&values, res as usize).max(1.0) * 1.732_051 * (1.0 + 1e-5);
+        SdfGrid { res, values, lipschitz: lipschitz as f32 }
+    }
+
     /// Samples `sdf` at the res³ cell centres (`res` 0 is taken as 1), in parallel with
     /// `std::thread::scope`: `available_parallelism` workers take z-slices from a shared queue.
     pub fn build(sdf: &MeshSdf, res: u32) -> SdfGrid {

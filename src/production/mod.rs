@@ -22,6 +22,7 @@ pub mod mesh_sdf;
 pub mod noise;
 pub mod perlin;
 pub mod shapes;
+pub mod vdb;
 pub mod volume_file;
 
 pub mod build;
@@ -68,6 +69,12 @@ pub trait BrickProducer: Send + Sync {
     /// The ground-truth field at local position `p ∈ [0,1]^3` at the finest resolution,
     /// in f64, for the oracle. Same channel meaning as the bricks.
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4];
+
+    /// Bytes read from storage since the producer was made (a store's chunks); 0 for
+    /// producers that compute their data or hold it in memory.
+    fn bytes_read(&self) -> u64 {
+        0
+    }
 
     /// A short human-readable name for stats and errors.
     fn name(&self) -> String;

@@ -87,7 +87,7 @@ pub enum VolumeError {
     Dense(#[from] super::dense::DenseError),
     #[error("{}: file not found", .path.display())]
     Missing { path: PathBuf },
-    #[error("{}: unsupported extension (expected .nii, .nii.gz, .raw or .bin)", .path.display())]
+    #[error("{}: unsupported extension (expected .nii, .nii.gz, .raw, .bin or .vdb)", .path.display())]
     UnsupportedExtension { path: PathBuf },
     #[error("{}: a raw volume needs a raw spec (dims, sample type, endianness, spacing)", .path.display())]
     MissingRawSpec { path: PathBuf },
@@ -113,6 +113,8 @@ pub enum VolumeError {
     Parameters(String),
     #[error("{0}")]
     Store(String),
+    #[error("{}: OpenVDB: {message}", .path.display())]
+    Vdb { path: PathBuf, message: String },
 }
 
 fn io_error(path: &Path, e: std::io::Error) -> VolumeError {
@@ -328,7 +330,8 @@ pub fn load_raw(path: &Path, spec: &RawSpec) -> Result<ScalarGrid, VolumeError> 
     Ok(ScalarGrid { dims, spacing: spacing_from(spec.spacing), data })
 }
 
-/// Loads a volume by extension: `.nii` / `.nii.gz` (NIfTI-1), `.raw` / `.bin` (needs `raw`).
+/// Loads a volume by extension: `.nii` / `.nii.gz` (NIfTI-1), `.raw` / `.bin` (needs `raw`),
+/// `.vdb` (an OpenVDB fog volume).
 pub fn load_volume(path: &Path, raw: Option<&RawSpec>) -> Result<ScalarGrid, VolumeError> {
     let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
     if name.ends_with(".nii") || name.ends_with(".nii.gz") {
@@ -338,6 +341,8 @@ pub fn load_volume(path: &Path, raw: Option<&RawSpec>) -> Result<ScalarGrid, Vol
             Some(spec) => load_raw(path, spec),
             None => Err(VolumeError::MissingRawSpec { path: path.to_path_buf() }),
         }
+    } else if name.ends_with(".vdb") {
+        super::vdb::load_vdb_fog(path)
     } else {
         Err(VolumeError::UnsupportedExtension { path: path.to_path_buf() })
     }

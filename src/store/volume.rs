@@ -284,11 +284,6 @@ impl StoreVolume {
         self.dims().map(|d| (d as f64 / side) as f32)
     }
 
-    /// Bytes read from the store since it was opened (chunks, shard indices, metadata).
-    pub fn bytes_read(&self) -> u64 {
-        self.layout.metrics.bytes_read() as u64
-    }
-
     /// Reads that failed since the store was opened.
     pub fn failures(&self) -> u64 {
         self.failures.load(Ordering::Relaxed)
@@ -424,6 +419,11 @@ impl BrickProducer for StoreVolume {
             }
         }
         out
+    }
+
+    /// Bytes read from the store since it was opened (chunks, shard indices, metadata).
+    fn bytes_read(&self) -> u64 {
+        self.layout.metrics.bytes_read() as u64
     }
 
     fn name(&self) -> String {
