@@ -1,6 +1,7 @@
 //! The RAM tier (issue 17, paper §3): decoded tiles kept in system memory between the
 //! producers and the GPU pools. A tile the GPU pools evicted comes back from RAM, not from
-//! its producer; the tier stays within its byte budget, dropping the least recently used.
+//! its producer, in the CPU twin's loop and through the Bevy stages on the GPU; the tier
+//! stays within its byte budget, dropping the least recently used.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -177,4 +178,42 @@ fn evicted_tiles_come_back_from_ram_not_from_the_producer() {
     assert_eq!(diff, 0.0, "the picture after the return differs from the first visit by {diff}");
     let without = a_b_a(0);
     assert!(without.calls_back > 0, "without a tier the evicted tiles must be produced again");
+}
+
+/// The same path through the Bevy stages on the GPU (lavapipe in CI): back at A after B
+/// evicted part of it, the production tasks take every tile from the RAM tier (hits, no
+/// misses), and the picture converges again.
+#[test]
+fn bevy_stages_refill_evicted_tiles_from_ram() {
+    use gigavoxels::components::Residency;
+    use gigavoxels::headless::{GpuOptions, HeadlessSession};
+    let (mut a, mut b) = (cloud(32), cloud(32));
+    a.camera.position = [0.45, 0.0, 0.75];
+    a.camera.look_at = [0.45, 0.0, 0.0];
+    b.camera.position = [-0.45, 0.0, 0.75];
+    b.camera.look_at = [-0.45, 0.0, 0.0];
+    let big = StreamingConfig { pool: TreeLimits { node_tiles: 4096, brick_slots: 4096 }, ..StreamingConfig::default() };
+    (a.streaming, b.streaming) = (big, big);
+    let ((ta, ba), (tb, bb)) = (working_set(&a), working_set(&b));
+    let pool = TreeLimits { node_tiles: ta.max(tb) + 2, brick_slots: ba.max(bb) + 16 };
+    a.streaming = StreamingConfig { pool, ram_tier_bytes: 64 << 20, ..StreamingConfig::default() };
+    let opts = GpuOptions { residency: Residency::Streaming(a.streaming), ..GpuOptions::default() };
+    let mut session = HeadlessSession::new(&a, &opts, |_| {}).expect("a GPU adapter (lavapipe in CI)");
+    let first = session.converge(150).unwrap();
+    assert!(first.converged_at.is_some(), "A did not converge");
+    session.set_view(&b.camera, &b.settings, FeedbackMode::UsageStamps);
+    let at_b = session.stream.len();
+    assert!(session.converge(150).unwrap().converged_at.is_some(), "B did not converge");
+    let evicted: u64 = session.stream[at_b..].iter().map(|s| s.evicted).sum();
+    session.set_view(&a.camera, &a.settings, FeedbackMode::UsageStamps);
+    let at_back = session.stream.len();
+    let back = session.converge(150).unwrap();
+    let frames = &session.stream[at_back..];
+    let (hits, misses): (u64, u64) = (frames.iter().map(|s| s.ram_hits).sum(), frames.iter().map(|s| s.ram_misses).sum());
+    println!("GPU path: pools {pool:?}; B evicted {evicted} tiles; back at A: {hits} RAM hits, {misses} misses, converged {:?}", back.converged_at);
+    assert!(evicted > 0, "B must evict part of A (the premise)");
+    assert!(back.converged_at.is_some(), "A did not converge again");
+    assert!(hits > 0, "evicted tiles must come back from the RAM tier");
+    assert_eq!(misses, 0, "every tile A needs again was made before: none may go back to the producer");
+    session.check_caches().unwrap();
 }
