@@ -124,10 +124,10 @@ struct Path3 {
     evicted_away: u64,
 }
 
-/// Close-up A, then a close-up B of the other side that evicts part of A, then A again, with pools that hold
-/// each view but not both and a RAM tier of `ram` bytes.
-fn a_b_a(ram: u64) -> Path3 {
-    // Close-ups of opposite sides: their working sets share only the coarse levels.
+/// Close-ups of opposite sides of the cloud (their working sets share only the coarse
+/// levels), streamed with pools that hold each view but not both and a RAM tier of `ram`
+/// bytes; the pools are measured from each view's working set with large pools.
+fn opposite_close_ups(ram: u64) -> (SceneDesc, SceneDesc, TreeLimits) {
     let (mut a, mut b) = (cloud(32), cloud(32));
     a.camera.position = [0.45, 0.0, 0.75];
     a.camera.look_at = [0.45, 0.0, 0.0];
@@ -139,6 +139,12 @@ fn a_b_a(ram: u64) -> Path3 {
     let pool = TreeLimits { node_tiles: ta.max(tb) + 2, brick_slots: ba.max(bb) + 16 };
     let config = StreamingConfig { pool, ram_tier_bytes: ram, ..StreamingConfig::default() };
     (a.streaming, b.streaming) = (config, config);
+    (a, b, pool)
+}
+
+/// Close-up A, then a close-up B of the other side that evicts part of A, then A again.
+fn a_b_a(ram: u64) -> Path3 {
+    let (a, b, pool) = opposite_close_ups(ram);
     let mut volumes = stream_scene(&a, Path::new(".")).unwrap();
     let counting = Arc::new(Counting { inner: volumes[0].producer.clone(), calls: AtomicU64::new(0) });
     volumes[0].producer = counting.clone();
@@ -150,7 +156,7 @@ fn a_b_a(ram: u64) -> Path3 {
     assert_eq!(volumes[0].lod.scale(), 1.0, "the pools hold each view: no LOD coarsening");
     let evicted_away = away.iter().map(|f| f.evicted).sum();
     println!(
-        "ram {ram} B: views need {ta}/{ba} and {tb}/{bb} tiles/bricks, pools {pool:?}; away evicted {evicted_away} tiles; back: {} producer calls, {} RAM hits, {} misses; tier {:?}",
+        "ram {ram} B: pools {pool:?} (each view fits, both do not); away evicted {evicted_away} tiles; back: {} producer calls, {} RAM hits, {} misses; tier {:?}",
         counting.calls.load(Ordering::Relaxed) - before,
         frames.iter().map(|f| f.ram_hits).sum::<u64>(),
         frames.iter().map(|f| f.ram_misses).sum::<u64>(),
@@ -187,16 +193,7 @@ fn evicted_tiles_come_back_from_ram_not_from_the_producer() {
 fn bevy_stages_refill_evicted_tiles_from_ram() {
     use gigavoxels::components::Residency;
     use gigavoxels::headless::{GpuOptions, HeadlessSession};
-    let (mut a, mut b) = (cloud(32), cloud(32));
-    a.camera.position = [0.45, 0.0, 0.75];
-    a.camera.look_at = [0.45, 0.0, 0.0];
-    b.camera.position = [-0.45, 0.0, 0.75];
-    b.camera.look_at = [-0.45, 0.0, 0.0];
-    let big = StreamingConfig { pool: TreeLimits { node_tiles: 4096, brick_slots: 4096 }, ..StreamingConfig::default() };
-    (a.streaming, b.streaming) = (big, big);
-    let ((ta, ba), (tb, bb)) = (working_set(&a), working_set(&b));
-    let pool = TreeLimits { node_tiles: ta.max(tb) + 2, brick_slots: ba.max(bb) + 16 };
-    a.streaming = StreamingConfig { pool, ram_tier_bytes: 64 << 20, ..StreamingConfig::default() };
+    let (a, b, pool) = opposite_close_ups(64 << 20);
     let opts = GpuOptions { residency: Residency::Streaming(a.streaming), ..GpuOptions::default() };
     let mut session = HeadlessSession::new(&a, &opts, |_| {}).expect("a GPU adapter (lavapipe in CI)");
     let first = session.converge(150).unwrap();
