@@ -1,7 +1,8 @@
 //! OME-Zarr stores (issue 17): `gigavoxels import` writes what `StoreVolume` reads, the
 //! bricks read from a store are the in-memory producer's bit for bit, third-party layouts
-//! (Zarr v2 / OME 0.4 with gzip, Zarr v3 with blosc and chunks unrelated to the bricks) read
-//! as they are, and the faults (F1–F3): a corrupt chunk, malformed metadata, a failed import.
+//! (Zarr v2 / OME 0.4 with gzip and big-endian uint16, Zarr v3 / OME 0.5 with blosc, chunks
+//! unrelated to the bricks, no summary) read as they are, bit for bit, and the faults
+//! (F1–F3): a corrupt chunk, malformed metadata, a failed import.
 
 mod common;
 
@@ -240,8 +241,8 @@ fn third_party_zarr_v2_store_reads_as_it_is() {
     assert_eq!(store.layout().version, "0.4");
     assert_eq!(store.spacing(), [2.0; 3]);
     let exact = ScalarGrid { data: q.iter().map(|&v| v as f32 / 65535.0).collect(), ..grid };
-    // Filtered in f64 from f32 in both; the store's coarse levels filter its dataset.
-    let (constant, bricks) = same_as_explicit(&store, &exact, 1e-6);
+    // Bit for bit: the coarse levels are filtered in memory with the explicit volume's f64 means.
+    let (constant, bricks) = same_as_explicit(&store, &exact, 0.0);
     println!("v2 store: {constant} constant nodes (finest level, from the reads), {bricks} bricks");
     assert!(constant > 0, "finest bricks that read one value must be found constant");
 }
@@ -462,4 +463,36 @@ fn gpu_streams_a_store_to_its_preload() {
     assert!(frame.converged_at.is_some(), "still requesting after 150 frames");
     assert!(mean <= 0.01, "the streamed store differs from its preload: FLIP {mean}");
     assert!(misses > 0 && bytes > 0, "the tiles must pass through the RAM tier");
+}
+
+/// A Zarr v3 / OME 0.5 store another writer made: blosc (BloscLZ, byte shuffle), 24³
+/// chunks unrelated to the bricks, no sharding, no summary. It reads as the explicit volume.
+#[test]
+fn third_party_zarr_v3_blosc_store_reads_as_it_is() {
+    use zarrs::array::codec::{BloscCodec, BloscCompressionLevel, BloscCompressor, BloscShuffleMode};
+    let dir = scratch("blosc");
+    let root = dir.join("blosc.zarr");
+    std::fs::create_dir_all(&root).unwrap();
+    let store = Arc::new(zarrs::filesystem::FilesystemStore::new(&root).unwrap());
+    let grid = scan();
+    let [x, y, z] = grid.dims.map(|d| d as u64);
+    let blosc = BloscCodec::new(BloscCompressor::BloscLZ, BloscCompressionLevel::try_from(5u8).unwrap(), None, BloscShuffleMode::Shuffle, Some(4)).unwrap();
+    let array = zarrs::array::ArrayBuilder::new(vec![z, y, x], vec![24u64, 24, 24], zarrs::array::data_type::float32(), 0f32)
+        .bytes_to_bytes_codecs(vec![Arc::new(blosc)])
+        .build(store.clone(), "/s0")
+        .unwrap();
+    array.store_metadata().unwrap();
+    array.store_array_subset(&array.subset_all(), grid.data.as_slice()).unwrap();
+    let mut group = zarrs::group::GroupBuilder::new().build(store.clone(), "/").unwrap();
+    let attrs = serde_json::json!({"ome": {"version": "0.5", "multiscales": [{"axes": [
+        {"name": "z", "type": "space"}, {"name": "y", "type": "space"}, {"name": "x", "type": "space"}],
+        "datasets": [{"path": "s0", "coordinateTransformations": [{"type": "scale", "scale": [1.0, 0.75, 0.5]}]}]}]}});
+    group.attributes_mut().extend(attrs.as_object().unwrap().clone());
+    group.store_metadata().unwrap();
+    let volume = StoreVolume::open(&root).unwrap();
+    assert_eq!(volume.layout().version, "0.5");
+    assert_eq!(volume.spacing(), [0.5, 0.75, 1.0]);
+    let (constant, bricks) = same_as_explicit(&volume, &grid, 0.0);
+    println!("blosc v3 store: {constant} constant nodes, {bricks} bricks");
+    assert!(bricks > 0);
 }
