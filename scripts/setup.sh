@@ -50,3 +50,22 @@ export WGPU_BACKEND="${WGPU_BACKEND:-vulkan}"
 # Compiled dependencies are reused across clones (CI builds in a fresh clone). Both README
 # commands build the same targets in the same profile with one feature set (Cargo.toml).
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gigavoxels/target}"
+
+# CI builds each clone once: incremental compilation only costs it time and ~4 GB of disk.
+if [ "${CI:-}" = true ]; then
+  export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+fi
+
+# Every test and example binary carries the dependencies' debuginfo (~1.1 GB each), and a
+# changed dependency graph gives the whole set new names: without pruning, the old sets
+# fill the disk (this happened). Keeps the newest binary of each name; the lib's and the
+# bin's unit-test harnesses share the name `gigavoxels`, so those are left alone.
+gv_prune_stale_binaries() {
+  local d
+  for d in "$CARGO_TARGET_DIR/debug/deps" "$CARGO_TARGET_DIR/debug/examples"; do
+    [ -d "$d" ] || continue
+    find "$d" -maxdepth 1 -type f -perm -u+x -regextype posix-extended -regex '.*/[a-z0-9_]+-[0-9a-f]{16}' -printf '%T@ %p\n' 2>/dev/null |
+      sort -rn | awk '{ n = substr($2, 1, length($2) - 17); if (n !~ /\/gigavoxels$/ && seen[n]++) print $2 }' | xargs -r rm -f -- || true
+  done
+}
+gv_prune_stale_binaries
