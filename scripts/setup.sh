@@ -51,11 +51,6 @@ export WGPU_BACKEND="${WGPU_BACKEND:-vulkan}"
 # commands build the same targets in the same profile with one feature set (Cargo.toml).
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gigavoxels/target}"
 
-# CI builds each clone once: incremental compilation only costs it time and ~4 GB of disk.
-if [ "${CI:-}" = true ]; then
-  export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
-fi
-
 # Every test and example binary carries the dependencies' debuginfo (~1.1 GB each), and a
 # changed dependency graph gives the whole set new names: without pruning, the old sets
 # fill the disk (this happened). Keeps the newest binary of each name; the lib's and the
