@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 
-use crate::store::import::{GridSource, ImportOptions, ImportReport, ProducerSource, RawSource, Source, import};
 use crate::production::volume_file::{Endian, RawSpec, SampleType, load_nifti};
+use crate::store::import::{GridSource, ImportOptions, ImportReport, ProducerSource, RawSource, Source, import};
 
 /// Write an OME-Zarr 0.5 store (Zarr v3: sharded, zstd, crc32c; box-filtered levels; a
 /// per-brick min/max summary) from a scan or from a built-in producer baked at one level.

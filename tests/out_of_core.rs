@@ -60,7 +60,13 @@ fn a_512_cubed_store_renders_through_a_64_mib_ram_tier() {
     let s = &j["streaming"];
     println!(
         "render 128² on {}: {} after {} frames; RAM tier {} hits, {} misses, {:.1} of 64 MiB; peak RSS {:.0} MiB",
-        j["adapter"], s["converged"], s["frames_to_converge"], s["ram_tier"]["hits"], s["ram_tier"]["misses"], mib(&s["ram_tier"]["bytes"]), mib(&j["peak_rss_bytes"])
+        j["adapter"],
+        s["converged"],
+        s["frames_to_converge"],
+        s["ram_tier"]["hits"],
+        s["ram_tier"]["misses"],
+        mib(&s["ram_tier"]["bytes"]),
+        mib(&j["peak_rss_bytes"])
     );
     assert_eq!(s["converged"], "complete", "the store did not converge within 300 frames");
     assert!(s["ram_tier"]["bytes"].as_u64().unwrap() <= ram);

@@ -162,13 +162,7 @@ fn a_b_a(ram: u64) -> Path3 {
         frames.iter().map(|f| f.ram_misses).sum::<u64>(),
         volumes[0].ram.stats()
     );
-    Path3 {
-        first,
-        back,
-        calls_back: counting.calls.load(Ordering::Relaxed) - before,
-        hits_back: frames.iter().map(|f| f.ram_hits).sum(),
-        evicted_away,
-    }
+    Path3 { first, back, calls_back: counting.calls.load(Ordering::Relaxed) - before, hits_back: frames.iter().map(|f| f.ram_hits).sum(), evicted_away }
 }
 
 /// The GPU pools evict part of view A while the camera looks elsewhere; back at A, every

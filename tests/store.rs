@@ -49,7 +49,13 @@ fn scan() -> ScalarGrid {
     for _z in 0..dims[2] {
         for y in 0..dims[1] {
             for x in 0..dims[0] {
-                data.push(if x < 20 { 0.0 } else if y > 30 { 0.5 } else { 0.1 + 0.8 * r.next() });
+                data.push(if x < 20 {
+                    0.0
+                } else if y > 30 {
+                    0.5
+                } else {
+                    0.1 + 0.8 * r.next()
+                });
             }
         }
     }
@@ -376,7 +382,15 @@ fn corrupt_chunk_fails_its_checksum_and_is_drawn_coarser() {
     let mut failed = 0;
     let mut quiet_frames = 0;
     for _ in 0..30 {
-        let (image, frames) = gigavoxels::cache::stream::stream_cpu(&mut volumes, &desc.camera, &desc.settings, &desc.streaming, gigavoxels::cache::FeedbackMode::UsageStamps, 5, 1);
+        let (image, frames) = gigavoxels::cache::stream::stream_cpu(
+            &mut volumes,
+            &desc.camera,
+            &desc.settings,
+            &desc.streaming,
+            gigavoxels::cache::FeedbackMode::UsageStamps,
+            5,
+            1,
+        );
         failed += frames.iter().map(|f| f.failed).sum::<u64>();
         assert!(image.pixels.iter().all(|p| p.iter().all(|c| c.is_finite())));
         quiet_frames = if frames.iter().all(|f| f.requests == 0) { quiet_frames + 1 } else { 0 };
@@ -459,7 +473,10 @@ fn gpu_streams_a_store_to_its_preload() {
     let misses: u64 = frame.stream.iter().map(|s| s.ram_misses).sum();
     let hits: u64 = frame.stream.iter().map(|s| s.ram_hits).sum();
     let bytes = frame.stream.last().unwrap().ram_bytes;
-    println!("store on {}: converged at {:?}; FLIP vs preload {mean:.4}/{p95:.4}; RAM tier {misses} misses, {hits} hits, {bytes} B", frame.adapter, frame.converged_at);
+    println!(
+        "store on {}: converged at {:?}; FLIP vs preload {mean:.4}/{p95:.4}; RAM tier {misses} misses, {hits} hits, {bytes} B",
+        frame.adapter, frame.converged_at
+    );
     assert!(frame.converged_at.is_some(), "still requesting after 150 frames");
     assert!(mean <= 0.01, "the streamed store differs from its preload: FLIP {mean}");
     assert!(misses > 0 && bytes > 0, "the tiles must pass through the RAM tier");

@@ -134,4 +134,3 @@ fn bad_vdb_files_are_errors_not_panics() {
     assert!(e.contains("missing.vdb"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
-

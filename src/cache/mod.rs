@@ -19,6 +19,6 @@ pub mod volume_cache;
 
 pub use lod_control::LodControl;
 pub use lru::Lru;
-pub use stream::{FeedbackMode, LIST_LEN, NODE_LIST_WINDOW, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
 pub use ram_tier::{RamTier, RamTierStats, produce_tile};
+pub use stream::{FeedbackMode, LIST_LEN, NODE_LIST_WINDOW, StreamFrame, StreamedVolume, StreamingConfig, VolumeFeedback};
 pub use volume_cache::{Insert, ProducedTile, TileChildren, VolumeCache, produce_children, produce_children_on};

@@ -73,4 +73,3 @@ pub fn produce_children(producer: &dyn BrickProducer, parent: u32, parent_key: N
         .collect();
     ProducedTile { parent, parent_key, children, from_ram: false, failed }
 }
-

@@ -151,9 +151,9 @@ pub fn make_hypertexture(h: &HypertextureDesc, scene_dir: &Path) -> Result<Hyper
     };
     let field = match &h.shape {
         SdfShape::Mesh(mesh) => SdfField::Grid(mesh_grid(&resolve(&mesh.path, scene_dir), mesh.resolution, mesh.margin)?),
-        SdfShape::Vdb(v) => SdfField::Grid(std::sync::Arc::new(
-            crate::production::vdb::load_vdb_level_set(&resolve(&v.path, scene_dir), v.margin).map_err(|e| e.to_string())?,
-        )),
+        SdfShape::Vdb(v) => {
+            SdfField::Grid(std::sync::Arc::new(crate::production::vdb::load_vdb_level_set(&resolve(&v.path, scene_dir), v.margin).map_err(|e| e.to_string())?))
+        }
         SdfShape::Balls(balls) => {
             if balls.is_empty() || balls.iter().any(|b| !(b.radius.is_finite() && b.radius > 0.0 && b.centre.iter().all(|c| c.is_finite()))) {
                 return Err("balls: need at least one, each with a finite centre and a positive radius".into());

@@ -160,7 +160,11 @@ fn create_level(store: &Store, k: u32, shape: [u64; 3], c: usize, s: u64, m: u64
     let chunk = shape_of([s; 3], c);
     let sub = shape_of([m; 3], c);
     let (dt, fill): (_, zarrs::array::FillValue) = if eight_bit { (data_type::uint8(), 0u8.into()) } else { (data_type::float32(), 0f32.into()) };
-    let names: Vec<Option<String>> = if c > 1 { vec![Some("c".into()), Some("z".into()), Some("y".into()), Some("x".into())] } else { vec![Some("z".into()), Some("y".into()), Some("x".into())] };
+    let names: Vec<Option<String>> = if c > 1 {
+        vec![Some("c".into()), Some("z".into()), Some("y".into()), Some("x".into())]
+    } else {
+        vec![Some("z".into()), Some("y".into()), Some("x".into())]
+    };
     let array = ArrayBuilder::new(shape_of(shape, c), chunk, dt, fill)
         .subchunk_shape(sub)
         .bytes_to_bytes_codecs(vec![Arc::new(ZstdCodec::new(3, true)), Arc::new(Crc32cCodec::new())])

@@ -123,7 +123,10 @@ impl StoreLayout {
                     .map(|(i, a)| match a {
                         Value::String(s) => Ok((s.to_lowercase(), String::new())),
                         Value::Object(o) => {
-                            let name = o.get("name").and_then(Value::as_str).ok_or_else(|| field_err(&file, &format!("{prefix}.axes[{i}].name"), "missing or not a string"))?;
+                            let name = o
+                                .get("name")
+                                .and_then(Value::as_str)
+                                .ok_or_else(|| field_err(&file, &format!("{prefix}.axes[{i}].name"), "missing or not a string"))?;
                             Ok((name.to_lowercase(), o.get("type").and_then(Value::as_str).unwrap_or("").to_lowercase()))
                         }
                         _ => Err(field_err(&file, &format!("{prefix}.axes[{i}]"), "not an axis object")),
@@ -140,7 +143,10 @@ impl StoreLayout {
         let ours = attrs.get(ATTRIBUTE).and_then(Value::as_object);
         let brick = match ours.and_then(|o| o.get("brick")) {
             None => None,
-            Some(v) => Some(v.as_u64().filter(|b| (2..=64).contains(b)).ok_or_else(|| field_err(&file, &format!("{ATTRIBUTE}.brick"), "must be an integer in 2..=64"))? as u32),
+            Some(v) => Some(
+                v.as_u64().filter(|b| (2..=64).contains(b)).ok_or_else(|| field_err(&file, &format!("{ATTRIBUTE}.brick"), "must be an integer in 2..=64"))?
+                    as u32,
+            ),
         };
         let material = match ours.and_then(|o| o.get("kind")).map(|v| v.as_str()) {
             None | Some(Some("scalar")) => false,
@@ -153,7 +159,10 @@ impl StoreLayout {
         };
         let sigma_scale = match ours.and_then(|o| o.get("sigma_scale")) {
             None => 1.0,
-            Some(v) => v.as_f64().filter(|s| s.is_finite() && *s > 0.0).ok_or_else(|| field_err(&file, &format!("{ATTRIBUTE}.sigma_scale"), "not a positive number"))? as f32,
+            Some(v) => v
+                .as_f64()
+                .filter(|s| s.is_finite() && *s > 0.0)
+                .ok_or_else(|| field_err(&file, &format!("{ATTRIBUTE}.sigma_scale"), "not a positive number"))? as f32,
         };
         let surface_steps = match ours.and_then(|o| o.get("surface_steps")) {
             None => false,
@@ -165,8 +174,11 @@ impl StoreLayout {
         for (k, d) in datasets.iter().enumerate() {
             let at = format!("{prefix}.datasets[{k}]");
             let path = d.get("path").and_then(Value::as_str).ok_or_else(|| field_err(&file, &format!("{at}.path"), "missing or not a string"))?.to_string();
-            let array = Array::open(storage.clone(), &format!("/{}", path.trim_start_matches('/')))
-                .map_err(|e| StoreError::Unsupported { store: root.to_path_buf(), array: path.clone(), why: e.to_string() })?;
+            let array = Array::open(storage.clone(), &format!("/{}", path.trim_start_matches('/'))).map_err(|e| StoreError::Unsupported {
+                store: root.to_path_buf(),
+                array: path.clone(),
+                why: e.to_string(),
+            })?;
             let dims = array.shape().to_vec();
             let unsupported = |why: String| StoreError::Unsupported { store: root.to_path_buf(), array: path.clone(), why };
             let names: Vec<(String, String)> = match &axes {
@@ -175,7 +187,10 @@ impl StoreLayout {
                 None if dims.len() < 3 => return Err(unsupported(format!("{} dimensions: a volume needs z, y, x", dims.len()))),
                 None => {
                     let lead = dims.len() - 3;
-                    (0..lead).map(|i| (if i + 1 == lead { "c" } else { "t" }.to_string(), String::new())).chain(["z", "y", "x"].map(|n| (n.to_string(), String::new()))).collect()
+                    (0..lead)
+                        .map(|i| (if i + 1 == lead { "c" } else { "t" }.to_string(), String::new()))
+                        .chain(["z", "y", "x"].map(|n| (n.to_string(), String::new())))
+                        .collect()
                 }
             };
             let find = |n: &str| names.iter().position(|(name, _)| name == n);
@@ -199,12 +214,22 @@ impl StoreLayout {
                     return Err(unsupported(format!("{ATTRIBUTE}.kind is material but there are {c} channels, not 4")));
                 }
                 if let Some(t) = d.get("coordinateTransformations").and_then(Value::as_array) {
-                    if let Some(s) = t.iter().find(|t| t.get("type").and_then(Value::as_str) == Some("scale")).and_then(|t| t.get("scale")).and_then(Value::as_array) {
+                    if let Some(s) =
+                        t.iter().find(|t| t.get("type").and_then(Value::as_str) == Some("scale")).and_then(|t| t.get("scale")).and_then(Value::as_array)
+                    {
                         if s.len() != dims.len() {
-                            return Err(field_err(&file, &format!("{at}.coordinateTransformations.scale"), format!("{} entries for {} dimensions", s.len(), dims.len())));
+                            return Err(field_err(
+                                &file,
+                                &format!("{at}.coordinateTransformations.scale"),
+                                format!("{} entries for {} dimensions", s.len(), dims.len()),
+                            ));
                         }
                         for (a, i) in [x, y, z].into_iter().enumerate() {
-                            spacing[a] = s[i].as_f64().filter(|v| v.is_finite() && *v > 0.0).ok_or_else(|| field_err(&file, &format!("{at}.coordinateTransformations.scale[{i}]"), "not a positive number"))? as f32;
+                            spacing[a] = s[i]
+                                .as_f64()
+                                .filter(|v| v.is_finite() && *v > 0.0)
+                                .ok_or_else(|| field_err(&file, &format!("{at}.coordinateTransformations.scale[{i}]"), "not a positive number"))?
+                                as f32;
                         }
                     }
                 }
@@ -215,7 +240,11 @@ impl StoreLayout {
                     shape[a] == base[a].div_ceil(f).max(1) || shape[a] == (base[a] / f).max(1)
                 });
                 if !ok {
-                    return Err(field_err(&file, &format!("{at}"), format!("level {k}'s shape {shape:?} (x, y, z) is not level 0's {base:?} halved {k} times: the octree needs factor-2 levels")));
+                    return Err(field_err(
+                        &file,
+                        &format!("{at}"),
+                        format!("level {k}'s shape {shape:?} (x, y, z) is not level 0's {base:?} halved {k} times: the octree needs factor-2 levels"),
+                    ));
                 }
                 let c0 = levels[0].channel.map_or(1, |i| levels[0].array.shape()[i]);
                 if c != c0 {

@@ -224,4 +224,3 @@ impl Source for ProducerSource {
         (side / i.m as u64 + 1).pow(3) * i.brick_len() as u64 * 16
     }
 }
-

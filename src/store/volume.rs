@@ -91,7 +91,11 @@ fn read_region(layout: &StoreLayout, level: &LevelArray, lo: [u64; 3], hi: [u64;
     } else if *dt == data_type::float64() {
         get!(f64, |x| x as f32)
     } else {
-        return Err(StoreError::Unsupported { store: layout.root.clone(), array: level.path.clone(), why: format!("data type {dt} (supported: uint8, uint16, int16, float32, float64)") });
+        return Err(StoreError::Unsupported {
+            store: layout.root.clone(),
+            array: level.path.clone(),
+            why: format!("data type {dt} (supported: uint8, uint16, int16, float32, float64)"),
+        });
     };
     // C-order over the subset's extents → x fastest with the channels innermost.
     let ext: Vec<u64> = ranges.iter().map(|r| r.end - r.start).collect();
@@ -184,7 +188,11 @@ impl StoreVolume {
             max_level += 1;
         }
         if max_level > 24 {
-            return Err(StoreError::Unsupported { store: layout.root.clone(), array: layout.levels[0].path.clone(), why: format!("{largest} voxels per axis is deeper than 2^24 bricks") });
+            return Err(StoreError::Unsupported {
+                store: layout.root.clone(),
+                array: layout.levels[0].path.clone(),
+                why: format!("{largest} voxels per axis is deeper than 2^24 bricks"),
+            });
         }
         // Datasets coarser than one brick add nothing.
         let used = (layout.levels.len() as u32).min(max_level + 1);
@@ -226,17 +234,28 @@ impl StoreVolume {
             for k in 0..used {
                 let level = max_level - k;
                 let path = format!("/{}/{k}", prefix.trim_matches('/'));
-                let array = zarrs::array::Array::open(layout.storage.clone(), &path)
-                    .map_err(|e| StoreError::Unsupported { store: layout.root.clone(), array: path.clone(), why: format!("summary: {e}") })?;
+                let array = zarrs::array::Array::open(layout.storage.clone(), &path).map_err(|e| StoreError::Unsupported {
+                    store: layout.root.clone(),
+                    array: path.clone(),
+                    why: format!("summary: {e}"),
+                })?;
                 let shape = layout.levels[k as usize].shape;
                 let grid = shape.map(|s| s.div_ceil(m as u64));
                 let want = vec![grid[2], grid[1], grid[0], 2 * c as u64];
                 if array.shape() != want.as_slice() {
-                    return Err(StoreError::Unsupported { store: layout.root.clone(), array: path, why: format!("summary shape {:?}, expected {want:?}", array.shape()) });
+                    return Err(StoreError::Unsupported {
+                        store: layout.root.clone(),
+                        array: path,
+                        why: format!("summary shape {:?}, expected {want:?}", array.shape()),
+                    });
                 }
-                let v: Vec<f32> = array
-                    .retrieve_array_subset(&array.subset_all())
-                    .map_err(|e| StoreError::Read { store: layout.root.clone(), array: path.clone(), lo: [0; 3], hi: grid, why: e.to_string() })?;
+                let v: Vec<f32> = array.retrieve_array_subset(&array.subset_all()).map_err(|e| StoreError::Read {
+                    store: layout.root.clone(),
+                    array: path.clone(),
+                    lo: [0; 3],
+                    hi: grid,
+                    why: e.to_string(),
+                })?;
                 // Onto the full 2^level brick grid (bricks past the data are 0).
                 let side = 1u64 << level;
                 let mut full = vec![0f32; side.pow(3) as usize * 2 * c];
@@ -256,15 +275,8 @@ impl StoreVolume {
                 summary[l as usize] = Some(halve_summary(below, 1 << (l + 1), 1 << l, c));
             }
         }
-        let info = VolumeInfo {
-            n: 2,
-            m,
-            max_level,
-            kind: layout.kind,
-            sigma_scale: layout.sigma_scale,
-            scale_free: false,
-            surface_steps: layout.surface_steps,
-        };
+        let info =
+            VolumeInfo { n: 2, m, max_level, kind: layout.kind, sigma_scale: layout.sigma_scale, scale_free: false, surface_steps: layout.surface_steps };
         Ok(StoreVolume { layout, info, coarse, first_store_level, summary, failures: AtomicU64::new(0), logged: Mutex::new(HashSet::new()) })
     }
 
