@@ -344,30 +344,7 @@ fn write_store(source: &dyn Source, root: &Path, opts: &ImportOptions) -> Result
         // The summary of level k: the reduction of level k-1's.
         let (gb, sb) = summaries.last().expect("level 0's summary");
         let grid = gb.map(|d| d.div_ceil(2));
-        let mut sum = vec![0f32; grid.iter().product::<u64>() as usize * 2 * c];
-        for z in 0..grid[2] {
-            for y in 0..grid[1] {
-                for x in 0..grid[0] {
-                    for ch in 0..c {
-                        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                        for o in 0..8u64 {
-                            let q = [2 * x + (o & 1), 2 * y + ((o >> 1) & 1), 2 * z + (o >> 2)];
-                            let (a, b) = if q[0] < gb[0] && q[1] < gb[1] && q[2] < gb[2] {
-                                let i = ((q[0] + gb[0] * (q[1] + gb[1] * q[2])) as usize) * 2 * c + 2 * ch;
-                                (sb[i], sb[i + 1])
-                            } else {
-                                (0.0, 0.0)
-                            };
-                            lo = lo.min(a);
-                            hi = hi.max(b);
-                        }
-                        let i = ((x + grid[0] * (y + grid[1] * z)) as usize) * 2 * c + 2 * ch;
-                        sum[i] = lo;
-                        sum[i + 1] = hi;
-                    }
-                }
-            }
-        }
+        let sum = super::volume::halve_summary(sb, *gb, grid, c);
         summaries.push((grid, sum));
         below = array;
     }

@@ -145,18 +145,20 @@ fn halve(below: &[f32], side: u64, c: usize) -> Vec<f32> {
 }
 
 /// Min/max per brick of the level above: the reduction of 2×2×2 child bricks (absent
-/// children, past the data, are 0).
-fn halve_summary(below: &[f32], grid_below: u64, grid: u64, c: usize) -> Vec<f32> {
-    let mut out = vec![0f32; (grid * grid * grid) as usize * 2 * c];
-    for z in 0..grid {
-        for y in 0..grid {
-            for x in 0..grid {
+/// children, past the data, are 0); `grid_below` and `grid` bricks per axis (x, y, z).
+/// The reader's levels above the store and the writer's summary levels both use it.
+pub(super) fn halve_summary(below: &[f32], grid_below: [u64; 3], grid: [u64; 3], c: usize) -> Vec<f32> {
+    let at = |g: [u64; 3], s: [u64; 3]| (g[0] + s[0] * (g[1] + s[1] * g[2])) as usize;
+    let mut out = vec![0f32; grid.iter().product::<u64>() as usize * 2 * c];
+    for z in 0..grid[2] {
+        for y in 0..grid[1] {
+            for x in 0..grid[0] {
                 for ch in 0..c {
                     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
                     for o in 0..8u64 {
                         let g = [2 * x + (o & 1), 2 * y + ((o >> 1) & 1), 2 * z + (o >> 2)];
-                        let (a, b) = if g.iter().all(|&v| v < grid_below) {
-                            let i = idx(grid_below, g) * 2 * c + 2 * ch;
+                        let (a, b) = if (0..3).all(|a| g[a] < grid_below[a]) {
+                            let i = at(g, grid_below) * 2 * c + 2 * ch;
                             (below[i], below[i + 1])
                         } else {
                             (0.0, 0.0)
@@ -164,7 +166,7 @@ fn halve_summary(below: &[f32], grid_below: u64, grid: u64, c: usize) -> Vec<f32
                         lo = lo.min(a);
                         hi = hi.max(b);
                     }
-                    let i = idx(grid, [x, y, z]) * 2 * c + 2 * ch;
+                    let i = at([x, y, z], grid) * 2 * c + 2 * ch;
                     out[i] = lo;
                     out[i + 1] = hi;
                 }
@@ -272,7 +274,7 @@ impl StoreVolume {
             }
             for l in (0..first_store_level).rev() {
                 let below = summary[l as usize + 1].as_ref().expect("the level below has a summary");
-                summary[l as usize] = Some(halve_summary(below, 1 << (l + 1), 1 << l, c));
+                summary[l as usize] = Some(halve_summary(below, [1 << (l + 1); 3], [1 << l; 3], c));
             }
         }
         let info =
@@ -288,12 +290,6 @@ impl StoreVolume {
     /// The spatial shape of dataset 0 `(x, y, z)`.
     pub fn dims(&self) -> [u64; 3] {
         self.layout.levels[0].shape
-    }
-
-    /// The fraction of the unit cube the data spans per axis.
-    pub fn data_extent(&self) -> [f32; 3] {
-        let side = self.info.voxels_per_axis(self.info.max_level) as f64;
-        self.dims().map(|d| (d as f64 / side) as f32)
     }
 
     /// Reads that failed since the store was opened.
