@@ -5,6 +5,8 @@ cd "$(dirname "$0")/.."
 # GPU tests (T2/T3) run on Mesa's software Vulkan driver (lavapipe) when no GPU is present;
 # under CI=true a missing adapter fails them. setup.sh installs it when missing.
 source scripts/setup.sh
+# The S3 tests start and stop their own SeaweedFS server on loopback.
+gv_install_seaweedfs
 # The examples as real binaries (tests/examples.rs runs them headless); `cargo test`'s own
 # example targets would be test harnesses.
 cargo build --examples

@@ -48,7 +48,7 @@ fn a_512_cubed_store_renders_through_a_64_mib_ram_tier() {
     assert!(r["peak_rss_bytes"].as_u64().unwrap() <= bound, "import peak RSS over {} MiB", bound / MIB);
     // The scene: the store in place of the scan, 64 MiB of RAM tier, 1024-brick pools.
     let mut desc = builtin::scene("scan").unwrap();
-    desc.volumes[0].producer = ProducerDesc::Store(StoreDesc { path: store.clone(), transfer: None });
+    desc.volumes[0].producer = ProducerDesc::Store(StoreDesc { path: store.clone(), ..StoreDesc::default() });
     desc.settings.width = 128;
     desc.settings.height = 128;
     let ram = 64 * MIB;

@@ -116,7 +116,15 @@ pub fn make_producer(desc: &ProducerDesc, scene_dir: &Path) -> Result<(Arc<dyn B
         }
         ProducerDesc::Hypertexture(h) => (Arc::new(make_hypertexture(h, scene_dir).map_err(VolumeError::Hypertexture)?), None),
         ProducerDesc::Store(s) => {
-            let volume = crate::store::StoreVolume::open(&resolve(&s.path, scene_dir)).map_err(|e| VolumeError::Store(e.to_string()))?;
+            let s3 = s.path.to_str().filter(|p| p.starts_with("s3://"));
+            let volume = match (s3, &s.endpoint) {
+                (Some(address), endpoint) => crate::store::StoreVolume::open_s3(address, endpoint.as_deref()),
+                (None, Some(e)) => {
+                    return Err(VolumeError::Store(format!("store {}: `endpoint` ({e}) is for s3:// stores only", s.path.display())));
+                }
+                (None, None) => crate::store::StoreVolume::open(&resolve(&s.path, scene_dir)),
+            }
+            .map_err(|e| VolumeError::Store(e.to_string()))?;
             let tf = (volume.info().kind == crate::structure::VoxelKind::Scalar).then(|| s.transfer.clone().unwrap_or_else(TransferFunction::default_scan));
             (Arc::new(volume), tf)
         }

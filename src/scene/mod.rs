@@ -112,12 +112,16 @@ pub enum ProducerDesc {
     Store(StoreDesc),
 }
 
-/// An OME-Zarr store on the local filesystem.
+/// An OME-Zarr store on the local filesystem or in an object store.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StoreDesc {
-    /// The store's directory (`….zarr`), relative to the scene file. Required.
+    /// The store's directory (`….zarr`), relative to the scene file, or `s3://bucket/key`
+    /// ([`crate::store::remote`]). Required.
     pub path: PathBuf,
+    /// The S3 endpoint of an `s3://` store (`http://127.0.0.1:8333` for a server on
+    /// loopback). Default: `AWS_ENDPOINT_URL`, else AWS.
+    pub endpoint: Option<String>,
     /// Transfer function of a scalar store. Default [`TransferFunction::default_scan`].
     pub transfer: Option<TransferFunction>,
 }

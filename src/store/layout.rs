@@ -85,9 +85,11 @@ pub struct StoreLayout {
 /// The store's read counters.
 pub type Metrics = PerformanceMetricsStorageAdapter<dyn ReadableStorageTraits>;
 
-/// The file holding the group's attributes (for error messages).
-pub fn group_file(root: &Path) -> PathBuf {
-    if root.join("zarr.json").exists() { root.join("zarr.json") } else { root.join(".zattrs") }
+/// The file holding the group's attributes (for error messages): Zarr v3's `zarr.json` where
+/// the store has one, else v2's `.zattrs`.
+pub fn group_file(root: &Path, storage: &dyn ReadableStorageTraits) -> PathBuf {
+    let v3 = zarrs::storage::StoreKey::new("zarr.json").ok().and_then(|k| storage.size_key(&k).ok().flatten()).is_some();
+    root.join(if v3 { "zarr.json" } else { ".zattrs" })
 }
 
 fn field_err(file: &Path, field: &str, why: impl Into<String>) -> StoreError {
@@ -105,11 +107,16 @@ impl StoreLayout {
         Self::open_storage(root, Arc::new(fs))
     }
 
+    /// Opens the store at `s3://bucket/key` (`super::remote`), at `endpoint` if given.
+    pub fn open_s3(address: &str, endpoint: Option<&str>) -> Result<Self, StoreError> {
+        Self::open_storage(Path::new(address), super::remote::open_s3(address, endpoint)?)
+    }
+
     /// Opens a store through any readable storage; `root` names it in errors.
     pub fn open_storage(root: &Path, storage: Arc<dyn ReadableStorageTraits>) -> Result<Self, StoreError> {
         let metrics = Arc::new(PerformanceMetricsStorageAdapter::new(storage));
         let storage: Arc<dyn ReadableStorageTraits> = metrics.clone();
-        let file = group_file(root);
+        let file = group_file(root, storage.as_ref());
         let group = Group::open(storage.clone(), "/").map_err(|e| field_err(&file, "(the group's metadata)", e.to_string()))?;
         let attrs = group.attributes();
         let (version, ms, prefix) = multiscale(attrs, &file)?;

@@ -5,6 +5,8 @@
 //!   group, its factor-2 levels mapped onto the octree's levels, the axes, and this
 //!   engine's optional per-brick min/max summary; every malformed field is an error naming
 //!   the file and the field.
+//! * [`remote`]: stores in an object store (`s3://bucket/key`, S3 or an S3-compatible
+//!   server), through `object_store` and `zarrs_object_store`.
 //! * [`source`]: where an import's voxels come from.
 //! * [`volume`]: [`StoreVolume`], a [`crate::production::BrickProducer`] whose brick (with
 //!   its apron) reads the chunks it overlaps through `zarrs`, with the codecs the store
@@ -19,6 +21,7 @@
 
 pub mod import;
 pub mod layout;
+pub mod remote;
 pub mod source;
 pub mod volume;
 

@@ -182,6 +182,11 @@ impl StoreVolume {
         Self::from_layout(StoreLayout::open(root)?)
     }
 
+    /// Opens the store at `s3://bucket/key` ([`super::remote`]), at `endpoint` if given.
+    pub fn open_s3(address: &str, endpoint: Option<&str>) -> Result<Self, StoreError> {
+        Self::from_layout(StoreLayout::open_s3(address, endpoint)?)
+    }
+
     pub fn from_layout(layout: StoreLayout) -> Result<Self, StoreError> {
         let m = layout.brick.unwrap_or(DEFAULT_BRICK);
         let largest = *layout.levels[0].shape.iter().max().expect("three axes");
