@@ -437,7 +437,7 @@ impl HeadlessSession {
                 } else {
                     stuck = 0;
                 }
-                if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.truncated || !st.lod_settled {
+                if st.requests > 0 || st.produced > 0 || st.in_flight > 0 || st.retrying > 0 || st.truncated || !st.lod_settled {
                     last_change = st.frame;
                 } else if st.feedback_frame > last_change {
                     return Ok(Convergence { frames: frame + 1, wall_ms, converged_at: Some(st.feedback_frame), pool_limited_at: None });

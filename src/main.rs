@@ -398,7 +398,8 @@ fn render(args: &RenderArgs) -> Result<(), String> {
             let d = &scene.desc;
             let (image, frames) =
                 gigavoxels::cache::stream::stream_cpu(&mut volumes, &d.camera, &d.settings, &d.streaming, gpu_options(args, d).feedback, args.max_frames, 2);
-            let converged = frames.iter().rposition(|f| f.requests > 0).map_or(frames.first().map(|f| f.frame), |i| frames.get(i + 1).map(|f| f.frame));
+            let converged =
+                frames.iter().rposition(|f| f.requests > 0 || f.retrying > 0).map_or(frames.first().map(|f| f.frame), |i| frames.get(i + 1).map(|f| f.frame));
             streaming = Some(serde_json::json!({ "feedback": "cpu_twin", "frames_to_converge": converged, "per_frame": frames }));
             // The counters of the last frame reported (its rays cast the final picture's data).
             let last = frames.last().copied().unwrap_or_default();

@@ -292,7 +292,7 @@ pub fn soak_cpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
             report.max_lod_scale = report.max_lod_scale.max(st.lod_scale);
             report.end_lod_scale = st.lod_scale;
             if f > frames {
-                still = if st.requests == 0 && st.produced == 0 && st.lod_settled { still + 1 } else { 0 };
+                still = if st.requests == 0 && st.produced == 0 && st.retrying == 0 && st.lod_settled { still + 1 } else { 0 };
                 if still >= 3 {
                     report.end_converged_after = Some(f - frames);
                     break;

@@ -370,14 +370,15 @@ fn corrupt_chunk_fails_its_checksum_and_is_drawn_coarser() {
     assert!(!errors.is_empty(), "flipped bits in {} must fail a checksum", shard.display());
     assert!(errors.iter().all(|e| e.contains(&out.display().to_string())), "errors must name the store");
     assert_eq!(store.failures(), errors.len() as u64);
-    // Streamed: the failed tiles leave their parents terminal; the stream settles.
+    // Streamed: the failed tiles are tried again, then given up (their parents terminal);
+    // the stream settles.
     let mut desc = gigavoxels::scene::builtin::scene("brain").unwrap();
     desc.settings.width = 48;
     desc.settings.height = 48;
     // Close to the data, which fills the lattice's low corner (70×45×38 of 128^3).
     desc.camera.position = [-0.23, -0.32, 0.25];
     desc.camera.look_at = [-0.23, -0.32, -0.35];
-    desc.volumes[0].producer = gigavoxels::scene::ProducerDesc::Store(gigavoxels::scene::StoreDesc { path: out.clone(), transfer: None });
+    desc.volumes[0].producer = gigavoxels::scene::ProducerDesc::Store(gigavoxels::scene::StoreDesc { path: out.clone(), ..Default::default() });
     let mut volumes = gigavoxels::scene::load::stream_scene(&desc, Path::new(".")).unwrap();
     let mut failed = 0;
     let mut quiet_frames = 0;
@@ -393,7 +394,8 @@ fn corrupt_chunk_fails_its_checksum_and_is_drawn_coarser() {
         );
         failed += frames.iter().map(|f| f.failed).sum::<u64>();
         assert!(image.pixels.iter().all(|p| p.iter().all(|c| c.is_finite())));
-        quiet_frames = if frames.iter().all(|f| f.requests == 0) { quiet_frames + 1 } else { 0 };
+        // Settled: nothing asked for, and no failed tile waiting to be tried again.
+        quiet_frames = if frames.iter().all(|f| f.requests == 0 && f.retrying == 0) { quiet_frames + 1 } else { 0 };
         if quiet_frames >= 2 {
             break;
         }
@@ -460,7 +462,7 @@ fn gpu_streams_a_store_to_its_preload() {
     let out = dir.join("brain.zarr");
     let report = import(&GridSource(grid), &out, &quiet()).unwrap();
     println!("brain import: {report:?}");
-    desc.volumes[0].producer = ProducerDesc::Store(StoreDesc { path: out, transfer: None });
+    desc.volumes[0].producer = ProducerDesc::Store(StoreDesc { path: out, ..StoreDesc::default() });
     desc.settings.width = 64;
     desc.settings.height = 64;
     desc.streaming = StreamingConfig { pool: gigavoxels::structure::TreeLimits { node_tiles: 2048, brick_slots: 1024 }, ..StreamingConfig::default() };

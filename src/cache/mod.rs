@@ -6,6 +6,7 @@
 //! * [`ram_tier`]: the system-memory tier of decoded tiles between the producers and the
 //!   GPU pools, with a byte budget.
 //! * [`produce`]: a tile's children, made by the producer.
+//! * [`retry`]: tiles whose production failed, tried again with backoff, then given up.
 //! * [`volume_cache`]: one volume's resident tree, requests, insertion and eviction.
 //! * [`stream`]: the frame loop on the CPU and the exact mode; the Bevy stages
 //!   (`crate::streaming`) run the same steps on the GPU's feedback.
@@ -14,6 +15,7 @@ pub mod lod_control;
 pub mod lru;
 pub mod produce;
 pub mod ram_tier;
+pub mod retry;
 pub mod stream;
 pub mod volume_cache;
 

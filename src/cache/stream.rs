@@ -283,8 +283,12 @@ pub struct StreamFrame {
     /// Tiles served by the RAM tier and tiles its producer had to make.
     pub ram_hits: u64,
     pub ram_misses: u64,
-    /// Tiles whose production failed (a store's unreadable chunk): drawn coarser.
+    /// Tiles whose production failed for good (a store's unreadable chunk): drawn coarser.
     pub failed: u64,
+    /// Failed productions of this frame that will be tried again ([`super::retry`]), and
+    /// the tiles waiting for that after it (the stream has not converged while any wait).
+    pub retried: u64,
+    pub retrying: u64,
     /// The largest LOD scale of the volumes after this frame (fault F4; 1 = the camera's).
     pub lod_scale: f32,
     /// Every volume's LOD scale is final for a still camera ([`LodControl::settled`]).
@@ -377,6 +381,8 @@ pub fn apply_feedback(
         out.produced += after.bricks_produced - before.bricks_produced;
         out.evicted += after.tiles_evicted - before.tiles_evicted;
         out.failed += after.failed - before.failed;
+        out.retried += after.retried - before.retried;
+        out.retrying += v.cache.retrying();
         let refused = after.pool_full - before.pool_full;
         out.pool_full += refused;
         v.lod.update(refused);

@@ -29,7 +29,10 @@
 
 use std::collections::{BTreeSet, HashMap, HashSet};
 
+mod check;
+
 use super::lru::Lru;
+use super::retry::Retries;
 use crate::production::{BrickProducer, NodeContent, Produced, VolumeInfo};
 use crate::structure::addressing::child_offset;
 use crate::structure::node::GpuNode;
@@ -49,8 +52,10 @@ pub enum Insert {
     Stale,
     /// Every evictable slot is in current use: nothing done.
     PoolFull,
-    /// The producer failed: the parent is now terminal (drawn with its own, coarser brick,
-    /// and never requested again while resident).
+    /// The producer failed: the tile is tried again later (`super::retry`).
+    Retry,
+    /// The producer failed for the last time: the parent is now terminal (drawn with its
+    /// own, coarser brick, and never requested again while resident).
     Failed,
 }
 
@@ -63,8 +68,10 @@ pub struct CacheCounters {
     pub bricks_evicted: u64,
     pub pool_full: u64,
     pub stale: u64,
-    /// Tiles whose production failed.
+    /// Tiles whose production failed for good.
     pub failed: u64,
+    /// Failed productions to be tried again.
+    pub retried: u64,
 }
 
 /// The resident tree of one volume and its two LRU pools.
@@ -84,6 +91,7 @@ pub struct VolumeCache {
     instance_slot: HashMap<u64, u32>,
     slot_instance: HashMap<u32, u64>,
     pending: HashSet<u32>,
+    retries: Retries,
     requests: Vec<u32>,
     requested: HashSet<u32>,
     dirty_tiles: BTreeSet<u32>,
@@ -124,6 +132,7 @@ impl VolumeCache {
             instance_slot: HashMap::new(),
             slot_instance: HashMap::new(),
             pending: HashSet::new(),
+            retries: Retries::default(),
             requests: Vec::new(),
             requested: HashSet::new(),
             dirty_tiles: BTreeSet::new(),
@@ -160,6 +169,14 @@ impl VolumeCache {
         self.now = self.now.max(self.frame);
         self.requests.clear();
         self.requested.clear();
+        // Parents held terminal after a failed tile (`super::retry`) may be asked again.
+        for (key, index) in self.retries.release_due(self.frame) {
+            let n = self.tree.nodes.get(index);
+            if self.tiles.is_used(index / self.tile_len()) && self.tree.keys[index as usize] == key && n.is_terminal() && n.child_tile() == 0 {
+                std::sync::Arc::make_mut(&mut self.tree).nodes.set(index, GpuNode::brick(n.data, false));
+                self.dirty_tiles.insert(index / self.tile_len());
+            }
+        }
     }
     /// Sets the frame being built (`≥` the feedback frame): the stamp of new data.
     pub fn set_now(&mut self, now: u64) {
@@ -277,6 +294,15 @@ impl VolumeCache {
         if node.is_constant() || node.is_terminal() || node.child_tile() != 0 || self.pending.contains(&index) {
             return;
         }
+        let key = self.tree.keys[index as usize];
+        if self.retries.given_up(key) {
+            // Given up before its node was evicted: terminal again, without another read.
+            self.make_terminal(index);
+            return;
+        }
+        if self.retries.waiting(key, self.frame) {
+            return;
+        }
         if self.requested.insert(index) {
             self.requests.push(index);
         }
@@ -296,6 +322,18 @@ impl VolumeCache {
             self.pending.insert(e.0);
         }
         list.into_iter().map(|(i, k, _)| (i, k)).collect()
+    }
+
+    /// Tiles whose production failed and waits for another attempt.
+    pub fn retrying(&self) -> u64 {
+        self.retries.retrying(self.frame)
+    }
+
+    /// Node `index` keeps its brick and gets no children.
+    fn make_terminal(&mut self, index: u32) {
+        let node = self.tree.nodes.get(index);
+        std::sync::Arc::make_mut(&mut self.tree).nodes.set(index, GpuNode::brick(node.data, true));
+        self.dirty_tiles.insert(index / self.tile_len());
     }
 
     /// Forgets a pending request without inserting (a dropped production).
@@ -331,10 +369,13 @@ impl VolumeCache {
             return Insert::Stale;
         }
         if produced.failed.is_some() {
+            if !self.retries.failed(produced.parent_key, parent, self.frame) {
+                self.counters.retried += 1;
+                self.make_terminal(parent);
+                return Insert::Retry;
+            }
             self.counters.failed += 1;
-            let node = self.tree.nodes.get(parent);
-            std::sync::Arc::make_mut(&mut self.tree).nodes.set(parent, GpuNode::brick(node.data, true));
-            self.dirty_tiles.insert(parent_tile);
+            self.make_terminal(parent);
             return Insert::Failed;
         }
         let ancestors = self.ancestor_tiles(parent_tile);
@@ -396,6 +437,7 @@ impl VolumeCache {
         self.touch_tile_at(tile, self.new_stamp());
         self.counters.tiles_inserted += 1;
         self.counters.bricks_produced += bricks as u64;
+        self.retries.succeeded(produced.parent_key);
         Insert::Inserted { tile, bricks, evicted_tiles: evicted }
     }
 
@@ -526,50 +568,5 @@ impl VolumeCache {
         let tiles = std::mem::take(&mut self.dirty_tiles).into_iter().collect();
         let slots = std::mem::take(&mut self.dirty_slots).into_iter().filter(|s| self.bricks.is_used(*s)).collect();
         (tiles, slots)
-    }
-
-    /// Checks the cache's invariants (tests): every resident tile's parent is resident and
-    /// points at it, every brick pointer is a resident slot, reference counts match.
-    pub fn check(&self) -> Result<(), String> {
-        let tl = self.tile_len();
-        let mut refs = vec![0u32; self.brick_refs.len()];
-        let mut pointed = vec![false; self.tile_parent.len()];
-        for t in self.tiles.iter_recent() {
-            let nodes = if t == 0 { 1 } else { tl };
-            for c in 0..nodes {
-                let node = self.tree.nodes.get(t * tl + c);
-                if let Some(s) = node.brick_slot() {
-                    if !self.bricks.is_used(s) {
-                        return Err(format!("node {} points at free brick slot {s}", t * tl + c));
-                    }
-                    refs[s as usize] += 1;
-                }
-                let ct = node.child_tile();
-                if ct != 0 {
-                    if !self.tiles.is_used(ct) || self.tile_parent[ct as usize] != t * tl + c {
-                        return Err(format!("node {} points at tile {ct}, which is not its child", t * tl + c));
-                    }
-                    if pointed[ct as usize] {
-                        return Err(format!("tile {ct} has two parents"));
-                    }
-                    pointed[ct as usize] = true;
-                }
-            }
-            if t != 0 {
-                let p = self.tile_parent[t as usize];
-                if p == NONE || !self.tiles.is_used(p / tl) || self.tree.nodes.get(p).child_tile() != t {
-                    return Err(format!("tile {t} is resident but its parent does not point at it"));
-                }
-                if self.tiles.stamp(p / tl) < self.tiles.stamp(t) {
-                    return Err(format!("tile {t} was used after its parent's tile {}", p / tl));
-                }
-            }
-        }
-        for s in 0..refs.len() {
-            if refs[s] != self.brick_refs[s] || (refs[s] > 0) != self.bricks.is_used(s as u32) {
-                return Err(format!("brick slot {s}: {} references, {} counted, used {}", refs[s], self.brick_refs[s], self.bricks.is_used(s as u32)));
-            }
-        }
-        Ok(())
     }
 }
