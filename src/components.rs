@@ -9,9 +9,13 @@
 use bevy::camera::Projection;
 use bevy::prelude::*;
 
+use std::sync::Arc;
+
 use crate::cache::StreamingConfig;
+use crate::production::BrickProducer;
 use crate::reference::camera::CameraFrame;
 use crate::reference::instance::VolumeInstance;
+use crate::reference::transfer::TransferFunction;
 use crate::scene::ProducerDesc;
 use crate::structure::tree::TreeLimits;
 
@@ -21,6 +25,27 @@ use crate::structure::tree::TreeLimits;
 pub struct VoxelVolume {
     /// What fills the volume.
     pub producer: ProducerDesc,
+}
+
+/// The application's own producer for a volume (a simulation's output, a store behind its
+/// own reader): on a [`VoxelVolume`]'s entity it fills the volume in place of the
+/// description. Inserting or replacing it starts the volume again from an empty cache.
+#[derive(Component, Clone)]
+pub struct VolumeProducer {
+    pub producer: Arc<dyn BrickProducer>,
+    /// A scalar producer's transfer function. Default: `TransferFunction::default_scan`.
+    pub transfer: Option<TransferFunction>,
+}
+
+impl VoxelVolume {
+    /// The producer that fills the volume: `custom` if the entity has one, else the one its
+    /// description makes (paths relative to the working directory).
+    pub fn make_producer(&self, custom: Option<&VolumeProducer>) -> Result<(Arc<dyn BrickProducer>, Option<TransferFunction>), String> {
+        match custom {
+            Some(c) => Ok((c.producer.clone(), c.transfer.clone())),
+            None => crate::scene::load::make_producer(&self.producer, std::path::Path::new(".")).map_err(|e| e.to_string()),
+        }
+    }
 }
 
 /// The tree a volume currently draws from (the preload's working set).

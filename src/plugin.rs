@@ -28,16 +28,14 @@ use bevy::prelude::*;
 use bevy::render::render_resource::TextureUsages;
 
 use crate::components::{
-    GigaVoxelsLimits, GigaVoxelsSystems, InvalidCamera, InvalidTransform, Residency, ValidCamera, VolumeError, VolumeWorkingSet, VoxelCamera, VoxelVolume,
-    usable_view_transform, validate_camera, volume_transform,
+    GigaVoxelsLimits, GigaVoxelsSystems, InvalidCamera, InvalidTransform, Residency, ValidCamera, VolumeError, VolumeProducer, VolumeWorkingSet, VoxelCamera,
+    VoxelVolume, usable_view_transform, validate_camera, volume_transform,
 };
 use crate::production::BrickProducer;
 use crate::reference::camera::CameraFrame;
 use crate::reference::instance::VolumeInstance;
 use crate::reference::preload::CameraLod;
 use crate::reference::transfer::TransferFunction;
-use crate::scene::ProducerDesc;
-use crate::scene::load::make_producer;
 use crate::structure::{VolumeTree, VoxelKind};
 
 /// The main-world half of the engine: components, limits and the preload stage.
@@ -146,7 +144,7 @@ fn enable_depth_sampling(mut cameras: Query<&mut Camera3d, Added<VoxelCamera>>) 
 }
 
 /// A volume whose producer changed (e.g. a reloaded material) is preloaded again.
-fn reset_changed_working_sets(mut commands: Commands, changed: Query<Entity, (Changed<VoxelVolume>, With<VolumeWorkingSet>)>) {
+fn reset_changed_working_sets(mut commands: Commands, changed: Query<Entity, (Or<(Changed<VoxelVolume>, Changed<VolumeProducer>)>, With<VolumeWorkingSet>)>) {
     for entity in &changed {
         commands.entity(entity).remove::<VolumeWorkingSet>();
     }
@@ -156,7 +154,7 @@ fn preload_volumes(
     mut commands: Commands,
     limits: Res<GigaVoxelsLimits>,
     volumes: Query<
-        (Entity, &VoxelVolume, &GlobalTransform),
+        (Entity, &VoxelVolume, &GlobalTransform, Option<&VolumeProducer>),
         (Without<VolumeWorkingSet>, Without<VolumeError>, Without<InvalidTransform>, Without<crate::materials::AwaitingMaterial>),
     >,
     cameras: Query<(&Camera, &ValidCamera)>,
@@ -164,8 +162,8 @@ fn preload_volumes(
     // The active camera's last usable state (none yet: nothing to build for).
     let Some((camera, valid)) = cameras.iter().find(|(c, _)| c.is_active) else { return };
     let Some(size) = camera.physical_viewport_size() else { return };
-    for (entity, volume, xf) in &volumes {
-        match build_working_set(&volume.producer, xf.affine(), valid.frame, size, valid.settings.lod_bias, *limits) {
+    for (entity, volume, xf, custom) in &volumes {
+        match volume.make_producer(custom).and_then(|made| build_working_set(made, xf.affine(), valid.frame, size, valid.settings.lod_bias, *limits)) {
             Ok(ws) => {
                 commands.entity(entity).insert(VolumeWorkingSet(ws));
             }
@@ -179,14 +177,13 @@ fn preload_volumes(
 
 /// Produces a volume's tree down to the LOD a camera needs.
 pub fn build_working_set(
-    producer: &ProducerDesc,
+    (producer, tf): (Arc<dyn BrickProducer>, Option<TransferFunction>),
     world_from_entity: bevy::math::Affine3A,
     frame: CameraFrame,
     size: UVec2,
     lod_bias: f32,
     limits: GigaVoxelsLimits,
 ) -> Result<VolumeInstance, String> {
-    let (producer, tf): (Arc<dyn BrickProducer>, Option<TransferFunction>) = make_producer(producer, std::path::Path::new(".")).map_err(|e| e.to_string())?;
     let (world_from_volume, placement) = crate::reference::instance::volume_frames(world_from_entity);
     let info = producer.info();
     let policy = CameraLod::new(frame, placement, size.x, size.y, lod_bias, info.n, info.m);

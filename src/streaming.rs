@@ -6,7 +6,7 @@
 //!   ReadFeedback  compact lists that arrived (Bevy Readback of frame F−2…F−3) → decoded per volume
 //!   UpdateLru     stamp used tiles and bricks with their frame; collect subdivision requests
 //!   Request       dedupe, order (coarser, then screen centre), cap → producer tasks
-//!                 on AsyncComputeTaskPool
+//!                 on the engine's producer threads ([`producers`])
 //!   Produce       collect finished tasks without blocking; insert within the upload cap
 //!                 (LRU eviction, subtree freed)
 //!   Upload        changed tiles and bricks (f16) → extracted to the render world
@@ -26,24 +26,29 @@ use bevy::render::gpu_readback::{Readback, ReadbackComplete};
 use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderBuffer;
 use bevy::render::{ExtractSchedule, MainWorld, RenderApp};
-use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 
 use crate::cache::stream::screen_score;
+mod producers;
+
+use producers::Inbox;
+pub use producers::ProducerThreads;
+
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, RamTier, StreamedVolume, produce_tile};
-use crate::components::{GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VoxelCamera, VoxelVolume};
+use crate::components::{
+    GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VolumeProducer, VoxelCamera, VoxelVolume,
+};
 use crate::reference::instance::{VolumeInstance, volume_frames};
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick_texels, layout_volumes};
 use crate::render::pass::ExtractedStreams;
 use crate::render::shader_defs::COMPACT_HEADER;
-use crate::scene::load::make_producer;
 use crate::structure::VoxelKind;
 
 /// A volume's streaming state (main world).
 #[derive(Component)]
 pub struct VolumeStream {
     pub volume: StreamedVolume,
-    tasks: Vec<Task<ProducedTile>>,
+    tasks: Inbox,
     ready: Vec<ProducedTile>,
     id: u64,
     /// The producer's `bytes_read` when last counted.
@@ -120,8 +125,12 @@ pub struct StreamFrameStats {
     pub ram_misses: u64,
     /// Bytes the RAM tier holds (all volumes).
     pub ram_bytes: u64,
-    /// Tiles whose production failed (a store's unreadable chunk): drawn coarser.
+    /// Tiles whose production failed for good (a store's unreadable chunk): drawn coarser.
     pub failed: u64,
+    /// Failed productions to be tried again, and the tiles waiting for that
+    /// (`crate::cache::retry`; not converged while any wait).
+    pub retried: u64,
+    pub retrying: u64,
     /// Bytes the producers read from storage since the last frame (stores' chunks).
     pub read_bytes: u64,
     /// The largest LOD scale of the volumes (fault F4, [`crate::cache::lod_control`]).
@@ -174,6 +183,7 @@ impl Plugin for StreamingPlugin {
             .init_resource::<StreamUploads>()
             .init_resource::<StreamStats>()
             .init_resource::<RamTier>()
+            .init_resource::<ProducerThreads>()
             .init_resource::<PoolShrink>()
             .add_systems(Startup, setup_readback)
             .add_systems(
@@ -269,11 +279,11 @@ fn init_streams(
     mut commands: Commands,
     residency: Res<Residency>,
     volumes: Query<
-        (Entity, &VoxelVolume, &GlobalTransform, Option<&VolumePool>),
+        (Entity, &VoxelVolume, &GlobalTransform, Option<&VolumePool>, Option<&VolumeProducer>),
         (Without<VolumeStream>, Without<VolumeError>, Without<InvalidTransform>, Without<crate::materials::AwaitingMaterial>),
     >,
     shrink: Res<PoolShrink>,
-    changed: Query<(Entity, &VolumeStream), Changed<VoxelVolume>>,
+    changed: Query<(Entity, &VolumeStream), Or<(Changed<VoxelVolume>, Changed<VolumeProducer>)>>,
     mut next_id: Local<u64>,
     mut tier: ResMut<RamTier>,
 ) {
@@ -287,8 +297,8 @@ fn init_streams(
         tier.forget(s.volume.ram_key);
         commands.entity(entity).remove::<VolumeStream>();
     }
-    for (entity, volume, xf, pool) in &volumes {
-        let made = make_producer(&volume.producer, std::path::Path::new(".")).map_err(|e| e.to_string()).and_then(|(producer, tf)| {
+    for (entity, volume, xf, pool, custom) in &volumes {
+        let made = volume.make_producer(custom).and_then(|(producer, tf)| {
             let kind = producer.info().kind;
             config.validate()?;
             let mut v = StreamedVolume::new(producer, Affine3A::IDENTITY, shrink.apply(pool.map_or(config.pool, |p| p.0)))
@@ -303,7 +313,7 @@ fn init_streams(
         match made {
             Ok(volume) => {
                 *next_id += 1;
-                commands.entity(entity).insert(VolumeStream { volume, tasks: Vec::new(), ready: Vec::new(), id: *next_id, read: 0 });
+                commands.entity(entity).insert(VolumeStream { volume, tasks: Inbox::default(), ready: Vec::new(), id: *next_id, read: 0 });
             }
             Err(e) => {
                 error!("gigavoxels: volume {entity}: {e}");
@@ -393,21 +403,21 @@ fn request_production(
     cameras: Query<(&Camera, &ValidCamera)>,
     mut streams: Query<(&mut VolumeStream, &GlobalTransform), Without<InvalidTransform>>,
     mut stats: ResMut<StreamStats>,
+    threads: Res<ProducerThreads>,
 ) {
     let Residency::Streaming(config) = &*residency else { return };
     // The active camera's last usable state orders the requests.
     let frame = cameras.iter().find(|(c, _)| c.is_active).map(|(_, v)| v.frame);
-    let pool = AsyncComputeTaskPool::get();
     for (mut s, xf) in &mut streams {
         s.volume.place(xf.affine());
         let (n, wfv) = (s.volume.cache.info().n, s.volume.world_from_volume);
-        let room = config.max_requests.saturating_sub(s.tasks.len() + s.ready.len());
+        let room = config.max_requests.saturating_sub(s.tasks.in_flight + s.ready.len());
         let taken = s.volume.cache.take_requests(room, |k| frame.as_ref().map_or(0.0, |f| screen_score(f, &wfv, n, k)));
         stats.0.requests += taken.len() as u64;
         let gpu = config.gpu_producers;
         for (node, key) in taken {
             let (producer, tier, ram_key) = (s.volume.producer.clone(), s.volume.ram.clone(), s.volume.ram_key);
-            s.tasks.push(pool.spawn(async move { produce_tile(&tier, ram_key, producer.as_ref(), node, key, gpu) }));
+            s.tasks.spawn(&threads, move || produce_tile(&tier, ram_key, producer.as_ref(), node, key, gpu));
         }
     }
 }
@@ -417,19 +427,13 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
     (stats.0.lod_scale, stats.0.lod_settled) = (1.0, true);
     for mut s in &mut streams {
         let s = &mut *s;
-        let mut i = 0;
-        while i < s.tasks.len() {
-            if let Some(done) = check_ready(&mut s.tasks[i]) {
-                if done.from_ram {
-                    stats.0.ram_hits += 1;
-                } else {
-                    stats.0.ram_misses += 1;
-                }
-                s.ready.push(done);
-                drop(s.tasks.swap_remove(i));
+        for done in s.tasks.drain() {
+            if done.from_ram {
+                stats.0.ram_hits += 1;
             } else {
-                i += 1;
+                stats.0.ram_misses += 1;
             }
+            s.ready.push(done);
         }
         // Coarser first, as requested.
         s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key.level));
@@ -464,10 +468,12 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
         stats.0.produced += after.bricks_produced - before.bricks_produced;
         stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
         stats.0.failed += after.failed - before.failed;
+        stats.0.retried += after.retried - before.retried;
+        stats.0.retrying += s.volume.cache.retrying();
         let read = s.volume.producer.bytes_read();
         stats.0.read_bytes += read.saturating_sub(s.read);
         s.read = read;
-        stats.0.in_flight += (s.tasks.len() + s.ready.len()) as u64;
+        stats.0.in_flight += (s.tasks.in_flight + s.ready.len()) as u64;
     }
 }
 
