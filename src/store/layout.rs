@@ -19,12 +19,16 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde_json::{Map, Value};
-use zarrs::array::Array;
+use zarrs::array::{Array, ArrayShardedExt, ArrayShardedReadableExtCache};
 use zarrs::group::Group;
 use zarrs::storage::ReadableStorageTraits;
 use zarrs::storage::storage_adapter::performance_metrics::PerformanceMetricsStorageAdapter;
 
 use crate::structure::VoxelKind;
+
+/// Shard indexes kept per level before the cache is emptied (a 512-subchunk index is 8 KiB:
+/// at most 32 MiB per level).
+pub const MAX_SHARD_INDEXES: usize = 4096;
 
 /// The name of this engine's group attribute.
 pub const ATTRIBUTE: &str = "gigavoxels";
@@ -54,6 +58,9 @@ pub struct LevelArray {
     pub spatial: [usize; 3],
     /// Index of the channel dimension, if any.
     pub channel: Option<usize>,
+    /// A sharded array's shard indexes, kept once read ([`MAX_SHARD_INDEXES`] at most): a
+    /// brick's read is then one range request per shard instead of two.
+    pub shard_indexes: Option<ArrayShardedReadableExtCache>,
 }
 
 /// A store's levels, axes and this engine's attribute.
@@ -258,7 +265,8 @@ impl StoreLayout {
                     return Err(unsupported(format!("{c} channels where level 0 has {c0}")));
                 }
             }
-            levels.push(LevelArray { path, array, shape, spatial: [x, y, z], channel });
+            let shard_indexes = array.is_sharded().then(|| ArrayShardedReadableExtCache::new(&array));
+            levels.push(LevelArray { path, array, shape, spatial: [x, y, z], channel, shard_indexes });
         }
         let kind = if channels == 4 { VoxelKind::Material } else { VoxelKind::Scalar };
         Ok(StoreLayout { root: root.to_path_buf(), version, levels, channels, kind, spacing, brick, summary, sigma_scale, surface_steps, storage, metrics })

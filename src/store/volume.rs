@@ -11,8 +11,8 @@
 //!   [`MAX_RAM_LEVEL_VOXELS`] voxels, otherwise the error asks for more levels).
 //! * **Bricks.** A brick with its apron is one read of the voxels it spans
 //!   (`zarrs::Array::retrieve_array_subset`, which decodes only the chunks, or for sharded
-//!   arrays the subchunks, it overlaps), clamp-to-edge at the lattice border, 0 past the
-//!   data. Integer samples are normalised by their type's range; floats are taken as they are.
+//!   arrays the subchunks, it overlaps, the shard indexes kept once read),
+//!   clamp-to-edge at the lattice border, 0 past the data. Integer samples are normalised by their type's range; floats are taken as they are.
 //! * **Empty and constant nodes.** With the store's min/max summary a node is constant iff
 //!   every brick of its 3×3×3 neighbourhood has `min = max = v` (a superset of the node's
 //!   region grown by one voxel, the test `ExplicitVolume` makes exactly), known before any
@@ -27,9 +27,9 @@ use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use zarrs::array::{ArraySubset, data_type};
+use zarrs::array::{ArrayShardedReadableExt, ArraySubset, CodecOptions, data_type};
 
-use super::layout::{LevelArray, StoreError, StoreLayout};
+use super::layout::{LevelArray, MAX_SHARD_INDEXES, StoreError, StoreLayout};
 use crate::production::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick};
 use crate::structure::addressing::NodeKey;
 use crate::structure::{APRON, Voxel};
@@ -76,7 +76,16 @@ fn read_region(layout: &StoreLayout, level: &LevelArray, lo: [u64; 3], hi: [u64;
     let dt = array.data_type();
     macro_rules! get {
         ($t:ty, $f:expr) => {{
-            let v: Vec<$t> = array.retrieve_array_subset(&subset).map_err(|e| read_err(e.to_string()))?;
+            let v: Vec<$t> = match &level.shard_indexes {
+                Some(cache) => {
+                    if cache.len() > MAX_SHARD_INDEXES {
+                        cache.clear();
+                    }
+                    array.retrieve_array_subset_sharded_opt(cache, &subset, &CodecOptions::default())
+                }
+                None => array.retrieve_array_subset(&subset),
+            }
+            .map_err(|e| read_err(e.to_string()))?;
             v.into_iter().map($f).collect::<Vec<f32>>()
         }};
     }
