@@ -178,16 +178,20 @@ fn produce(p: &dyn BrickProducer, key: NodeKey) -> Result<(Produced, Vec<[f32; 4
     p.try_produce(key, &mut b).map(|r| (r, b))
 }
 
-/// Every brick of the level above the finest, read on every core as the producer tasks
-/// would; (seconds, bytes read).
-fn read_all(store: &StoreVolume) -> (f64, u64) {
-    let ml = store.info().max_level - 1;
+/// Every brick of the level above the finest, read on every core, brick by brick or (with
+/// `tiles`) a tile of 8 at once as the streaming stages read them; (seconds, bytes read).
+fn read_all(store: &StoreVolume, tiles: bool) -> (f64, u64) {
+    let ml = store.info().max_level - 1 - tiles as u32;
     let side = 1u64 << ml;
     let keys: Vec<NodeKey> = (0..side.pow(3)).map(|i| NodeKey { level: ml, coord: [i % side, (i / side) % side, i / (side * side)] }).collect();
     let before = store.bytes_read();
     let start = Instant::now();
     keys.par_iter().for_each(|&k| {
-        produce(store, k).unwrap_or_else(|e| panic!("{k:?}: {e}"));
+        if tiles {
+            store.try_produce_children(k).expect("a store reads tiles").unwrap_or_else(|e| panic!("{k:?}: {e}"));
+        } else {
+            produce(store, k).unwrap_or_else(|e| panic!("{k:?}: {e}"));
+        }
     });
     (start.elapsed().as_secs_f64(), store.bytes_read() - before)
 }
@@ -221,21 +225,26 @@ fn a_store_on_s3_reads_and_streams_as_the_local_store() {
             compared += 1;
         }
     }
-    // Throughput: one level's bricks, from the local disk (page cache warm) and from S3.
-    let (t_disk, b_disk) = read_all(&disk);
-    let (t_s3, b_s3) = read_all(&s3);
-    let mib = |b: u64, t: f64| b as f64 / (1 << 20) as f64 / t;
-    println!(
-        "{compared} nodes equal; level {} bricks read: local disk {:.2} s ({:.1} MiB, {:.1} MiB/s), S3 on loopback {:.2} s ({:.1} MiB, {:.1} MiB/s): S3 {:.1}x slower",
-        ml - 1,
-        t_disk,
-        b_disk as f64 / (1 << 20) as f64,
-        mib(b_disk, t_disk),
-        t_s3,
-        b_s3 as f64 / (1 << 20) as f64,
-        mib(b_s3, t_s3),
-        t_s3 / t_disk
-    );
+    // Throughput: one level's bricks, from the local disk (page cache warm) and from S3,
+    // brick by brick and tile by tile.
+    let mib = |b: u64| b as f64 / (1 << 20) as f64;
+    let (mut b_s3, mut b_disk) = (0, 0);
+    for tiles in [false, true] {
+        let (t_disk, bd) = read_all(&disk, tiles);
+        let (t_s3, bs) = read_all(&s3, tiles);
+        println!(
+            "level {} {}: local disk {t_disk:.2} s ({:.1} MiB read, {:.1} MiB/s), S3 on loopback {t_s3:.2} s ({:.1} MiB, {:.1} MiB/s): S3 {:.1}x slower",
+            ml - 1,
+            if tiles { "tile by tile" } else { "brick by brick" },
+            mib(bd),
+            mib(bd) / t_disk,
+            mib(bs),
+            mib(bs) / t_s3,
+            t_s3 / t_disk
+        );
+        (b_s3, b_disk) = (b_s3 + bs, b_disk + bd);
+    }
+    println!("{compared} nodes equal");
     assert!(b_s3 > 0 && b_disk > 0);
 
     // A scene names the store by address and endpoint: the CPU twin's stream is the local one's.

@@ -75,6 +75,27 @@ fn keys(max_level: u32) -> impl Iterator<Item = NodeKey> {
     })
 }
 
+/// Every parent's tile read at once (`try_produce_children`, one region per tile) equals its
+/// children produced one by one, bit for bit; returns the tiles compared.
+fn tiles_equal_their_bricks(store: &StoreVolume) -> u32 {
+    let (n, ml) = (store.info().n, store.info().max_level);
+    let mut tiles = 0;
+    for parent in keys(ml - 1) {
+        let all = store.try_produce_children(parent).expect("a store reads tiles whole").unwrap();
+        assert_eq!(all.len(), 8);
+        for (c, (p, brick)) in all.iter().enumerate() {
+            let key = parent.child(n, gigavoxels::structure::addressing::child_offset(n, c as u32));
+            let (q, one) = produce(store, key);
+            assert_eq!(*p, q, "{key:?}");
+            if q.content == NodeContent::Brick {
+                assert!(brick.iter().zip(&one).all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits)), "{key:?}: the tile's brick differs");
+            }
+        }
+        tiles += 1;
+    }
+    tiles
+}
+
 /// Every node of the store against the in-memory explicit volume of the same grid: same
 /// tree, bricks equal bit for bit; a node the summary finds constant is constant there
 /// too (the summary's 3×3×3 bricks cover the explicit test's grown region).
@@ -121,6 +142,7 @@ fn imported_scan_reads_back_as_the_explicit_volume_bit_for_bit() {
     let (constant, bricks) = same_as_explicit(&store, &grid, 0.0);
     println!("{constant} nodes constant from the summary, {bricks} bricks equal bit for bit");
     assert!(constant > 0 && bricks > 0);
+    println!("{} tiles read whole equal their bricks", tiles_equal_their_bricks(&store));
     // The store holds what the shape needs, and never overwrites.
     let again = import(&GridSource(grid), &out, &quiet());
     assert!(matches!(again, Err(StoreError::Import { .. })), "an existing store must not be overwritten: {again:?}");
@@ -512,6 +534,6 @@ fn third_party_zarr_v3_blosc_store_reads_as_it_is() {
     assert_eq!(volume.layout().version, "0.5");
     assert_eq!(volume.spacing(), [0.5, 0.75, 1.0]);
     let (constant, bricks) = same_as_explicit(&volume, &grid, 0.0);
-    println!("blosc v3 store: {constant} constant nodes, {bricks} bricks");
+    println!("blosc v3 store: {constant} constant nodes, {bricks} bricks; {} tiles read whole equal their bricks", tiles_equal_their_bricks(&volume));
     assert!(bricks > 0);
 }

@@ -6,8 +6,8 @@
 //!   converges to the healthy store's picture, bit for bit;
 //! * a level that **fails for good**: its tiles are given up after
 //!   `MAX_TILE_ATTEMPTS` attempts, counted, drawn coarser, and never read again;
-//! * **slow reads** through the Bevy stages (lavapipe in CI): reads run on worker threads,
-//!   so no frame waits for one (each tile waits for many);
+//! * **slow reads** through the Bevy stages (lavapipe in CI): reads run on the producer
+//!   threads, so no frame waits for one;
 //! * a **write error** during `gigavoxels import` (the file-size limit, `ulimit -f`, makes
 //!   the kernel refuse a write as a full disk does): a clear error and no store left behind.
 
@@ -206,9 +206,10 @@ fn a_level_that_fails_for_good_is_given_up_and_not_read_again() {
     volumes[0].cache.check().unwrap();
 }
 
-/// The per-read delay of the slow store, milliseconds. A tile reads at least one chunk per
-/// child (8), so producing one on the frame would take at least `8 × SLOW_MS`.
-const SLOW_MS: u64 = 40;
+/// The per-read delay of the slow store, milliseconds: a tile takes at least one read, so a
+/// frame that waited for one would take at least this long (lavapipe draws this view in
+/// about 45 ms).
+const SLOW_MS: u64 = 200;
 
 #[test]
 fn gpu_frames_do_not_wait_for_slow_reads() {
@@ -243,7 +244,7 @@ fn gpu_frames_do_not_wait_for_slow_reads() {
         converged.converged_at
     );
     assert!(streaming_ms.len() >= 5, "the slow store must keep reads in flight over several frames");
-    assert!(p(0.9) < (8 * SLOW_MS) as f64, "frames waited for reads: p90 {:.1} ms ≥ one tile's reads ({} ms)", p(0.9), 8 * SLOW_MS);
+    assert!(p(0.9) < SLOW_MS as f64, "frames waited for reads: p90 {:.1} ms ≥ one read ({SLOW_MS} ms)", p(0.9));
     assert!(converged.converged_at.is_some(), "the slow store must still converge");
     // The picture is the healthy store's (the CPU twin's stream of it).
     let mut healthy = gigavoxels::scene::load::stream_scene(&desc, Path::new(".")).unwrap();

@@ -43,6 +43,14 @@ pub fn produce_children_on(producer: &dyn BrickProducer, parent: u32, parent_key
 /// Produces the `N^3` children of `key` on the calling thread; the first child that fails
 /// fails the tile.
 pub fn produce_children(producer: &dyn BrickProducer, parent: u32, parent_key: NodeKey) -> ProducedTile {
+    match producer.try_produce_children(parent_key) {
+        Some(Ok(all)) => {
+            let children = all.into_iter().map(|(p, b)| (p, Arc::new(if p.content == NodeContent::Brick { b } else { Vec::new() }))).collect();
+            return ProducedTile { parent, parent_key, children, from_ram: false, failed: None };
+        }
+        Some(Err(e)) => return ProducedTile { parent, parent_key, children: Arc::new([]), from_ram: false, failed: Some(e) },
+        None => {}
+    }
     let info = producer.info();
     let len = info.brick_len();
     let mut failed = None;

@@ -55,9 +55,18 @@ pub trait BrickProducer: Send + Sync {
 
     /// [`BrickProducer::produce`] for producers whose reads can fail (a store's corrupt
     /// chunk, a failing disk): the error names what failed. The streaming stages call this
-    /// one; a failed node keeps its coarser data and is not asked for again.
+    /// one; a failed tile's parent keeps its coarser data, and the tile is tried again a
+    /// few times before it is given up (`crate::cache::retry`).
     fn try_produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<Produced, String> {
         Ok(self.produce(key, brick))
+    }
+
+    /// All `N^3` children of `parent` at once (child-index order, each brick
+    /// `info().brick_len()` voxels or empty when it is not a brick), for producers that make
+    /// a tile cheaper than its bricks one by one (a store reads the region once). `None`:
+    /// produce them one by one with [`BrickProducer::try_produce`]. Must equal that, bit for bit.
+    fn try_produce_children(&self, _parent: NodeKey) -> Option<Result<Vec<(Produced, Vec<Voxel>)>, String>> {
+        None
     }
 
     /// Nodes that answer the same `Some(id)` share one brick slot (the paper's instancing,

@@ -12,15 +12,22 @@
 //! * **Bricks.** A brick with its apron is one read of the voxels it spans
 //!   (`zarrs::Array::retrieve_array_subset`, which decodes only the chunks, or for sharded
 //!   arrays the subchunks, it overlaps, the shard indexes kept once read),
-//!   clamp-to-edge at the lattice border, 0 past the data. Integer samples are normalised by their type's range; floats are taken as they are.
+//!   clamp-to-edge at the lattice border, 0 past the data. Integer samples are normalised
+//!   by their type's range; floats are taken as they are.
+//! * **Tiles.** The streaming stages ask for a node's `N^3` children at once
+//!   (`BrickProducer::try_produce_children`): the children the summary does not settle are
+//!   one read of the region they span together (a tile with its apron, `(2M+2)^3` voxels),
+//!   so a tile costs one range request per shard it overlaps instead of one per brick and
+//!   shard, and each subchunk is decoded once. The same bricks as brick by brick, bit for bit.
 //! * **Empty and constant nodes.** With the store's min/max summary a node is constant iff
 //!   every brick of its 3×3×3 neighbourhood has `min = max = v` (a superset of the node's
 //!   region grown by one voxel, the test `ExplicitVolume` makes exactly), known before any
 //!   read. Without a summary only a finest-level brick can be found constant, from the
 //!   voxels it read (its apron is that grown region); coarser nodes are bricks.
 //! * **Failures.** A read that fails (a checksum mismatch, a missing or truncated file) is
-//!   an error for that tile (`BrickProducer::try_produce`): it is logged once per region
-//!   with the store and the voxels, counted, and the node keeps its coarser data.
+//!   an error for that tile: it is logged once per region with the store and the voxels,
+//!   counted, and the parent keeps its coarser data (the tile is tried again, then given
+//!   up: `crate::cache::retry`).
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -341,26 +348,20 @@ impl StoreVolume {
         Some(Some(self.voxel(&v)))
     }
 
-    fn fill(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<(), StoreError> {
-        let c = self.layout.channels;
-        if key.level < self.first_store_level {
-            let lattice = &self.coarse[key.level as usize];
-            let side = self.info.voxels_per_axis(key.level);
-            fill_brick(&self.info, key, brick, |g| self.voxel(&lattice[idx(side, g) * c..]));
-            return Ok(());
-        }
+    /// The lattice voxels `key`'s brick reads (apron included, clamped), within the data;
+    /// `None` when the brick lies wholly past the data.
+    fn span(&self, key: NodeKey) -> Option<([u64; 3], [u64; 3])> {
         let level = &self.layout.levels[(self.info.max_level - key.level) as usize];
         let m = self.info.m as u64;
         let last = self.info.voxels_per_axis(key.level) - 1;
-        // Lattice voxels the brick reads (apron included, clamped), within the data.
         let lo = key.coord.map(|x| (x * m).saturating_sub(APRON as u64));
-        let hi_lattice = [0, 1, 2].map(|a| (key.coord[a] * m + m + APRON as u64).min(last + 1));
-        let hi = [0, 1, 2].map(|a| hi_lattice[a].min(level.shape[a]));
-        if (0..3).any(|a| lo[a] >= hi[a]) {
-            brick.iter_mut().for_each(|v| *v = [0.0; 4]);
-            return Ok(());
-        }
-        let data = read_region(&self.layout, level, lo, hi)?;
+        let hi = [0, 1, 2].map(|a| (key.coord[a] * m + m + APRON as u64).min(last + 1).min(level.shape[a]));
+        (0..3).all(|a| lo[a] < hi[a]).then_some((lo, hi))
+    }
+
+    /// Fills `key`'s brick from `data`, the voxels `lo..hi` of its level (0 past the data).
+    fn fill_from(&self, key: NodeKey, brick: &mut [Voxel], lo: [u64; 3], hi: [u64; 3], data: &[f32]) {
+        let c = self.layout.channels;
         let n = [0, 1, 2].map(|a| hi[a] - lo[a]);
         fill_brick(&self.info, key, brick, |g| {
             if (0..3).any(|a| g[a] >= hi[a]) {
@@ -370,7 +371,60 @@ impl StoreVolume {
                 self.voxel(&data[((l[0] + n[0] * (l[1] + n[1] * l[2])) as usize) * c..])
             }
         });
+    }
+
+    /// Fills the bricks of `keys` (one level, at or below the coarsest dataset) with one
+    /// read of the region they span together.
+    fn fill(&self, keys: &[NodeKey], bricks: &mut [&mut [Voxel]]) -> Result<(), StoreError> {
+        let c = self.layout.channels;
+        let level = keys[0].level;
+        if level < self.first_store_level {
+            let lattice = &self.coarse[level as usize];
+            let side = self.info.voxels_per_axis(level);
+            for (key, brick) in keys.iter().zip(bricks.iter_mut()) {
+                fill_brick(&self.info, *key, brick, |g| self.voxel(&lattice[idx(side, g) * c..]));
+            }
+            return Ok(());
+        }
+        let spans: Vec<_> = keys.iter().map(|k| self.span(*k)).collect();
+        let (mut lo, mut hi) = ([u64::MAX; 3], [0u64; 3]);
+        for (l, h) in spans.iter().flatten() {
+            for a in 0..3 {
+                lo[a] = lo[a].min(l[a]);
+                hi[a] = hi[a].max(h[a]);
+            }
+        }
+        let data = if spans.iter().any(Option::is_some) {
+            read_region(&self.layout, &self.layout.levels[(self.info.max_level - level) as usize], lo, hi)?
+        } else {
+            Vec::new()
+        };
+        for ((key, brick), span) in keys.iter().zip(bricks.iter_mut()).zip(&spans) {
+            match span {
+                Some(_) => self.fill_from(*key, brick, lo, hi, &data),
+                None => brick.iter_mut().for_each(|v| *v = [0.0; 4]),
+            }
+        }
         Ok(())
+    }
+
+    /// What `key` is once its brick is filled: without a summary, a finest brick whose
+    /// voxels (its grown region) are all one value is constant.
+    fn classify_filled(&self, key: NodeKey, brick: &[Voxel]) -> Produced {
+        let terminal = key.level >= self.info.max_level;
+        if terminal && self.summary[key.level as usize].is_none() && brick.iter().all(|v| *v == brick[0]) {
+            let v = brick[0];
+            let content = if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) };
+            return Produced { content, terminal: true };
+        }
+        Produced { content: NodeContent::Brick, terminal }
+    }
+
+    /// A node the summary knows to be empty or constant, without a read.
+    fn known(&self, key: NodeKey) -> Option<Produced> {
+        let v = self.constant_from_summary(key)??;
+        let content = if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) };
+        Some(Produced { content, terminal: true })
     }
 
     fn report(&self, key: NodeKey, e: &StoreError) {
@@ -392,24 +446,41 @@ impl BrickProducer for StoreVolume {
     }
 
     fn try_produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Result<Produced, String> {
-        let terminal = key.level >= self.info.max_level;
-        if let Some(known) = self.constant_from_summary(key) {
-            if let Some(v) = known {
-                let content = if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) };
-                return Ok(Produced { content, terminal: true });
-            }
+        if let Some(p) = self.known(key) {
+            return Ok(p);
         }
-        if let Err(e) = self.fill(key, brick) {
+        if let Err(e) = self.fill(&[key], &mut [&mut *brick]) {
             self.report(key, &e);
             return Err(e.to_string());
         }
-        // Without a summary, a finest brick whose voxels (its grown region) are all one value.
-        if terminal && self.summary[key.level as usize].is_none() && brick.iter().all(|v| *v == brick[0]) {
-            let v = brick[0];
-            let content = if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) };
-            return Ok(Produced { content, terminal: true });
+        Ok(self.classify_filled(key, brick))
+    }
+
+    /// One read for the children the summary does not settle (the region they span
+    /// together): a tile costs one range request per shard instead of one per brick and
+    /// shard, and each subchunk is decoded once. Bit for bit [`Self::try_produce`] per child.
+    fn try_produce_children(&self, parent: NodeKey) -> Option<Result<Vec<(Produced, Vec<Voxel>)>, String>> {
+        let n = self.info.n;
+        let keys: Vec<NodeKey> = (0..n.pow(3)).map(|c| parent.child(n, crate::structure::addressing::child_offset(n, c))).collect();
+        let known: Vec<Option<Produced>> = keys.iter().map(|k| self.known(*k)).collect();
+        let mut bricks: Vec<Vec<Voxel>> = known.iter().map(|k| if k.is_some() { Vec::new() } else { vec![[0f32; 4]; self.info.brick_len()] }).collect();
+        let read: Vec<NodeKey> = keys.iter().zip(&known).filter(|(_, k)| k.is_none()).map(|(key, _)| *key).collect();
+        if !read.is_empty() {
+            let mut slots: Vec<&mut [Voxel]> = bricks.iter_mut().filter(|b| !b.is_empty()).map(|b| b.as_mut_slice()).collect();
+            if let Err(e) = self.fill(&read, &mut slots) {
+                self.report(read[0], &e);
+                return Some(Err(e.to_string()));
+            }
         }
-        Ok(Produced { content: NodeContent::Brick, terminal })
+        Some(Ok(keys
+            .iter()
+            .zip(known)
+            .zip(bricks)
+            .map(|((key, k), brick)| match k {
+                Some(p) => (p, brick),
+                None => (self.classify_filled(*key, &brick), brick),
+            })
+            .collect()))
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
