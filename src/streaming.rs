@@ -16,6 +16,8 @@
 //! Nothing waits for the GPU: feedback is tagged with its frame, so latency only delays
 //! refinement; the picture is never missing data (coarser nodes stand in).
 
+mod producers;
+
 use std::sync::Arc;
 
 use bevy::asset::RenderAssetUsages;
@@ -28,11 +30,6 @@ use bevy::render::storage::ShaderBuffer;
 use bevy::render::{ExtractSchedule, MainWorld, RenderApp};
 
 use crate::cache::stream::screen_score;
-mod producers;
-
-use producers::Inbox;
-pub use producers::ProducerThreads;
-
 use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, RamTier, StreamedVolume, produce_tile};
 use crate::components::{
     GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VolumeProducer, VoxelCamera, VoxelVolume,
@@ -43,6 +40,8 @@ use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick
 use crate::render::pass::ExtractedStreams;
 use crate::render::shader_defs::COMPACT_HEADER;
 use crate::structure::VoxelKind;
+use producers::Inbox;
+pub use producers::ProducerThreads;
 
 /// A volume's streaming state (main world).
 #[derive(Component)]
