@@ -18,10 +18,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use gigavoxels::production::{BrickProducer, Produced};
-use gigavoxels::scene::{ProducerDesc, SceneDesc, StoreDesc};
+use gigavoxels::scene::{ProducerDesc, StoreDesc};
 use gigavoxels::store::StoreVolume;
-use gigavoxels::store::import::{ImportOptions, import};
-use gigavoxels::store::source::GridSource;
 use gigavoxels::structure::NodeKey;
 use object_store::ObjectStoreExt;
 use rayon::prelude::*;
@@ -156,23 +154,6 @@ fn upload(endpoint: &str, local: &Path, key: &str) -> u64 {
     bytes
 }
 
-fn brain_desc() -> SceneDesc {
-    let mut desc = gigavoxels::scene::builtin::scene("brain").unwrap();
-    desc.settings.width = 48;
-    desc.settings.height = 48;
-    desc
-}
-
-/// The brain scan imported into a local store.
-fn brain_store(dir: &Path) -> PathBuf {
-    let desc = brain_desc();
-    let ProducerDesc::File(f) = &desc.volumes[0].producer else { panic!("the brain scene reads a file") };
-    let grid = gigavoxels::production::volume_file::load_volume(&f.path, f.raw.as_ref()).unwrap();
-    let out = dir.join("brain.zarr");
-    import(&GridSource(grid), &out, &ImportOptions { brick: 16, progress: false, u8: false }).unwrap();
-    out
-}
-
 fn produce(p: &dyn BrickProducer, key: NodeKey) -> Result<(Produced, Vec<[f32; 4]>), String> {
     let mut b = vec![[0f32; 4]; p.info().brick_len()];
     p.try_produce(key, &mut b).map(|r| (r, b))
@@ -201,7 +182,7 @@ fn a_store_on_s3_reads_and_streams_as_the_local_store() {
     let dir = std::env::temp_dir().join(format!("gv-s3-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let local = brain_store(&dir);
+    let (mut desc, local) = common::brain_store(&dir);
     let weed = Weed::start();
     let endpoint = weed.endpoint();
     let uploaded = upload(&endpoint, &local, "scans/brain.zarr");
@@ -248,7 +229,6 @@ fn a_store_on_s3_reads_and_streams_as_the_local_store() {
     assert!(b_s3 > 0 && b_disk > 0);
 
     // A scene names the store by address and endpoint: the CPU twin's stream is the local one's.
-    let mut desc = brain_desc();
     desc.camera.position = [-0.23, -0.32, 0.25];
     desc.camera.look_at = [-0.23, -0.32, -0.35];
     let stream = |store: StoreDesc| {

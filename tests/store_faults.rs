@@ -23,8 +23,6 @@ use gigavoxels::cache::stream::stream_cpu;
 use gigavoxels::cache::{FeedbackMode, RamTier, StreamFrame, StreamedVolume};
 use gigavoxels::reference::image::Image;
 use gigavoxels::scene::{ProducerDesc, SceneDesc, StoreDesc};
-use gigavoxels::store::import::{ImportOptions, import};
-use gigavoxels::store::source::GridSource;
 use gigavoxels::store::{StoreLayout, StoreVolume};
 use zarrs::storage::byte_range::ByteRangeIterator;
 use zarrs::storage::{MaybeBytes, MaybeBytesIterator, ReadableStorageTraits, StorageError, StoreKey};
@@ -102,14 +100,8 @@ fn scratch(name: &str) -> PathBuf {
 
 /// The brain scene drawing the brain scan from a store (imported into `dir`).
 fn brain_on_store(dir: &Path) -> (SceneDesc, PathBuf) {
-    let mut desc = gigavoxels::scene::builtin::scene("brain").unwrap();
-    let ProducerDesc::File(f) = &desc.volumes[0].producer else { panic!("the brain scene reads a file") };
-    let grid = gigavoxels::production::volume_file::load_volume(&f.path, f.raw.as_ref()).unwrap();
-    let out = dir.join("brain.zarr");
-    import(&GridSource(grid), &out, &ImportOptions { brick: 16, progress: false, u8: false }).unwrap();
+    let (mut desc, out) = common::brain_store(dir);
     desc.volumes[0].producer = ProducerDesc::Store(StoreDesc { path: out.clone(), ..StoreDesc::default() });
-    desc.settings.width = 48;
-    desc.settings.height = 48;
     (desc, out)
 }
 

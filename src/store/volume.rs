@@ -140,6 +140,11 @@ fn read_region(layout: &StoreLayout, level: &LevelArray, lo: [u64; 3], hi: [u64;
     Ok(out)
 }
 
+/// A node holding only `v`: empty for 0, else constant; terminal either way.
+fn uniform(v: Voxel) -> Produced {
+    Produced { content: if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) }, terminal: true }
+}
+
 /// Box filter of a zero-padded `(2·side)^3` lattice of `c` channels into `side^3`.
 fn halve(below: &[f32], side: u64, c: usize) -> Vec<f32> {
     let mut out = vec![0f32; (side * side * side) as usize * c];
@@ -413,18 +418,14 @@ impl StoreVolume {
     fn classify_filled(&self, key: NodeKey, brick: &[Voxel]) -> Produced {
         let terminal = key.level >= self.info.max_level;
         if terminal && self.summary[key.level as usize].is_none() && brick.iter().all(|v| *v == brick[0]) {
-            let v = brick[0];
-            let content = if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) };
-            return Produced { content, terminal: true };
+            return uniform(brick[0]);
         }
         Produced { content: NodeContent::Brick, terminal }
     }
 
     /// A node the summary knows to be empty or constant, without a read.
     fn known(&self, key: NodeKey) -> Option<Produced> {
-        let v = self.constant_from_summary(key)??;
-        let content = if v == [0.0; 4] { NodeContent::Empty } else { NodeContent::Constant(v) };
-        Some(Produced { content, terminal: true })
+        Some(uniform(self.constant_from_summary(key)??))
     }
 
     fn report(&self, key: NodeKey, e: &StoreError) {

@@ -32,16 +32,11 @@ impl Default for ProducerThreads {
 
 /// One volume's tasks: how many are out, the tiles they finished, and the flag that cancels
 /// those not started yet (set when the volume's stream is dropped).
+#[derive(Default)]
 pub struct Inbox {
     done: Arc<Mutex<Vec<ProducedTile>>>,
     cancelled: Arc<AtomicBool>,
     pub in_flight: usize,
-}
-
-impl Default for Inbox {
-    fn default() -> Self {
-        Inbox { done: Arc::default(), cancelled: Arc::default(), in_flight: 0 }
-    }
 }
 
 impl Inbox {

@@ -102,3 +102,17 @@ pub fn flip(reference: &gigavoxels::reference::image::Image, test: &gigavoxels::
     let (mean, p95) = gigavoxels::bench::metrics::flip(reference, test);
     (mean as f32, p95 as f32)
 }
+
+/// The brain scene at 48² and the brain scan imported into a store `dir/brain.zarr` (the
+/// scene still reads the scan file).
+pub fn brain_store(dir: &std::path::Path) -> (gigavoxels::scene::SceneDesc, std::path::PathBuf) {
+    use gigavoxels::store::import::{GridSource, ImportOptions, import};
+    let mut desc = gigavoxels::scene::builtin::scene("brain").unwrap();
+    desc.settings.width = 48;
+    desc.settings.height = 48;
+    let gigavoxels::scene::ProducerDesc::File(f) = &desc.volumes[0].producer else { panic!("the brain scene reads a file") };
+    let grid = gigavoxels::production::volume_file::load_volume(&f.path, f.raw.as_ref()).unwrap();
+    let out = dir.join("brain.zarr");
+    import(&GridSource(grid), &out, &ImportOptions { brick: 16, progress: false, u8: false }).unwrap();
+    (desc, out)
+}
