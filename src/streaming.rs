@@ -426,6 +426,9 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
     (stats.0.lod_scale, stats.0.lod_settled) = (1.0, true);
     for mut s in &mut streams {
         let s = &mut *s;
+        if config.deterministic {
+            s.tasks.wait_all();
+        }
         for done in s.tasks.drain() {
             if done.from_ram {
                 stats.0.ram_hits += 1;
@@ -434,8 +437,9 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
             }
             s.ready.push(done);
         }
-        // Coarser first, as requested.
-        s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key.level));
+        // Coarser first, as requested, then in key order (not the order the threads
+        // finished in), popped from the back.
+        s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key));
         // The byte cap and the time budget bind from the second insertion on (a cap below
         // one tile still progresses).
         let mut budget = config.max_upload_bytes;
@@ -444,7 +448,7 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
         let start = std::time::Instant::now();
         while let Some(p) = s.ready.last() {
             let bytes = s.volume.cache.upload_bytes(p);
-            let over_time = start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
+            let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
             if (bytes > budget || over_time) && !first {
                 break;
             }

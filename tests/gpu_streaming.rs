@@ -273,7 +273,9 @@ fn exact_mode_gives_the_preloaded_image() {
 /// `StreamingConfig::gpu_producers`: the noise cloud's bricks are written into the atlas by
 /// the compute shader instead of being filled on the CPU and uploaded. The kernel's bricks
 /// are the CPU's bits, so the streamed picture is the same picture, pixel for pixel, while
-/// the bytes sent per frame drop to the nodes and the 48-byte jobs.
+/// the bytes sent per frame drop to the nodes and the 48-byte jobs. Both runs are
+/// `deterministic`: otherwise the frame a tile lands in, and so its atlas slot, follows the
+/// producer threads' timing, and the slot alone moved one pixel of the default scene.
 #[test]
 fn gpu_produced_bricks_give_the_same_picture() {
     gpu_producers_keep_the_picture(&["cloud", "default"]);
@@ -288,7 +290,8 @@ fn gpu_produced_hypertexture_bricks_give_the_same_picture() {
 
 fn gpu_producers_keep_the_picture(names: &[&str]) {
     for &name in names {
-        let cpu_desc = small(name, SIZE);
+        let mut cpu_desc = small(name, SIZE);
+        cpu_desc.streaming.deterministic = true;
         let gpu_desc = SceneDesc { streaming: StreamingConfig { gpu_producers: true, ..cpu_desc.streaming }, ..cpu_desc.clone() };
         let cpu = stream_with(&cpu_desc, FeedbackMode::UsageStamps, |_| {});
         let gpu = stream_with(&gpu_desc, FeedbackMode::UsageStamps, |_| {});

@@ -55,6 +55,13 @@ pub struct StreamingConfig {
     /// Bytes of the RAM tier of decoded tiles between the producers and the GPU pools
     /// ([`super::ram_tier`]), one tier for all volumes; 0 turns it off. Default 1 GiB.
     pub ram_tier_bytes: u64,
+    /// Offline and test renders: `produce_budget_ms` is ignored and the Bevy stages'
+    /// Produce step waits for every task it started, so a scene, a camera and a frame count
+    /// give the same pools, slot for slot, and the same pixels. Without it
+    /// a tile lands in the first frame after its task ends, and where it lands in the atlas
+    /// shifts the rounding of its texture coordinates (one pixel of the default scene at 64²
+    /// moved by 6e-3 between two runs). Default false: a slow producer never holds a frame.
+    pub deterministic: bool,
 }
 
 impl StreamingConfig {
@@ -80,6 +87,7 @@ impl Default for StreamingConfig {
             exact: false,
             gpu_producers: false,
             ram_tier_bytes: DEFAULT_RAM_TIER_BYTES,
+            deterministic: false,
         }
     }
 }
@@ -364,7 +372,7 @@ pub fn apply_feedback(
             }
             let bytes = v.cache.upload_bytes(&produced);
             // The caps bind from the second insertion on, so a cap below one tile still progresses.
-            let over_time = start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
+            let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
             if i > 0 && (bytes > budget || over_time) {
                 for &(rest, _) in &taken[i..] {
                     v.cache.cancel(rest);

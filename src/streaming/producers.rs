@@ -8,7 +8,7 @@
 //! drains without waiting; a volume that goes away cancels its tasks that have not started.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 
 use bevy::prelude::Resource;
 
@@ -30,11 +30,12 @@ impl Default for ProducerThreads {
     }
 }
 
-/// One volume's tasks: how many are out, the tiles they finished, and the flag that cancels
-/// those not started yet (set when the volume's stream is dropped).
+/// One volume's tasks: how many are out, the tiles they finished (with the signal of each
+/// arrival), and the flag that cancels those not started yet (set when the volume's stream is
+/// dropped).
 #[derive(Default)]
 pub struct Inbox {
-    done: Arc<Mutex<Vec<ProducedTile>>>,
+    done: Arc<(Mutex<Vec<ProducedTile>>, Condvar)>,
     cancelled: Arc<AtomicBool>,
     pub in_flight: usize,
 }
@@ -49,13 +50,25 @@ impl Inbox {
                 return;
             }
             let tile = task();
-            done.lock().unwrap_or_else(|p| p.into_inner()).push(tile);
+            done.0.lock().unwrap_or_else(|p| p.into_inner()).push(tile);
+            done.1.notify_all();
         });
+    }
+
+    /// Blocks until every task spawned has finished (`StreamingConfig::deterministic`). A
+    /// task cannot vanish while its inbox lives: only a dropped inbox cancels, and a task
+    /// that panics aborts the process (the pool has no panic handler).
+    pub fn wait_all(&self) {
+        let (done, arrived) = &*self.done;
+        let mut tiles = done.lock().unwrap_or_else(|p| p.into_inner());
+        while tiles.len() < self.in_flight {
+            tiles = arrived.wait(tiles).unwrap_or_else(|p| p.into_inner());
+        }
     }
 
     /// The tiles finished since the last call.
     pub fn drain(&mut self) -> Vec<ProducedTile> {
-        let tiles = std::mem::take(&mut *self.done.lock().unwrap_or_else(|p| p.into_inner()));
+        let tiles = std::mem::take(&mut *self.done.0.lock().unwrap_or_else(|p| p.into_inner()));
         self.in_flight -= tiles.len();
         tiles
     }
