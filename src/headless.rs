@@ -147,6 +147,8 @@ pub struct FrameSample {
     /// The newest GPU time of the engine's passes (ray cast + compaction) that arrived
     /// during this update (timestamp queries, a few frames late), when the adapter has them.
     pub gpu_ms: Option<f64>,
+    /// The feedback compaction's part of `gpu_ms` (its own span), when it arrived with it.
+    pub compact_ms: Option<f64>,
     /// Streaming counters of this update (zero when preloading).
     pub stream: crate::streaming::StreamFrameStats,
 }
@@ -215,6 +217,8 @@ pub struct HeadlessSession {
 
 /// Where Bevy's render diagnostics put the engine's GPU time.
 pub const GPU_TIME_PATH: bevy::diagnostic::DiagnosticPath = bevy::diagnostic::DiagnosticPath::const_new("render/gigavoxels/elapsed_gpu");
+/// Where the feedback compaction's part of it goes.
+pub const COMPACT_TIME_PATH: bevy::diagnostic::DiagnosticPath = bevy::diagnostic::DiagnosticPath::const_new("render/gigavoxels/compact/elapsed_gpu");
 
 impl HeadlessSession {
     /// Starts the app with `desc`'s camera, settings and volumes; `setup` adds more (meshes,
@@ -395,14 +399,17 @@ impl HeadlessSession {
         if self.streaming {
             self.stream.push(stream);
         }
-        let mut gpu_ms = None;
-        if let Some(m) = self.app.world().get_resource::<bevy::diagnostic::DiagnosticsStore>().and_then(|d| d.get(&GPU_TIME_PATH)).and_then(|d| d.measurement())
+        let (mut gpu_ms, mut compact_ms) = (None, None);
+        let store = self.app.world().get_resource::<bevy::diagnostic::DiagnosticsStore>();
+        if let Some(m) = store.and_then(|d| d.get(&GPU_TIME_PATH)).and_then(|d| d.measurement())
             && self.last_gpu != Some(m.time)
         {
             self.last_gpu = Some(m.time);
             gpu_ms = Some(m.value);
+            // Both spans of a frame are read back together: the same measurement time.
+            compact_ms = store.and_then(|d| d.get(&COMPACT_TIME_PATH)).and_then(|d| d.measurement()).filter(|c| c.time == m.time).map(|c| c.value);
         }
-        Ok(FrameSample { wall_ms, gpu_ms, stream })
+        Ok(FrameSample { wall_ms, gpu_ms, compact_ms, stream })
     }
 
     /// Runs updates until every volume's working set exists (preload) or the rays stopped

@@ -130,6 +130,9 @@ pub struct Row {
     /// GPU time of the engine's passes (timestamp queries); NaN where the adapter has none.
     pub gpu_median_ms: f64,
     pub gpu_p95_ms: f64,
+    /// The feedback compaction's part of `gpu_median_ms` (its own timestamp span); NaN
+    /// where the adapter has none or nothing streams.
+    pub compact_median_ms: f64,
     /// Median wall time of the frames before convergence (data streaming in).
     pub cold_median_ms: f64,
     /// Frames until the rays stopped asking (streaming), after this row's change.
@@ -245,11 +248,12 @@ fn measure(
             p.step().map_err(|e| e.to_string())?;
         }
     }
-    let (mut wall, mut gpu, mut pwall, mut pgpu) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut wall, mut gpu, mut compact, mut pwall, mut pgpu) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..cfg.frames {
         let s = session.step().map_err(|e| e.to_string())?;
         wall.push(s.wall_ms);
         gpu.extend(s.gpu_ms);
+        compact.extend(s.compact_ms.filter(|_| streaming));
         if let Some(p) = paired.as_deref_mut() {
             let s = p.step().map_err(|e| e.to_string())?;
             pwall.push(s.wall_ms);
@@ -259,6 +263,7 @@ fn measure(
     row.frames_measured = cfg.frames;
     (row.wall_median_ms, row.wall_p95_ms) = median_p95(&wall);
     (row.gpu_median_ms, row.gpu_p95_ms) = median_p95(&gpu);
+    row.compact_median_ms = median_p95(&compact).0;
     if paired.is_some() {
         // The same clock as the row's time; the ratio is the median of frame-pair ratios
         // (the i-th GPU times of both arrive equally late), so load shared by a pair cancels.
@@ -351,6 +356,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         dense_finest_bytes: dense_finest,
         gpu_median_ms: f64::NAN,
         gpu_p95_ms: f64::NAN,
+        compact_median_ms: f64::NAN,
         paired_ms: f64::NAN,
         relative_time: f64::NAN,
         ..Row::default()

@@ -22,6 +22,7 @@ const COLUMNS: &[&str] = &[
     "wall_p95_ms",
     "gpu_median_ms",
     "gpu_p95_ms",
+    "compact_median_ms",
     "cold_median_ms",
     "paired_reference_ms",
     "relative_time",
@@ -77,6 +78,7 @@ pub fn csv(results: &[SceneResult]) -> String {
             f(r.wall_p95_ms),
             f(r.gpu_median_ms),
             f(r.gpu_p95_ms),
+            f(r.compact_median_ms),
             f(r.cold_median_ms),
             f(r.paired_ms),
             f(r.relative()),
@@ -208,13 +210,13 @@ fn rss(s: &SceneResult) -> String {
 
 fn detail_table(rows: &[&Row]) -> String {
     let mut out = String::from(
-        "| renderer | view | knob | value | time ms (clock) | p95 ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | PSNR dB (matched) | FLIP mean (matched) | nodes / fetches / samples per ray | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| renderer | view | knob | value | time ms (clock) | p95 ms | of it compaction ms | × reference | cold ms | frames to converge | upload B/frame | readback B/frame | produced / resident / used bricks | pool in use | RMSE | PSNR dB | FLIP mean | FLIP p95 | PSNR dB (matched) | FLIP mean (matched) | nodes / fetches / samples per ray | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let p95 = if r.gpu_p95_ms.is_finite() { r.gpu_p95_ms } else { r.wall_p95_ms };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {:.1} | {:.4} | {} | {} |",
+            "| {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {} | {:.0} | {:.0} | {} / {} / {} | {} | {:.4} | {:.1} | {:.4} | {:.4} | {:.1} | {:.4} | {} | {} |",
             r.renderer,
             r.view,
             r.knob,
@@ -222,6 +224,7 @@ fn detail_table(rows: &[&Row]) -> String {
             ms(r.time_ms()),
             r.clock(),
             ms(p95),
+            if r.compact_median_ms.is_finite() { ms(r.compact_median_ms) } else { "–".into() },
             if r.knob == "reference" {
                 "1".into()
             } else if r.paired_ms.is_finite() {

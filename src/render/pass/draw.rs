@@ -15,14 +15,20 @@ use super::views::ViewRaycast;
 
 /// The ray-cast pass: one fullscreen triangle per voxel camera, then the feedback
 /// compaction. Both sit in one diagnostics time span, `render/gigavoxels/elapsed_gpu`
-/// (GPU timestamps where the adapter has them), read by `gigavoxels bench`.
+/// (GPU timestamps where the adapter has them), split into `render/gigavoxels/raycast` and
+/// `render/gigavoxels/compact`; `gigavoxels bench` reads them.
 pub fn voxel_raycast_pass(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ViewRaycast)>, cache: Res<PipelineCache>, mut ctx: RenderContext) {
     let (camera, target, raycast) = view.into_inner();
     let Some(pipeline) = cache.get_render_pipeline(raycast.pipeline) else { return };
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     let span = diagnostics.time_span(ctx.command_encoder(), "gigavoxels");
-    encode_raycast(camera, target, raycast, pipeline, &cache, &mut ctx);
+    let part = diagnostics.time_span(ctx.command_encoder(), "raycast");
+    encode_raycast(camera, target, raycast, pipeline, &mut ctx);
+    part.end(ctx.command_encoder());
+    let part = diagnostics.time_span(ctx.command_encoder(), "compact");
+    encode_compaction(&raycast.feedback, &cache, &mut ctx);
+    part.end(ctx.command_encoder());
     span.end(ctx.command_encoder());
 }
 
@@ -31,7 +37,6 @@ fn encode_raycast(
     target: &ViewTarget,
     raycast: &ViewRaycast,
     pipeline: &RenderPipeline,
-    cache: &PipelineCache,
     ctx: &mut RenderContext,
 ) {
     let mut attachments = vec![Some(target.get_color_attachment())];
@@ -59,6 +64,4 @@ fn encode_raycast(
         pass.set_bind_group(2, stamps, &[]);
     }
     pass.draw(0..3, 0..1);
-    drop(pass);
-    encode_compaction(&raycast.feedback, cache, ctx);
 }
