@@ -2,15 +2,20 @@
 // the rays wrote (node tiles, bricks, subdivision requests) are reduced to one compact
 // list of the entries stamped this frame, so only that list is read back.
 //
-// One workgroup walks each array in chunks of WORKGROUP entries: a selection mask (stamp ==
-// frame), an inclusive prefix scan of the mask in workgroup memory (gv::scan), and a
-// scatter to `base + rank`. The list keeps array order (deterministic), kinds one after the
-// other: requests, tiles, bricks. CPU twin: src/render/feedback.rs::compact (same header, encoding and order).
+// One workgroup walks the marks of gv::marks: a chunk of WORKGROUP super-block words, the
+// super-blocks stamped this frame, then for each of them its WORKGROUP block words, the
+// blocks stamped, and for each of those its WORKGROUP entries. Each step selects with a
+// mask (stamp == frame), ranks with an inclusive prefix scan in workgroup memory (gv::scan)
+// and keeps the order, so the list is in virtual order (deterministic): requests, tiles,
+// bricks, each in array order. The work is one step per chunk of super-blocks, per stamped
+// super-block and per stamped block: it follows the frame's use, not the pools' size.
+// CPU twin: src/render/feedback.rs::compact (same header, encoding and order).
 //
 //  out[0] frame   out[1] entries written   out[2..5] count per kind (tiles, bricks, requests)
 //  out[5] capacity   out[6] 1 if the list overflowed   out[HEADER + i] = kind << 30 | index
 
 #import gv::scan::{inclusive_scan, WORKGROUP}
+#import gv::marks::{mark_layout, mark_entry}
 
 const HEADER: u32 = #{GV_COMPACT_HEADER}u;
 
@@ -30,8 +35,16 @@ struct CompactParams {
 @group(0) @binding(2) var<storage, read> brick_stamps: array<u32>;
 @group(0) @binding(3) var<storage, read> request_stamps: array<u32>;
 @group(0) @binding(4) var<storage, read_write> out: array<u32>;
+@group(0) @binding(5) var<storage, read> marks: array<u32>;
 
 var<workgroup> base: u32;
+var<workgroup> kind_counts: array<atomic<u32>, 3>;
+// The stamped super-blocks of the current chunk and the stamped blocks of the current
+// super-block, in order, and how many.
+var<workgroup> supers: array<u32, WORKGROUP>;
+var<workgroup> supers_found: u32;
+var<workgroup> blocks: array<u32, WORKGROUP>;
+var<workgroup> blocks_found: u32;
 
 fn stream_len(kind: u32) -> u32 {
     if kind == 0u { return cp.tiles; }
@@ -50,36 +63,70 @@ fn compact(@builtin(local_invocation_index) li: u32) {
     if li == 0u {
         base = 0u;
     }
+    if li < 3u {
+        atomicStore(&kind_counts[li], 0u);
+    }
     workgroupBarrier();
-    // Requests first: a short readback range then cuts uses (LRU hints), never requests.
-    for (var k = 0u; k < 3u; k++) {
-        let kind = (k + 2u) % 3u;
-        let start = workgroupUniformLoad(&base);
-        let chunks = (stream_len(kind) + WORKGROUP - 1u) / WORKGROUP;
-        for (var c = 0u; c < chunks; c++) {
-            let i = c * WORKGROUP + li;
-            var keep = 0u;
-            if i < stream_len(kind) && stamp(kind, i) == cp.frame {
-                keep = 1u;
-            }
-            let rank = inclusive_scan(li, keep);
-            let b = workgroupUniformLoad(&base);
-            let slot = b + rank - keep;
-            if keep == 1u && slot < cp.capacity {
-                out[HEADER + slot] = (kind << 30u) | i;
-            }
-            workgroupBarrier();
-            if li == WORKGROUP - 1u {
-                base = b + rank;
-            }
-            workgroupBarrier();
+    let l = mark_layout(vec3(arrayLength(&tile_stamps), arrayLength(&brick_stamps), arrayLength(&request_stamps)));
+    let chunks = (l.supers + WORKGROUP - 1u) / WORKGROUP;
+    for (var c = 0u; c < chunks; c++) {
+        let s = c * WORKGROUP + li;
+        var keep_s = 0u;
+        if s < l.supers && marks[l.blocks + s] == cp.frame {
+            keep_s = 1u;
         }
-        let end = workgroupUniformLoad(&base);
-        if li == 0u {
-            out[2u + kind] = end - start;
+        let rank_s = inclusive_scan(li, keep_s);
+        if keep_s == 1u {
+            supers[rank_s - 1u] = s;
+        }
+        if li == WORKGROUP - 1u {
+            supers_found = rank_s;
+        }
+        let ns = workgroupUniformLoad(&supers_found);
+        for (var si = 0u; si < ns; si++) {
+            let b = supers[si] * WORKGROUP + li;
+            var keep_b = 0u;
+            if b < l.blocks && marks[b] == cp.frame {
+                keep_b = 1u;
+            }
+            let rank_b = inclusive_scan(li, keep_b);
+            if keep_b == 1u {
+                blocks[rank_b - 1u] = b;
+            }
+            if li == WORKGROUP - 1u {
+                blocks_found = rank_b;
+            }
+            let nb = workgroupUniformLoad(&blocks_found);
+            for (var bi = 0u; bi < nb; bi++) {
+                let v = blocks[bi] * WORKGROUP + li;
+                var keep = 0u;
+                var code = 0u;
+                if v < l.total {
+                    let e = mark_entry(l, v);
+                    if e.y < stream_len(e.x) && stamp(e.x, e.y) == cp.frame {
+                        keep = 1u;
+                        code = (e.x << 30u) | e.y;
+                        atomicAdd(&kind_counts[e.x], 1u);
+                    }
+                }
+                let rank = inclusive_scan(li, keep);
+                let at = workgroupUniformLoad(&base);
+                let slot = at + rank - keep;
+                if keep == 1u && slot < cp.capacity {
+                    out[HEADER + slot] = code;
+                }
+                workgroupBarrier();
+                if li == WORKGROUP - 1u {
+                    base = at + rank;
+                }
+                workgroupBarrier();
+            }
         }
     }
     let total = workgroupUniformLoad(&base);
+    if li < 3u {
+        out[2u + li] = atomicLoad(&kind_counts[li]);
+    }
     if li == 0u {
         out[0] = cp.frame;
         out[1] = min(total, cp.capacity);

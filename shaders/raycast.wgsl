@@ -28,7 +28,7 @@ struct ExactRay {
     state: u32,
     pad_a: u32,
 }
-@group(2) @binding(3) var<storage, read_write> exact_rays: array<ExactRay>;
+@group(2) @binding(4) var<storage, read_write> exact_rays: array<ExactRay>;
 #endif
 
 @vertex

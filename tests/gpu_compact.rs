@@ -1,7 +1,8 @@
 //! The compaction kernel (`shaders/compact.wgsl`, paper §6.1.2) against its CPU twin
 //! `render::feedback::compact` on the system adapter (lavapipe in CI): same header, same
 //! entries in the same order, bit for bit — including arrays that are not a multiple of the
-//! workgroup, an empty kind, and a list that overflows its capacity. Then the decoder
+//! workgroup, an empty kind, a list that overflows its capacity, and sparse use of pools
+//! of up to 256k tiles, where the kernel visits only the blocks the rays marked. Then the decoder
 //! splits a list back into volumes by their offsets.
 
 mod common;
@@ -9,12 +10,32 @@ mod gpu;
 
 use std::borrow::Cow;
 
-use gigavoxels::render::feedback::{GpuCompactParams, compact, decode};
+use gigavoxels::render::feedback::{GpuCompactParams, MarkLayout, compact, decode, stamp_marks};
 use gigavoxels::render::gpu_types::GpuVolume;
 use gigavoxels::render::shader_defs::COMPACT_HEADER;
 use wgpu::util::DeviceExt;
 
-fn run_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, stamps: [&[u32]; 3], capacity: u32) -> Vec<u32> {
+/// The marks the rays leave with `stamps` (the twin's `stamp_marks` for every entry stamped
+/// `frame`) over `lens` as bound, plus `stale` block and super-block words stamped `frame`
+/// with no entry of the frame in them (rays never leave those; the kernel must not care).
+fn marks_of(frame: u32, stamps: [&[u32]; 3], lens: [u32; 3], stale: &[usize]) -> Vec<u32> {
+    let layout = MarkLayout::new(lens);
+    let mut marks = vec![0u32; layout.words() as usize];
+    for (kind, a) in [(0, stamps[0]), (1, stamps[1]), (2, stamps[2])] {
+        for (i, &s) in a.iter().enumerate() {
+            if s == frame {
+                stamp_marks(&mut marks, &layout, frame, kind, i as u32);
+            }
+        }
+    }
+    for &w in stale {
+        let w = w % marks.len();
+        marks[w] = frame;
+    }
+    marks
+}
+
+fn run_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, stamps: [&[u32]; 3], capacity: u32, stale: &[usize]) -> Vec<u32> {
     let storage = |bytes: &[u8], usage: wgpu::BufferUsages| {
         let padded: Vec<u8> = if bytes.is_empty() { vec![0; 4] } else { bytes.to_vec() };
         device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents: &padded, usage })
@@ -23,8 +44,18 @@ fn run_gpu(device: &wgpu::Device, queue: &wgpu::Queue, frame: u32, stamps: [&[u3
         GpuCompactParams { frame, tiles: stamps[0].len() as u32, bricks: stamps[1].len() as u32, nodes: stamps[2].len() as u32, capacity, _pad: [0; 3] };
     let p = storage(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
     let s: Vec<wgpu::Buffer> = stamps.iter().map(|a| storage(bytemuck::cast_slice(a), wgpu::BufferUsages::STORAGE)).collect();
+    // As bound: an empty array is one padding word.
+    let lens = stamps.map(|a| a.len().max(1) as u32);
+    let marks = storage(bytemuck::cast_slice(&marks_of(frame, stamps, lens, stale)), wgpu::BufferUsages::STORAGE);
     let out = output_buffer(device, capacity);
-    let resources = [p.as_entire_binding(), s[0].as_entire_binding(), s[1].as_entire_binding(), s[2].as_entire_binding(), out.as_entire_binding()];
+    let resources = [
+        p.as_entire_binding(),
+        s[0].as_entire_binding(),
+        s[1].as_entire_binding(),
+        s[2].as_entire_binding(),
+        out.as_entire_binding(),
+        marks.as_entire_binding(),
+    ];
     dispatch(device, queue, "compact.wgsl", "compact", &resources, &out)
 }
 
@@ -101,9 +132,42 @@ fn compaction_kernel_equals_cpu_twin() {
         let b = stamps(&mut rng, bricks, frame, p);
         let n = stamps(&mut rng, nodes, frame, p * 0.1);
         let cpu = compact(frame, &t, &b, &n, capacity);
-        let gpu_words = run_gpu(&device, &queue, frame, [&t, &b, &n], capacity);
+        let stale: Vec<usize> = (0..4).map(|_| rng.below(1 << 20) as usize).collect();
+        let gpu_words = run_gpu(&device, &queue, frame, [&t, &b, &n], capacity, &stale);
         let written = cpu[1] as usize;
         println!("{tiles}/{bricks}/{nodes} stamps, capacity {capacity}: {written} entries, overflow {}", cpu[6]);
+        assert_eq!(&gpu_words[..7], &cpu[..7], "header");
+        assert_eq!(&gpu_words[COMPACT_HEADER as usize..COMPACT_HEADER as usize + written], &cpu[COMPACT_HEADER as usize..], "entries");
+    }
+}
+
+/// Pools of 8k, 64k and 256k tiles (8 nodes each, a brick slot per 4 tiles) with what one
+/// view uses: a few hundred tiles and bricks, a few dozen requests, spread over the pools.
+/// The kernel visits only the marked blocks, and still gives the twin's list bit for bit —
+/// entries at the first and last index of every array included.
+#[test]
+fn compaction_of_sparse_use_in_large_pools_equals_cpu_twin() {
+    let (_, device, queue) = gpu::device();
+    let mut rng = common::Rng(11);
+    let frame = 9;
+    for tiles in [8 << 10, 64 << 10, 256 << 10] {
+        let (bricks, nodes) = (tiles / 4, tiles * 8);
+        let sparse = |rng: &mut common::Rng, len: usize, used: usize| {
+            let mut a: Vec<u32> = (0..len).map(|_| if rng.f64() < 0.3 { frame - 1 - rng.below(4) as u32 } else { 0 }).collect();
+            for _ in 0..used {
+                a[rng.below(len as u64) as usize] = frame;
+            }
+            (a[0], a[len - 1]) = (frame, frame);
+            a
+        };
+        let (t, b, n) = (sparse(&mut rng, tiles, 400), sparse(&mut rng, bricks, 300), sparse(&mut rng, nodes, 40));
+        let capacity = 1 << 12;
+        let cpu = compact(frame, &t, &b, &n, capacity);
+        let gpu_words = run_gpu(&device, &queue, frame, [&t, &b, &n], capacity, &[]);
+        let written = cpu[1] as usize;
+        let marked = MarkLayout::new([tiles, bricks, nodes].map(|x| x as u32));
+        println!("{tiles} tiles, {bricks} slots, {nodes} nodes ({} blocks, {} super-blocks): {written} entries", marked.blocks, marked.supers);
+        assert!(written > 700 && cpu[6] == 0, "the case must use entries of every kind and fit: {written}");
         assert_eq!(&gpu_words[..7], &cpu[..7], "header");
         assert_eq!(&gpu_words[COMPACT_HEADER as usize..COMPACT_HEADER as usize + written], &cpu[COMPACT_HEADER as usize..], "entries");
     }

@@ -26,10 +26,16 @@ fn apron_bounds(m: u32) -> vec2<f32> {
     return vec2<f32>(-a, 1.0 + a);
 }
 
-// Normalised atlas coordinate of node-local u in `slot`: texel APRON + u·M (texel centres
-// at +0.5), u clamped to apron_bounds; the twin of BrickPool::sample's index arithmetic.
-fn atlas_uvw(p: BrickPacking, m: u32, slot: u32, u: vec3<f32>, atlas_size: vec3<f32>) -> vec3<f32> {
+// The atlas position of `slot`'s first interior texel: slot origin + APRON (a ray's mip
+// queue keeps it per node, so no fetch repeats the integer divisions of slot_origin).
+fn slot_texel(p: BrickPacking, slot: u32) -> vec3<f32> {
+    return vec3<f32>(slot_origin(p, slot)) + f32(APRON);
+}
+
+// Normalised atlas coordinate of node-local u in the slot whose first interior texel is
+// `texel` (slot_texel): texel + u·M (texel centres at +0.5), u clamped to apron_bounds; the
+// twin of BrickPool::sample's index arithmetic.
+fn atlas_uvw(texel: vec3<f32>, m: u32, u: vec3<f32>, atlas_size: vec3<f32>) -> vec3<f32> {
     let b = apron_bounds(m);
-    let texel = vec3<f32>(slot_origin(p, slot)) + f32(APRON) + clamp(u, vec3(b.x), vec3(b.y)) * f32(m);
-    return texel / atlas_size;
+    return (texel + clamp(u, vec3(b.x), vec3(b.y)) * f32(m)) / atlas_size;
 }

@@ -10,10 +10,13 @@
 
 #import gv::node::{node_child_tile, node_is_terminal, node_is_constant, node_brick_pointer, decode_constant, VOXEL_KIND_MATERIAL}
 #import gv::addressing::child_index
-#import gv::brick::{BrickPacking, atlas_uvw}
+#import gv::brick::{BrickPacking, atlas_uvw, slot_texel}
 #import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
 #import gv::shading::{shade, surface_terms}
 #import gv::transfer::segment
+#ifdef GV_FEEDBACK
+#import gv::marks::{MARK_BLOCK, mark_layout, mark_virtual}
+#endif
 
 // Float constants travel as bit patterns (bitcast is not a WGSL constant expression).
 fn min_dir() -> f32 {
@@ -54,13 +57,16 @@ struct RayStats {
     requests: u32,
 }
 
-// A brick of the mip queue: the origin in its node's units (Δ + offset) and N^level.
+// A brick of the mip queue: the origin in its node's units (Δ + offset) and N^level, and
+// its slot's first interior texel in the atlas (slot origin + APRON, gv::brick
+// `slot_texel`), found once per node rather than once per fetch.
 struct QueueEntry {
     slot: u32,
     level: u32,
     rel: vec3<f32>,
     scale: f32,
     valid: bool,
+    texel: vec3<f32>,
 }
 
 #ifdef GV_FEEDBACK
@@ -68,13 +74,46 @@ struct QueueEntry {
 // node tile integrated, every brick of its mip queue, and the node a ray wants subdivided.
 // CPU twin: the Visit fields `queue` and `request` (src/reference/raycast.rs), collected by
 // src/cache/stream.rs::render_with_feedback.
+// An entry stamped for the first time this frame also stamps its block and super-block of
+// gv::marks, so the compaction visits only those. Stamps are loaded before they are stored:
+// the coarse tiles every ray crosses are written once a frame, not once a ray.
 @group(2) @binding(0) var<storage, read_write> tile_stamps: array<atomic<u32>>;
 @group(2) @binding(1) var<storage, read_write> brick_stamps: array<atomic<u32>>;
 @group(2) @binding(2) var<storage, read_write> request_stamps: array<atomic<u32>>;
+@group(2) @binding(3) var<storage, read_write> marks: array<atomic<u32>>;
+
+fn stamp_mark(w: u32) {
+    if atomicLoad(&marks[w]) != params.frame {
+        atomicStore(&marks[w], params.frame);
+    }
+}
+
+fn stamp_marks(kind: u32, i: u32) {
+    let l = mark_layout(vec3(arrayLength(&tile_stamps), arrayLength(&brick_stamps), arrayLength(&request_stamps)));
+    let v = mark_virtual(l, kind, i);
+    stamp_mark(v / MARK_BLOCK);
+    stamp_mark(l.blocks + v / (MARK_BLOCK * MARK_BLOCK));
+}
+
+fn stamp_tile(i: u32) {
+    if atomicLoad(&tile_stamps[i]) != params.frame {
+        atomicStore(&tile_stamps[i], params.frame);
+        stamp_marks(0u, i);
+    }
+}
+
+fn stamp_request(i: u32) {
+    if atomicLoad(&request_stamps[i]) != params.frame {
+        atomicStore(&request_stamps[i], params.frame);
+        stamp_marks(2u, i);
+    }
+}
 
 fn stamp_brick(vol: GpuVolume, q: QueueEntry) {
-    if q.valid {
-        atomicStore(&brick_stamps[vol.brick_offset + q.slot], params.frame);
+    let i = vol.brick_offset + q.slot;
+    if q.valid && atomicLoad(&brick_stamps[i]) != params.frame {
+        atomicStore(&brick_stamps[i], params.frame);
+        stamp_marks(1u, i);
     }
 }
 #endif
@@ -159,7 +198,7 @@ fn mip_level(n: u32, m: u32, footprint: f32) -> f32 {
 fn sample_entry(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, du: vec3<f32>) -> vec4<f32> {
     let u = e.rel + dir * (t * e.scale) + du;
     let size = vec3<f32>(textureDimensions(atlas));
-    return textureSampleLevel(atlas, atlas_sampler, atlas_uvw(vol.packing, vol.m, e.slot, u, size), 0.0);
+    return textureSampleLevel(atlas, atlas_sampler, atlas_uvw(e.texel, vol.m, u, size), 0.0);
 }
 
 // raycast.rs `MipPick` with the value: `coarse` weighs 1 − w, `entry` (the finer) w; w = 1
@@ -297,7 +336,8 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             (*stats).samples += 1u;
             let seg = segment(vol.tf_offset, mm.v.x, mm.v.x, dt);
             var g = vec3(0.0);
-            if shading {
+            // Where the segment adds nothing its lit colour is multiplied by zero: no gradient.
+            if shading && any(seg != vec4(0.0)) {
                 g = gradient(vol, mm, ray.dir, tm, 0u);
             }
             c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, 0.0, -1.0, vol.normal_from_local, sh.light, sh.view);
@@ -313,7 +353,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             let seg = segment(vol.tf_offset, s_front, mb.v.x, dt);
             s_front = mb.v.x;
             var g = vec3(0.0);
-            if shading {
+            if shading && any(seg != vec4(0.0)) {
                 g = gradient(vol, mb, ray.dir, tm, 0u);
             }
             c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, 0.0, -1.0, vol.normal_from_local, sh.light, sh.view);
@@ -327,7 +367,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
 }
 
 fn empty_entry() -> QueueEntry {
-    return QueueEntry(0u, 0u, vec3(0.0), 0.0, false);
+    return QueueEntry(0u, 0u, vec3(0.0), 0.0, false, vec3(0.0));
 }
 
 // The child digits of the current node, one child index per level (path[l] = digits of level
@@ -413,7 +453,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
             if !node_is_constant(node) && bp != 0u {
                 q2 = q1;
                 q1 = q0;
-                q0 = QueueEntry(bp - 1u, level, rel, scale, true);
+                q0 = QueueEntry(bp - 1u, level, rel, scale, true, slot_texel(vol.packing, bp - 1u));
             }
             let far = any(abs(delta) > vec3<i32>(DESCENT_DELTA));
             // A node at the deepest level is a leaf whatever its pointer says (a corrupt pool,
@@ -485,12 +525,12 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
         visit_counts[ray_id] = k + 1u;
 #endif
 #ifdef GV_FEEDBACK
-        atomicStore(&tile_stamps[vol.tile_offset + index / (n * n * n)], params.frame);
+        stamp_tile(vol.tile_offset + index / (n * n * n));
         stamp_brick(vol, q0);
         stamp_brick(vol, q1);
         stamp_brick(vol, q2);
         if request && !requested {
-            atomicStore(&request_stamps[vol.node_offset + index], params.frame);
+            stamp_request(vol.node_offset + index);
             requested = true;
         }
 #ifdef GV_EXACT

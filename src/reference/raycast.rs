@@ -439,7 +439,11 @@ fn march_brick(
                     let (vm, e) = scalar(tm);
                     stats.samples += 1;
                     let (c, alpha) = tf.segment(vm[0], vm[0], dt);
-                    let lit = shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0));
+                    let lit = if transparent(c, alpha) {
+                        Vec3::ONE
+                    } else {
+                        shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0))
+                    };
                     acc.colour += acc.transmittance * Vec3::from(c) * lit;
                     acc.transmittance *= 1.0 - alpha;
                     t += dt;
@@ -456,7 +460,11 @@ fn march_brick(
                 stats.samples += 1;
                 s_front = Some(vb[0]);
                 let (c, alpha) = tf.segment(sf, vb[0], dt);
-                let lit = shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0));
+                let lit = if transparent(c, alpha) {
+                    Vec3::ONE
+                } else {
+                    shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0))
+                };
                 (Vec3::from(c) * lit, alpha)
             }
         };
@@ -465,6 +473,14 @@ fn march_brick(
         t += dt;
     }
     if t < t1 { t } else { t1 }
+}
+
+/// A segment that adds nothing (no colour, no opacity): its shading is skipped, not its
+/// result — the lit colour would be multiplied by zero (`shade` is finite) — so the six
+/// gradient fetches are saved where the transfer function is transparent. WGSL twin: the
+/// `any(seg != vec4(0.0))` guards of `march_brick`.
+fn transparent(c: [f32; 3], alpha: f32) -> bool {
+    c == [0.0; 3] && alpha == 0.0
 }
 
 /// Central-difference gradient of channel `ch` at the point at `t` of a quadrilinear sample:

@@ -3,16 +3,20 @@
 //! [`VolumeFeedback`], and the uploads that carry changed tiles and bricks to the pools.
 //!
 //! ```text
-//!  fragment (gv::traverse, GV_FEEDBACK)        compute `compact` (1 workgroup, prefix scan)
-//!   tile_stamps[tile_offset + i/N^3]  = frame   ┐   out = [frame, written, n_tiles, n_bricks,
-//!   brick_stamps[brick_offset + slot] = frame   ├─►        n_requests, capacity, overflow, 0,
-//!   request_stamps[node_offset + i]   = frame   ┘          kind<<30 | index, …]
-//!                                                    └─► Bevy Readback (range = header + entries
+//!  fragment (gv::traverse, GV_FEEDBACK)        compute `compact` (1 workgroup, prefix scans
+//!   tile_stamps[tile_offset + i/N^3]  = frame   ┐  over the stamped super-blocks, blocks, entries)
+//!   brick_stamps[brick_offset + slot] = frame   ├─► out = [frame, written, n_tiles, n_bricks,
+//!   request_stamps[node_offset + i]   = frame   ┘          n_requests, capacity, overflow, 0,
+//!   marks[block], marks[super-block]  = frame              kind<<30 | index, …]
+//!     (first stamp of the frame only)                └─► Bevy Readback (range = header + entries
 //!                                                        the last frame needed) → main world
 //! ```
+//!
+//! The marks (`shaders/gv/marks.wgsl`, [`MarkLayout`]) let the kernel skip every block of
+//! [`MARK_BLOCK`] entries no ray stamped: its work follows the frame's use, not the pools'.
 
 use super::gpu_types::GpuVolume;
-use super::shader_defs::COMPACT_HEADER;
+use super::shader_defs::{COMPACT_HEADER, COMPACT_WORKGROUP};
 use crate::cache::LIST_LEN;
 use crate::cache::VolumeFeedback;
 
@@ -36,7 +40,59 @@ pub struct GpuCompactParams {
     pub _pad: [u32; 3],
 }
 
-/// CPU twin of the `compact` kernel: the same header, encoding and order.
+/// Entries per block of marks, and blocks per super-block (`gv::marks::MARK_BLOCK`: one
+/// compaction workgroup's width).
+pub const MARK_BLOCK: u32 = COMPACT_WORKGROUP;
+
+/// `gv::marks::MarkLayout`: the stamp arrays as one virtual sequence (requests, tiles,
+/// bricks) and its blocks and super-blocks. `lens` are the arrays' lengths *as bound*
+/// (tiles, bricks, requests; WGSL's `arrayLength`), which [`bound_words`] gives for the
+/// engine's buffers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MarkLayout {
+    pub tiles_at: u32,
+    pub bricks_at: u32,
+    pub total: u32,
+    pub blocks: u32,
+    pub supers: u32,
+}
+
+impl MarkLayout {
+    pub fn new(lens: [u32; 3]) -> Self {
+        let total = lens[2] + lens[0] + lens[1];
+        let blocks = total.div_ceil(MARK_BLOCK);
+        MarkLayout { tiles_at: lens[2], bricks_at: lens[2] + lens[0], total, blocks, supers: blocks.div_ceil(MARK_BLOCK) }
+    }
+    /// Words of the marks buffer: the blocks, then the super-blocks.
+    pub fn words(&self) -> u32 {
+        self.blocks + self.supers
+    }
+    /// `mark_virtual`: where entry `i` of stamp array `kind` sits in the sequence.
+    pub fn virtual_index(&self, kind: u32, i: u32) -> u32 {
+        match kind {
+            KIND_TILE => self.tiles_at + i,
+            KIND_BRICK => self.bricks_at + i,
+            _ => i,
+        }
+    }
+}
+
+/// u32 words of a buffer of `n` entries as the engine allocates it (at least 16 bytes), so
+/// WGSL's `arrayLength` of it.
+pub fn bound_words(n: u32) -> u32 {
+    n.max(4)
+}
+
+/// CPU twin of `stamp_marks` in gv::traverse: the block and super-block words a ray stamps
+/// with `frame` when it stamps entry `i` of `kind` for the first time in the frame.
+pub fn stamp_marks(marks: &mut [u32], layout: &MarkLayout, frame: u32, kind: u32, i: u32) {
+    let v = layout.virtual_index(kind, i);
+    marks[(v / MARK_BLOCK) as usize] = frame;
+    marks[(layout.blocks + v / (MARK_BLOCK * MARK_BLOCK)) as usize] = frame;
+}
+
+/// CPU twin of the `compact` kernel: the same header, encoding and order (the kernel reads
+/// the marks only to skip what holds no stamp of the frame).
 pub fn compact(frame: u32, tile_stamps: &[u32], brick_stamps: &[u32], request_stamps: &[u32], capacity: u32) -> Vec<u32> {
     let mut out = vec![0u32; COMPACT_HEADER as usize];
     let mut total = 0u32;

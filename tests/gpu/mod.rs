@@ -16,6 +16,7 @@ pub const LIBRARIES: &[&str] = &[
     "gv/shading.wgsl",
     "gv/bindings.wgsl",
     "gv/transfer.wgsl",
+    "gv/marks.wgsl",
     "gv/traverse.wgsl",
     "gv/view.wgsl",
     "gv/scan.wgsl",

@@ -103,6 +103,7 @@ pub(super) fn prepare_view_feedback(
                         fb.tile_stamps.as_entire_binding(),
                         fb.brick_stamps.as_entire_binding(),
                         fb.request_stamps.as_entire_binding(),
+                        fb.marks.as_entire_binding(),
                         rays.buffer.as_entire_binding(),
                     )),
                 )
@@ -114,6 +115,7 @@ pub(super) fn prepare_view_feedback(
                         fb.tile_stamps.as_entire_binding(),
                         fb.brick_stamps.as_entire_binding(),
                         fb.request_stamps.as_entire_binding(),
+                        fb.marks.as_entire_binding(),
                     )),
                 )
             };
@@ -126,6 +128,7 @@ pub(super) fn prepare_view_feedback(
                     fb.brick_stamps.as_entire_binding(),
                     fb.request_stamps.as_entire_binding(),
                     out.buffer.as_entire_binding(),
+                    fb.marks.as_entire_binding(),
                 )),
             );
             let mode = if streams.exact { PassFeedback::StampsExact } else { PassFeedback::Stamps };
@@ -179,7 +182,8 @@ pub(super) fn prepare_view_feedback(
 }
 
 /// After the ray-cast draw: compact this frame's feedback into the list Bevy's Readback
-/// copies after the graph (one workgroup; nothing without streaming).
+/// copies after the graph (one workgroup, its work following the frame's marks; nothing
+/// without streaming).
 pub(super) fn encode_compaction(feedback: &ViewFeedback, cache: &PipelineCache, ctx: &mut RenderContext) {
     let (compact, kernel) = match feedback {
         ViewFeedback::None => return,

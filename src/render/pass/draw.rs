@@ -32,13 +32,7 @@ pub fn voxel_raycast_pass(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ViewR
     span.end(ctx.command_encoder());
 }
 
-fn encode_raycast(
-    camera: &ExtractedCamera,
-    target: &ViewTarget,
-    raycast: &ViewRaycast,
-    pipeline: &RenderPipeline,
-    ctx: &mut RenderContext,
-) {
+fn encode_raycast(camera: &ExtractedCamera, target: &ViewTarget, raycast: &ViewRaycast, pipeline: &RenderPipeline, ctx: &mut RenderContext) {
     let mut attachments = vec![Some(target.get_color_attachment())];
     if let ViewFeedback::Lists { targets, .. } = &raycast.feedback {
         for view in targets {

@@ -58,6 +58,7 @@ const LIBRARIES: &[(&str, &str)] = &[
     ("gv/shading.wgsl", include_str!("../../../shaders/gv/shading.wgsl")),
     ("gv/bindings.wgsl", include_str!("../../../shaders/gv/bindings.wgsl")),
     ("gv/transfer.wgsl", include_str!("../../../shaders/gv/transfer.wgsl")),
+    ("gv/marks.wgsl", include_str!("../../../shaders/gv/marks.wgsl")),
     ("gv/traverse.wgsl", include_str!("../../../shaders/gv/traverse.wgsl")),
     ("gv/view.wgsl", include_str!("../../../shaders/gv/view.wgsl")),
     ("gv/scan.wgsl", include_str!("../../../shaders/gv/scan.wgsl")),

@@ -63,14 +63,20 @@ pub(super) fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastS
         "gv_feedback",
         &BindGroupLayoutEntries::sequential(
             ShaderStages::FRAGMENT,
-            (storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None)),
+            (storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None)),
         ),
     );
     let exact_layout = BindGroupLayoutDescriptor::new(
         "gv_feedback_exact",
         &BindGroupLayoutEntries::sequential(
             ShaderStages::FRAGMENT,
-            (storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None), storage_buffer_sized(false, None)),
+            (
+                storage_buffer_sized(false, None),
+                storage_buffer_sized(false, None),
+                storage_buffer_sized(false, None),
+                storage_buffer_sized(false, None),
+                storage_buffer_sized(false, None),
+            ),
         ),
     );
     let compact_layout = BindGroupLayoutDescriptor::new(
@@ -83,6 +89,7 @@ pub(super) fn init_raycast_pipeline(mut commands: Commands, shader: Res<RaycastS
                 storage_buffer_read_only_sized(false, None),
                 storage_buffer_read_only_sized(false, None),
                 storage_buffer_sized(false, None),
+                storage_buffer_read_only_sized(false, None),
             ),
         ),
     );

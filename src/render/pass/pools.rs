@@ -14,7 +14,7 @@ use bevy::render::renderer::{RenderDevice, RenderQueue};
 
 use super::extract::{ExtractedStreams, ExtractedVolumes};
 use crate::reference::instance::VolumeInstance;
-use crate::render::feedback::GpuCompactParams;
+use crate::render::feedback::{GpuCompactParams, MarkLayout, bound_words};
 use crate::render::gpu_producer::AtlasProducer;
 use crate::render::gpu_types::GpuVolume;
 use crate::render::pack::{PackedScene, PoolLayout, PoolLimits, pack_scene, set_transform};
@@ -25,6 +25,8 @@ pub(super) struct FeedbackPools {
     pub(super) tile_stamps: Buffer,
     pub(super) brick_stamps: Buffer,
     pub(super) request_stamps: Buffer,
+    /// The stamped blocks and super-blocks of the three (`gv::marks`).
+    pub(super) marks: Buffer,
     pub(super) compact_params: Buffer,
     pub(super) frame: u32,
 }
@@ -187,6 +189,7 @@ pub(super) fn prepare_stream_pools(
                 tile_stamps: zeroed("gv_tile_stamps", layout.tiles as u64 * 4, storage),
                 brick_stamps: zeroed("gv_brick_stamps", layout.slots as u64 * 4, storage),
                 request_stamps: zeroed("gv_request_stamps", layout.nodes as u64 * 4, storage),
+                marks: zeroed("gv_feedback_marks", MarkLayout::new([layout.tiles, layout.slots, layout.nodes].map(bound_words)).words() as u64 * 4, storage),
                 compact_params: zeroed("gv_compact_params", std::mem::size_of::<GpuCompactParams>() as u64, BufferUsages::UNIFORM),
                 frame: 0,
             };
