@@ -63,6 +63,25 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Feedback compaction against pool size: one scene's overview in pools of each size,
+    /// the compaction's GPU time (flat when its work follows the frame's use).
+    BenchCompaction {
+        /// The built-in scene.
+        #[arg(long, default_value = "sphere")]
+        scene: String,
+        /// Image side in pixels.
+        #[arg(long, default_value_t = 96)]
+        size: u32,
+        /// Node tiles per volume, comma-separated.
+        #[arg(long, value_delimiter = ',', default_values_t = [8192u32, 65536, 262144])]
+        tiles: Vec<u32>,
+        /// Interleaved frames timed per pool size (median reported).
+        #[arg(long, default_value_t = 20)]
+        frames: u32,
+        /// Also write the Markdown table here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Mesh signed-distance speed on the built-in meshes (bunny, teapot): OBJ load, BVH
     /// build and a res³ distance grid on every thread.
     BenchMeshSdf {
@@ -548,6 +567,16 @@ fn bench_mesh_sdf(res: u32, rounds: usize, out: Option<&std::path::Path>) -> Res
     Ok(())
 }
 
+fn bench_compaction(scene: &str, size: u32, tiles: &[u32], frames: u32, out: Option<&std::path::Path>) -> Result<(), String> {
+    use gigavoxels::bench::compaction;
+    let table = compaction::markdown(scene, size, frames, &compaction::measure(scene, size, tiles, frames)?);
+    print!("{table}");
+    if let Some(path) = out {
+        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -559,6 +588,7 @@ fn main() -> ExitCode {
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
         Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),
         Some(Command::BenchMeshSdf { res, rounds, out }) => bench_mesh_sdf(*res, *rounds, out.as_deref()),
+        Some(Command::BenchCompaction { scene, size, tiles, frames, out }) => bench_compaction(scene, *size, tiles, *frames, out.as_deref()),
         None => render(&RenderArgs::default()),
     };
     match result {

@@ -36,6 +36,7 @@
 //! 22.3's lavapipe, which `scripts/setup.sh` falls back to: about 5 MB per frame).
 
 pub mod budgets;
+pub mod compaction;
 pub mod convergence;
 pub mod counters;
 pub mod mesh_sdf;
