@@ -424,10 +424,14 @@ fn request_production(
 fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeStream>, mut stats: ResMut<StreamStats>) {
     let Residency::Streaming(config) = &*residency else { return };
     (stats.0.lod_scale, stats.0.lod_settled) = (1.0, true);
+    // The frame's time budget covers waiting for this frame's tasks, all volumes together.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(config.produce_budget_ms * 1e-3);
     for mut s in &mut streams {
         let s = &mut *s;
         if config.deterministic {
             s.tasks.wait_all();
+        } else {
+            s.tasks.wait_until(deadline);
         }
         for done in s.tasks.drain() {
             if done.from_ram {

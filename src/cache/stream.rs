@@ -40,8 +40,9 @@ pub struct StreamingConfig {
     /// Bytes uploaded per volume and frame (node tiles + bricks). Default 8 MiB.
     pub max_upload_bytes: u64,
     /// Main-thread time per frame for production and insertion, milliseconds: producing
-    /// on the CPU twin's synchronous path, inserting finished tasks in the Bevy stages.
-    /// Default 8.
+    /// on the CPU twin's synchronous path; in the Bevy stages, waiting for the tasks started
+    /// this frame (at most this long, so fast producers' tiles land in the frame that asked),
+    /// then inserting finished tiles (this long again). Default 8.
     pub produce_budget_ms: f64,
     /// The paper's exact mode for offline renders of a still camera (usage-stamp feedback):
     /// rays stop where data is missing and resume there once it is resident, so no frame

@@ -66,6 +66,18 @@ impl Inbox {
         }
     }
 
+    /// Blocks until every task spawned has finished or `deadline` has passed: the Produce
+    /// stage spends its time budget waiting, so a tile whose task ends within it lands in
+    /// this frame rather than the next (one frame less per tree level to converge).
+    pub fn wait_until(&self, deadline: std::time::Instant) {
+        let (done, arrived) = &*self.done;
+        let mut tiles = done.lock().unwrap_or_else(|p| p.into_inner());
+        while tiles.len() < self.in_flight {
+            let Some(left) = deadline.checked_duration_since(std::time::Instant::now()).filter(|d| !d.is_zero()) else { return };
+            tiles = arrived.wait_timeout(tiles, left).unwrap_or_else(|p| p.into_inner()).0;
+        }
+    }
+
     /// The tiles finished since the last call.
     pub fn drain(&mut self) -> Vec<ProducedTile> {
         let tiles = std::mem::take(&mut *self.done.0.lock().unwrap_or_else(|p| p.into_inner()));
