@@ -567,16 +567,6 @@ fn bench_mesh_sdf(res: u32, rounds: usize, out: Option<&std::path::Path>) -> Res
     Ok(())
 }
 
-fn bench_compaction(scene: &str, size: u32, tiles: &[u32], frames: u32, out: Option<&std::path::Path>) -> Result<(), String> {
-    use gigavoxels::bench::compaction;
-    let table = compaction::markdown(scene, size, frames, &compaction::measure(scene, size, tiles, frames)?);
-    print!("{table}");
-    if let Some(path) = out {
-        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    Ok(())
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -588,7 +578,7 @@ fn main() -> ExitCode {
         Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
         Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),
         Some(Command::BenchMeshSdf { res, rounds, out }) => bench_mesh_sdf(*res, *rounds, out.as_deref()),
-        Some(Command::BenchCompaction { scene, size, tiles, frames, out }) => bench_compaction(scene, *size, tiles, *frames, out.as_deref()),
+        Some(Command::BenchCompaction { scene, size, tiles, frames, out }) => gigavoxels::bench::compaction::run(scene, *size, tiles, *frames, out.as_deref()),
         None => render(&RenderArgs::default()),
     };
     match result {

@@ -94,3 +94,13 @@ pub fn markdown(scene: &str, size: u32, frames: u32, rows: &[CompactionSpeed]) -
     }
     s
 }
+
+/// `gigavoxels bench-compaction`: measures, prints the table and writes it to `out`.
+pub fn run(scene: &str, size: u32, tiles: &[u32], frames: u32, out: Option<&std::path::Path>) -> Result<(), String> {
+    let table = markdown(scene, size, frames, &measure(scene, size, tiles, frames)?);
+    print!("{table}");
+    if let Some(path) = out {
+        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}
