@@ -39,12 +39,10 @@ struct CompactParams {
 
 var<workgroup> base: u32;
 var<workgroup> kind_counts: array<atomic<u32>, 3>;
-// The stamped super-blocks of the current chunk and the stamped blocks of the current
-// super-block, in order, and how many.
-var<workgroup> supers: array<u32, WORKGROUP>;
-var<workgroup> supers_found: u32;
-var<workgroup> blocks: array<u32, WORKGROUP>;
-var<workgroup> blocks_found: u32;
+// The stamped super-blocks of the current chunk (level 0) and the stamped blocks of the
+// current super-block (level 1), in order, and how many of each.
+var<workgroup> found: array<u32, 2 * WORKGROUP>;
+var<workgroup> found_count: array<u32, 2>;
 
 fn stream_len(kind: u32) -> u32 {
     if kind == 0u { return cp.tiles; }
@@ -56,6 +54,25 @@ fn stamp(kind: u32, i: u32) -> u32 {
     if kind == 0u { return tile_stamps[i]; }
     if kind == 1u { return brick_stamps[i]; }
     return request_stamps[i];
+}
+
+// Gathers, in order, the mark words w = first + li (of the `count` at `at` in `marks`)
+// stamped this frame into found[level]; returns how many (uniform). Every invocation must
+// call it (it holds barriers).
+fn gather_marked(li: u32, first: u32, count: u32, at: u32, level: u32) -> u32 {
+    let w = first + li;
+    var keep = 0u;
+    if w < count && marks[at + w] == cp.frame {
+        keep = 1u;
+    }
+    let rank = inclusive_scan(li, keep);
+    if keep == 1u {
+        found[level * WORKGROUP + rank - 1u] = w;
+    }
+    if li == WORKGROUP - 1u {
+        found_count[level] = rank;
+    }
+    return workgroupUniformLoad(&found_count[level]);
 }
 
 @compute @workgroup_size(WORKGROUP)
@@ -70,35 +87,11 @@ fn compact(@builtin(local_invocation_index) li: u32) {
     let l = mark_layout(vec3(arrayLength(&tile_stamps), arrayLength(&brick_stamps), arrayLength(&request_stamps)));
     let chunks = (l.supers + WORKGROUP - 1u) / WORKGROUP;
     for (var c = 0u; c < chunks; c++) {
-        let s = c * WORKGROUP + li;
-        var keep_s = 0u;
-        if s < l.supers && marks[l.blocks + s] == cp.frame {
-            keep_s = 1u;
-        }
-        let rank_s = inclusive_scan(li, keep_s);
-        if keep_s == 1u {
-            supers[rank_s - 1u] = s;
-        }
-        if li == WORKGROUP - 1u {
-            supers_found = rank_s;
-        }
-        let ns = workgroupUniformLoad(&supers_found);
+        let ns = gather_marked(li, c * WORKGROUP, l.supers, l.blocks, 0u);
         for (var si = 0u; si < ns; si++) {
-            let b = supers[si] * WORKGROUP + li;
-            var keep_b = 0u;
-            if b < l.blocks && marks[b] == cp.frame {
-                keep_b = 1u;
-            }
-            let rank_b = inclusive_scan(li, keep_b);
-            if keep_b == 1u {
-                blocks[rank_b - 1u] = b;
-            }
-            if li == WORKGROUP - 1u {
-                blocks_found = rank_b;
-            }
-            let nb = workgroupUniformLoad(&blocks_found);
+            let nb = gather_marked(li, found[si] * WORKGROUP, l.blocks, 0u, 1u);
             for (var bi = 0u; bi < nb; bi++) {
-                let v = blocks[bi] * WORKGROUP + li;
+                let v = found[WORKGROUP + bi] * WORKGROUP + li;
                 var keep = 0u;
                 var code = 0u;
                 if v < l.total {
