@@ -7,7 +7,7 @@
 //!   UpdateLru     stamp used tiles and bricks with their frame; collect subdivision requests
 //!   Request       dedupe, order (coarser, then screen centre), cap → producer tasks
 //!                 on the engine's producer threads ([`producers`])
-//!   Produce       collect finished tasks without blocking; insert within the upload cap
+//!   Produce       collect finished tasks (waiting at most the time budget); insert within the upload cap
 //!                 (LRU eviction, subtree freed)
 //!   Upload        changed tiles and bricks (f16) → extracted to the render world
 //!  render world F: write uploads (PrepareResources) → ray-cast pass with GV_FEEDBACK stamps →

@@ -5,7 +5,9 @@
 //! Bevy finishes its own work on that pool (screenshots, pipeline compilation). Measured: a
 //! store slowed to 40 ms per read held a screenshot back for more than 32 frames there
 //! (`tests/store_faults.rs`). Finished tiles land in a per-volume inbox the `Produce` stage
-//! drains without waiting; a volume that goes away cancels its tasks that have not started.
+//! drains, waiting for the frame's tasks at most its time budget (all of them when
+//! `StreamingConfig::deterministic`); a volume that goes away cancels its tasks that have
+//! not started.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
