@@ -428,11 +428,7 @@ fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeS
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(config.produce_budget_ms * 1e-3);
     for mut s in &mut streams {
         let s = &mut *s;
-        if config.deterministic {
-            s.tasks.wait_all();
-        } else {
-            s.tasks.wait_until(deadline);
-        }
+        s.tasks.wait((!config.deterministic).then_some(deadline));
         for done in s.tasks.drain() {
             if done.from_ram {
                 stats.0.ram_hits += 1;

@@ -62,7 +62,7 @@ pub trait BrickProducer: Send + Sync {
     }
 
     /// All `N^3` children of `parent` at once (child-index order, each brick
-    /// `info().brick_len()` voxels or empty when it is not a brick), for producers that make
+    /// `info().brick_len()` voxels; a non-brick child's voxels are ignored), for producers that make
     /// a tile cheaper than its bricks one by one (a store reads the region once). `None`:
     /// produce them one by one with [`BrickProducer::try_produce`]. Must equal that, bit for bit.
     fn try_produce_children(&self, _parent: NodeKey) -> Option<Result<Vec<(Produced, Vec<Voxel>)>, String>> {

@@ -46,8 +46,7 @@ pub const MARK_BLOCK: u32 = COMPACT_WORKGROUP;
 
 /// `gv::marks::MarkLayout`: the stamp arrays as one virtual sequence (requests, tiles,
 /// bricks) and its blocks and super-blocks. `lens` are the arrays' lengths *as bound*
-/// (tiles, bricks, requests; WGSL's `arrayLength`), which [`bound_words`] gives for the
-/// engine's buffers.
+/// (tiles, bricks, requests; WGSL's `arrayLength`, so the buffers' sizes in words).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MarkLayout {
     pub tiles_at: u32,
@@ -75,12 +74,6 @@ impl MarkLayout {
             _ => i,
         }
     }
-}
-
-/// u32 words of a buffer of `n` entries as the engine allocates it (at least 16 bytes), so
-/// WGSL's `arrayLength` of it.
-pub fn bound_words(n: u32) -> u32 {
-    n.max(4)
 }
 
 /// CPU twin of `stamp_marks` in gv::traverse: the block and super-block words a ray stamps

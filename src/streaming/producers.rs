@@ -57,26 +57,23 @@ impl Inbox {
         });
     }
 
-    /// Blocks until every task spawned has finished (`StreamingConfig::deterministic`). A
-    /// task cannot vanish while its inbox lives: only a dropped inbox cancels, and a task
-    /// that panics aborts the process (the pool has no panic handler).
-    pub fn wait_all(&self) {
-        let (done, arrived) = &*self.done;
-        let mut tiles = done.lock().unwrap_or_else(|p| p.into_inner());
-        while tiles.len() < self.in_flight {
-            tiles = arrived.wait(tiles).unwrap_or_else(|p| p.into_inner());
-        }
-    }
-
-    /// Blocks until every task spawned has finished or `deadline` has passed: the Produce
+    /// Blocks until every task spawned has finished, or `deadline` has passed: the Produce
     /// stage spends its time budget waiting, so a tile whose task ends within it lands in
-    /// this frame rather than the next (one frame less per tree level to converge).
-    pub fn wait_until(&self, deadline: std::time::Instant) {
+    /// this frame rather than the next (one frame less per tree level to converge). With no
+    /// deadline (`StreamingConfig::deterministic`) it waits for all: a task cannot vanish
+    /// while its inbox lives (only a dropped inbox cancels, and a task that panics aborts
+    /// the process: the pool has no panic handler).
+    pub fn wait(&self, deadline: Option<std::time::Instant>) {
         let (done, arrived) = &*self.done;
         let mut tiles = done.lock().unwrap_or_else(|p| p.into_inner());
         while tiles.len() < self.in_flight {
-            let Some(left) = deadline.checked_duration_since(std::time::Instant::now()).filter(|d| !d.is_zero()) else { return };
-            tiles = arrived.wait_timeout(tiles, left).unwrap_or_else(|p| p.into_inner()).0;
+            tiles = match deadline {
+                None => arrived.wait(tiles).unwrap_or_else(|p| p.into_inner()),
+                Some(d) => {
+                    let Some(left) = d.checked_duration_since(std::time::Instant::now()).filter(|l| !l.is_zero()) else { return };
+                    arrived.wait_timeout(tiles, left).unwrap_or_else(|p| p.into_inner()).0
+                }
+            };
         }
     }
 

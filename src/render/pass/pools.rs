@@ -14,7 +14,7 @@ use bevy::render::renderer::{RenderDevice, RenderQueue};
 
 use super::extract::{ExtractedStreams, ExtractedVolumes};
 use crate::reference::instance::VolumeInstance;
-use crate::render::feedback::{GpuCompactParams, MarkLayout, bound_words};
+use crate::render::feedback::{GpuCompactParams, MarkLayout};
 use crate::render::gpu_producer::AtlasProducer;
 use crate::render::gpu_types::GpuVolume;
 use crate::render::pack::{PackedScene, PoolLayout, PoolLimits, pack_scene, set_transform};
@@ -185,11 +185,16 @@ pub(super) fn prepare_stream_pools(
                 contents: bytemuck::cast_slice(&layout.tf_table),
                 usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
             });
+            let stamps = [("gv_tile_stamps", layout.tiles), ("gv_brick_stamps", layout.slots), ("gv_request_stamps", layout.nodes)]
+                .map(|(label, n)| zeroed(label, n as u64 * 4, storage));
+            // The marks cover the stamp arrays as the shaders see them (their buffers' words).
+            let marks = MarkLayout::new(stamps.each_ref().map(|b| (b.size() / 4) as u32)).words();
+            let [tile_stamps, brick_stamps, request_stamps] = stamps;
             let feedback = FeedbackPools {
-                tile_stamps: zeroed("gv_tile_stamps", layout.tiles as u64 * 4, storage),
-                brick_stamps: zeroed("gv_brick_stamps", layout.slots as u64 * 4, storage),
-                request_stamps: zeroed("gv_request_stamps", layout.nodes as u64 * 4, storage),
-                marks: zeroed("gv_feedback_marks", MarkLayout::new([layout.tiles, layout.slots, layout.nodes].map(bound_words)).words() as u64 * 4, storage),
+                tile_stamps,
+                brick_stamps,
+                request_stamps,
+                marks: zeroed("gv_feedback_marks", marks as u64 * 4, storage),
                 compact_params: zeroed("gv_compact_params", std::mem::size_of::<GpuCompactParams>() as u64, BufferUsages::UNIFORM),
                 frame: 0,
             };
