@@ -48,7 +48,7 @@ struct FragOut {
 @fragment
 fn fragment(@builtin(position) frag: vec4<f32>) -> FragOut {
     let px = vec2<u32>(frag.xy);
-    begin_node_list(((px.x & 1u) + 2u * (px.y & 1u) + params.frame) % 4u);
+    begin_node_list(((px.x & 1u) + 2u * (px.y & 1u) + params.frame) % 4u, (params.frame / 4u) % #{GV_LIST_WINDOWS}u);
 #else
 @fragment
 fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {

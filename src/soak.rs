@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::bench::metrics::flip;
 use crate::cache::stream::{StreamedVolume, apply_feedback, render_with_feedback};
-use crate::cache::{FeedbackMode, StreamingConfig, VolumeFeedback};
+use crate::cache::{FeedbackMode, RequestView, StreamingConfig, VolumeFeedback};
 use crate::components::Residency;
 use crate::headless::{GpuOptions, HeadlessSession};
 use crate::reference::camera::Camera;
@@ -275,7 +275,7 @@ pub fn soak_cpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
         if queue.len() > 2 {
             let (ff, fb) = queue.pop_front().expect("queued");
             let current = current_set(&volumes, &fb);
-            let st = apply_feedback(&mut volumes, &fb, ff, f as u64, 1, &frame, &config);
+            let st = apply_feedback(&mut volumes, &fb, ff, f as u64, 1, &RequestView::new(frame, &desc.settings), &config);
             for (i, (v, (tiles, bricks))) in volumes.iter().zip(&current).enumerate() {
                 v.cache.check().map_err(|e| fail(f, format!("volume {i}: {e}")))?;
                 if let Some(t) = tiles.iter().find(|&&t| !v.cache.is_tile_resident(t)) {

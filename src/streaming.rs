@@ -6,9 +6,11 @@
 //!   ReadFeedback  compact lists that arrived (Bevy Readback of frame F−2…F−3) → decoded per volume
 //!   UpdateLru     stamp used tiles and bricks with their frame; collect subdivision requests
 //!   Request       dedupe, order (coarser, then screen centre), cap → producer tasks
-//!                 on the engine's producer threads ([`producers`])
+//!                 on the engine's producer threads ([`producers`]); [`produce`] holds this stage and the next
 //!   Produce       collect finished tasks (waiting at most the time budget); insert within the upload cap
-//!                 (LRU eviction, subtree freed)
+//!                 (LRU eviction, subtree freed); chain: the inserted children the camera's LOD
+//!                 refines are requested at once (`chain_levels` below a ray's request, free slots
+//!                 only) and spawned while the budget lasts
 //!   Upload        changed tiles and bricks (f16) → extracted to the render world
 //!  render world F: write uploads (PrepareResources) → ray-cast pass with GV_FEEDBACK stamps →
 //!   `compact` kernel → Readback copies the list → map_async → ReadbackComplete at F+2…
@@ -16,6 +18,7 @@
 //! Nothing waits for the GPU: feedback is tagged with its frame, so latency only delays
 //! refinement; the picture is never missing data (coarser nodes stand in).
 
+mod produce;
 mod producers;
 
 use std::sync::Arc;
@@ -29,10 +32,9 @@ use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderBuffer;
 use bevy::render::{ExtractSchedule, MainWorld, RenderApp};
 
-use crate::cache::stream::screen_score;
-use crate::cache::{Insert, NODE_LIST_WINDOW, ProducedTile, RamTier, StreamedVolume, produce_tile};
+use crate::cache::{NODE_LIST_WINDOW, ProducedTile, RamTier, StreamedVolume};
 use crate::components::{
-    GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, ValidCamera, VolumeError, VolumePool, VolumeProducer, VoxelCamera, VoxelVolume,
+    GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, VolumeError, VolumePool, VolumeProducer, VoxelCamera, VoxelVolume,
 };
 use crate::reference::instance::{VolumeInstance, volume_frames};
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
@@ -52,6 +54,9 @@ pub struct VolumeStream {
     id: u64,
     /// The producer's `bytes_read` when last counted.
     read: u64,
+    /// Requests taken this frame (the rays' and the chained ones), capped by
+    /// `StreamingConfig::max_requests`.
+    taken: usize,
 }
 
 /// The streaming frame counter; the GPU stamps feedback with it.
@@ -190,8 +195,8 @@ impl Plugin for StreamingPlugin {
                 (
                     (shrink_pools, init_streams, read_feedback).chain().in_set(ReadFeedback),
                     update_lru.in_set(UpdateLru),
-                    request_production.in_set(Request),
-                    collect_production.in_set(Produce),
+                    produce::request_production.in_set(Request),
+                    produce::collect_production.in_set(Produce),
                     upload.in_set(Upload),
                 )
                     .run_if(streaming),
@@ -312,7 +317,7 @@ fn init_streams(
         match made {
             Ok(volume) => {
                 *next_id += 1;
-                commands.entity(entity).insert(VolumeStream { volume, tasks: Inbox::default(), ready: Vec::new(), id: *next_id, read: 0 });
+                commands.entity(entity).insert(VolumeStream { volume, tasks: Inbox::default(), ready: Vec::new(), id: *next_id, read: 0, taken: 0 });
             }
             Err(e) => {
                 error!("gigavoxels: volume {entity}: {e}");
@@ -394,89 +399,6 @@ fn update_lru(
                 cache.request(r);
             }
         }
-    }
-}
-
-fn request_production(
-    residency: Res<Residency>,
-    cameras: Query<(&Camera, &ValidCamera)>,
-    mut streams: Query<(&mut VolumeStream, &GlobalTransform), Without<InvalidTransform>>,
-    mut stats: ResMut<StreamStats>,
-    threads: Res<ProducerThreads>,
-) {
-    let Residency::Streaming(config) = &*residency else { return };
-    // The active camera's last usable state orders the requests.
-    let frame = cameras.iter().find(|(c, _)| c.is_active).map(|(_, v)| v.frame);
-    for (mut s, xf) in &mut streams {
-        s.volume.place(xf.affine());
-        let (n, wfv) = (s.volume.cache.info().n, s.volume.world_from_volume);
-        let room = config.max_requests.saturating_sub(s.tasks.in_flight + s.ready.len());
-        let taken = s.volume.cache.take_requests(room, |k| frame.as_ref().map_or(0.0, |f| screen_score(f, &wfv, n, k)));
-        stats.0.requests += taken.len() as u64;
-        let gpu = config.gpu_producers;
-        for (node, key) in taken {
-            let (producer, tier, ram_key) = (s.volume.producer.clone(), s.volume.ram.clone(), s.volume.ram_key);
-            s.tasks.spawn(&threads, move || produce_tile(&tier, ram_key, producer.as_ref(), node, key, gpu));
-        }
-    }
-}
-
-fn collect_production(residency: Res<Residency>, mut streams: Query<&mut VolumeStream>, mut stats: ResMut<StreamStats>) {
-    let Residency::Streaming(config) = &*residency else { return };
-    (stats.0.lod_scale, stats.0.lod_settled) = (1.0, true);
-    // The frame's time budget covers waiting for this frame's tasks, all volumes together.
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(config.produce_budget_ms * 1e-3);
-    for mut s in &mut streams {
-        let s = &mut *s;
-        s.tasks.wait((!config.deterministic).then_some(deadline));
-        for done in s.tasks.drain() {
-            if done.from_ram {
-                stats.0.ram_hits += 1;
-            } else {
-                stats.0.ram_misses += 1;
-            }
-            s.ready.push(done);
-        }
-        // Coarser first, as requested, then in key order (not the order the threads
-        // finished in), popped from the back.
-        s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key));
-        // The byte cap and the time budget bind from the second insertion on (a cap below
-        // one tile still progresses).
-        let mut budget = config.max_upload_bytes;
-        let before = s.volume.cache.counters;
-        let mut first = true;
-        let start = std::time::Instant::now();
-        while let Some(p) = s.ready.last() {
-            let bytes = s.volume.cache.upload_bytes(p);
-            let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
-            if (bytes > budget || over_time) && !first {
-                break;
-            }
-            first = false;
-            let p = s.ready.pop().unwrap();
-            if let Insert::Inserted { .. } = s.volume.cache.insert(&p, s.volume.producer.as_ref()) {
-                budget = budget.saturating_sub(bytes);
-            }
-        }
-        let after = s.volume.cache.counters;
-        let refused = after.pool_full - before.pool_full;
-        stats.0.pool_full += refused;
-        // The exact mode has its own answer to full pools (it gives way to coarser data).
-        if !config.exact {
-            s.volume.lod.update(refused);
-        }
-        stats.0.lod_scale = stats.0.lod_scale.max(s.volume.lod.scale());
-        stats.0.lod_settled &= s.volume.lod.settled();
-        stats.0.lod_capped |= refused > 0 && (config.exact || s.volume.lod.at_cap());
-        stats.0.produced += after.bricks_produced - before.bricks_produced;
-        stats.0.evicted += after.tiles_evicted - before.tiles_evicted;
-        stats.0.failed += after.failed - before.failed;
-        stats.0.retried += after.retried - before.retried;
-        stats.0.retrying += s.volume.cache.retrying();
-        let read = s.volume.producer.bytes_read();
-        stats.0.read_bytes += read.saturating_sub(s.read);
-        s.read = read;
-        stats.0.in_flight += (s.tasks.in_flight + s.ready.len()) as u64;
     }
 }
 

@@ -11,7 +11,7 @@ use gigavoxels::cache::{Insert, Lru, VolumeCache, produce_children};
 use gigavoxels::production::BrickProducer;
 use gigavoxels::production::menger::Menger;
 use gigavoxels::production::noise::NoiseCloud;
-use gigavoxels::structure::TreeLimits;
+use gigavoxels::structure::{TreeLimits, UpToLevel};
 use proptest::prelude::*;
 
 #[derive(Clone, Debug)]
@@ -90,6 +90,8 @@ fn cache_ops() -> impl Strategy<Value = Vec<CacheOp>> {
 fn run_cache(producer: &dyn BrickProducer, limits: TreeLimits, ops: Vec<CacheOp>, seed: u64) -> Result<(), TestCaseError> {
     let mut rng = common::Rng(seed);
     let mut cache = VolumeCache::new(producer, limits).expect("cache");
+    // Chained requests (their tiles take only free slots) mixed with the rays' ones.
+    cache.set_chain_levels((seed % 3) as u32);
     let tl = producer.info().n.pow(3);
     let mut frame = 1u64;
     cache.begin_frame(frame);
@@ -104,6 +106,7 @@ fn run_cache(producer: &dyn BrickProducer, limits: TreeLimits, ops: Vec<CacheOp>
                     cache.touch_node(t * tl + c);
                     cache.request(t * tl + c);
                 }
+                cache.chain(Some(&UpToLevel(3)));
                 pending.extend(cache.take_requests(4, |_| 0.0));
             }
             CacheOp::Produce(k) => {
@@ -158,19 +161,26 @@ proptest! {
     }
 }
 
+/// A cache of 3 tiles over a noise cloud with the root's children inserted (frame 1),
+/// chaining `chain_levels`; returns it and the children's tile.
+fn root_children(cloud: &NoiseCloud, chain_levels: u32) -> (VolumeCache, u32) {
+    let mut cache = VolumeCache::new(cloud, TreeLimits { node_tiles: 3, brick_slots: 64 }).unwrap();
+    cache.set_chain_levels(chain_levels);
+    cache.begin_frame(1);
+    cache.request(0);
+    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
+    match cache.insert(&produce_children(cloud, node, key), cloud) {
+        Insert::Inserted { tile, .. } => (cache, tile),
+        other => panic!("root's children not inserted: {other:?}"),
+    }
+}
+
 /// A full pool of current data refuses the insertion; once the frame moves on, the oldest
 /// tile (with its subtree) makes room and its parent loses the pointer.
 #[test]
 fn full_pool_refuses_then_evicts_oldest() {
     let cloud = NoiseCloud { m: 4, max_level: 6, octaves: 2, ..NoiseCloud::default() };
-    let mut cache = VolumeCache::new(&cloud, TreeLimits { node_tiles: 3, brick_slots: 64 }).unwrap();
-    cache.begin_frame(1);
-    cache.request(0);
-    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
-    let tile = match cache.insert(&produce_children(&cloud, node, key), &cloud) {
-        Insert::Inserted { tile, .. } => tile,
-        other => panic!("root's children not inserted: {other:?}"),
-    };
+    let (mut cache, tile) = root_children(&cloud, 0);
     // Subdivide the first brick child of the root.
     let child = (0..8).map(|c| tile * 8 + c).find(|i| cache.tree.nodes.get(*i).brick_slot().is_some()).expect("a brick child");
     cache.request(child);
@@ -215,5 +225,45 @@ fn stale_production_is_dropped() {
     assert_eq!(cache.insert(&produced, &cloud), Insert::Stale);
     cache.request(0); // already has children: not a valid request
     assert!(cache.take_requests(8, |_| 0.0).is_empty());
+    cache.check().unwrap();
+}
+
+/// Chained requests (`StreamingConfig::chain_levels`): the children of an inserted tile that
+/// the LOD refines are requested without a ray asking, their tiles take only free slots —
+/// never evicting, never counted as a refusal — and a ray's request for one makes it the
+/// rays' (it may evict then).
+#[test]
+fn chained_tiles_take_only_free_slots() {
+    let cloud = NoiseCloud { m: 4, max_level: 6, octaves: 2, ..NoiseCloud::default() };
+    let (mut cache, tile) = root_children(&cloud, 2);
+    let bricks = (0..8).filter(|c| cache.tree.nodes.get(tile * 8 + c).brick_slot().is_some()).count();
+    assert!(bricks >= 2, "the test needs two brick children, found {bricks}");
+    assert_eq!(cache.chain(Some(&UpToLevel(0))), 0, "a policy that refines nothing chains nothing");
+    assert_eq!(cache.chain(Some(&UpToLevel(6))), 0, "each inserted tile chains once");
+    let (mut cache, tile) = root_children(&cloud, 2);
+    assert_eq!(cache.chain(Some(&UpToLevel(6))), bricks, "every brick child of the root is chained");
+    assert_eq!(cache.chained(), bricks);
+    // The first chained tile takes the last free tile slot.
+    let (a, ka) = cache.take_requests(1, |_| 0.0)[0];
+    assert!(matches!(cache.insert(&produce_children(&cloud, a, ka), &cloud), Insert::Inserted { .. }));
+    assert_eq!(cache.chained(), bricks - 1, "chained requests over the cap wait");
+    // The pools are full; a frame later nothing is protected, yet a chained tile evicts nothing.
+    cache.begin_frame(2);
+    cache.touch_tile(tile);
+    let before = cache.counters;
+    let (b, kb) = cache.take_requests(1, |_| 0.0)[0];
+    assert_ne!(a, b);
+    assert_eq!(cache.insert(&produce_children(&cloud, b, kb), &cloud), Insert::NoRoom);
+    assert_eq!((cache.counters.tiles_evicted, cache.counters.pool_full), (before.tiles_evicted, before.pool_full), "a chained tile neither evicts nor counts as a refusal");
+    assert_eq!(cache.counters.chained_dropped, before.chained_dropped + 1);
+    // A chained request in production that a ray then asks for is the rays': it evicts.
+    assert!(bricks >= 3, "the test needs three brick children, found {bricks}");
+    let (c, kc) = cache.take_requests(1, |_| 0.0)[0];
+    assert!(c != a && c != b);
+    cache.request(c);
+    match cache.insert(&produce_children(&cloud, c, kc), &cloud) {
+        Insert::Inserted { evicted_tiles, .. } => assert_eq!(evicted_tiles, 1, "the rays' request evicts the unused chained tile"),
+        other => panic!("a ray's request must be inserted: {other:?}"),
+    }
     cache.check().unwrap();
 }

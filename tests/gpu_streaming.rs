@@ -112,29 +112,37 @@ fn readback_is_a_small_fraction_of_raw_node_lists() {
     assert!(worst < raw, "the compacted node lists must be shorter than the raw lists");
 }
 
-/// H15: an opaque wall mesh in front of the cloud. After convergence nothing but the
-/// cloud's root is resident, and the still camera requests nothing.
+/// H15: an opaque wall mesh in front of the cloud. The mesh reaches the depth buffer a frame
+/// or two after the volume's root, and those first frames may ask for the root's children;
+/// nothing after them may be produced, and the still camera requests nothing. With one level
+/// per request (`chain_levels` 0) only the root and its children are resident; with chained
+/// requests the first frames' request also chains what the camera's LOD would refine were
+/// the wall not there — never more than the unobstructed view converges to.
 #[test]
 fn mesh_wall_hides_what_is_behind_it() {
-    let desc = small("cloud", SIZE);
-    let frame = stream(&desc, |world| {
-        let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
-        let grey = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color: Color::srgb(0.5, 0.5, 0.5), unlit: true, ..default() });
-        // Between the camera (z = 2.2) and the cloud, covering the whole view.
-        world.spawn((Mesh3d(mesh), MeshMaterial3d(grey), Transform::from_xyz(0.0, 0.3, 1.6).with_scale(Vec3::new(6.0, 6.0, 0.05))));
-    });
-    let last = frame.stream.last().unwrap();
-    let producing: Vec<u64> = frame.stream.iter().filter(|f| f.produced > 0).map(|f| f.frame).collect();
-    println!(
-        "behind the wall: {} bricks, {} nodes resident; converged at {:?}; frames that produced: {producing:?}",
-        last.resident_bricks, last.resident_nodes, frame.converged_at
-    );
-    assert!(frame.converged_at.is_some());
-    // The mesh reaches the depth buffer a frame or two after the volume's root: those first
-    // frames may ask for the root's children, nothing after them may be produced.
-    assert!(last.resident_bricks <= 1 + 8, "only the root and its children may be resident behind the wall: {}", last.resident_bricks);
-    assert!(producing.iter().all(|f| *f <= 6), "production continued behind the wall: frames {producing:?}");
-    assert!(frame.stream.iter().rev().take(3).all(|f| f.requests == 0));
+    let open = stream(&small("cloud", SIZE), |_| {});
+    let unobstructed = open.stream.last().unwrap().resident_bricks;
+    for chain_levels in [0, StreamingConfig::default().chain_levels] {
+        let mut desc = small("cloud", SIZE);
+        desc.streaming.chain_levels = chain_levels;
+        let frame = stream(&desc, |world| {
+            let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
+            let grey = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color: Color::srgb(0.5, 0.5, 0.5), unlit: true, ..default() });
+            // Between the camera (z = 2.2) and the cloud, covering the whole view.
+            world.spawn((Mesh3d(mesh), MeshMaterial3d(grey), Transform::from_xyz(0.0, 0.3, 1.6).with_scale(Vec3::new(6.0, 6.0, 0.05))));
+        });
+        let last = frame.stream.last().unwrap();
+        let producing: Vec<u64> = frame.stream.iter().filter(|f| f.produced > 0).map(|f| f.frame).collect();
+        println!(
+            "chain_levels {chain_levels}: behind the wall {} bricks, {} nodes resident ({unobstructed} bricks without it); converged at {:?}; frames that produced: {producing:?}",
+            last.resident_bricks, last.resident_nodes, frame.converged_at
+        );
+        assert!(frame.converged_at.is_some());
+        let bound = if chain_levels == 0 { 1 + 8 } else { unobstructed };
+        assert!(last.resident_bricks <= bound, "chain_levels {chain_levels}: {} bricks resident behind the wall, over {bound}", last.resident_bricks);
+        assert!(producing.iter().all(|f| *f <= 6), "production continued behind the wall: frames {producing:?}");
+        assert!(frame.stream.iter().rev().take(3).all(|f| f.requests == 0));
+    }
 }
 
 /// Fault F4 on the Bevy path: pools far smaller than the working set coarsen the cloud's

@@ -10,6 +10,7 @@ use std::path::Path;
 use common::flip;
 use gigavoxels::cache::stream::{render_exact, stream_cpu};
 use gigavoxels::cache::{FeedbackMode, StreamingConfig};
+use gigavoxels::production::noise::NoiseCloud;
 use gigavoxels::production::shapes::{Geometry, Shape};
 use gigavoxels::reference::render::render_cpu;
 use gigavoxels::scene::load::{build_scene, stream_scene};
@@ -19,6 +20,7 @@ use gigavoxels::structure::TreeLimits;
 const SIZE: u32 = 48;
 /// Frames a still camera may take to converge at SIZE² with 2 frames of feedback latency.
 const MAX_FRAMES: u32 = 40;
+
 
 fn small(name: &str) -> SceneDesc {
     let mut d = builtin::scene(name).unwrap();
@@ -210,5 +212,94 @@ fn exact_mode_gives_the_preloaded_image() {
         let worst = image.pixels.iter().zip(&reference.pixels).map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max)).fold(0.0f32, f32::max);
         println!("{name}: exact mode in {passes} passes, FLIP {mean:.5}/{p95:.5}, worst |Δ| {worst:.2e}");
         assert!(mean <= 0.002, "{name}: exact-mode image differs from the preload: FLIP {mean}");
+    }
+}
+
+/// Chained requests (issue 15, `StreamingConfig::chain_levels`): the children of a tile a ray
+/// asked for that the camera's LOD refines are requested at once, so a still camera starting
+/// from empty pools converges in fewer feedback round trips, to the same picture (what is
+/// chained beyond the rays' needs is never drawn: at convergence every ray stops by its LOD).
+#[test]
+fn chained_requests_converge_sooner_to_the_same_picture() {
+    for name in ["sphere", "cloud", "default"] {
+        let mut runs = Vec::new();
+        for levels in [0, 2] {
+            let mut desc = small(name);
+            desc.streaming.chain_levels = levels;
+            let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
+            let (image, frames) = stream_cpu(&mut volumes, &desc.camera, &desc.settings, &desc.streaming, FeedbackMode::UsageStamps, MAX_FRAMES, 2);
+            let converged = frames.iter().rposition(|f| f.requests > 0 || f.produced > 0).and_then(|i| frames.get(i + 1).map(|f| f.frame));
+            let produced: u64 = frames.iter().map(|f| f.produced).sum();
+            for v in &volumes {
+                v.cache.check().unwrap();
+            }
+            runs.push((image, converged, produced));
+        }
+        let ((plain, f0, p0), (chained, f2, p2)) = (&runs[0], &runs[1]);
+        let (mean, _) = flip(plain, chained);
+        let diff = plain.pixels.iter().zip(&chained.pixels).map(|(a, b)| (0..4).map(|c| (a[c] - b[c]).abs()).fold(0f32, f32::max)).fold(0f32, f32::max);
+        println!("{name}: converged at frame {f0:?} → {f2:?} with 2 chained levels; bricks produced {p0} → {p2}; largest pixel difference {diff:.2e}, FLIP {mean:.5}");
+        let (f0, f2) = (f0.expect("converges unchained"), f2.expect("converges chained"));
+        assert!(f2 < f0, "{name}: chaining must converge sooner ({f2} vs {f0} frames)");
+        assert!(diff <= 1e-6, "{name}: the chained stream converged to another picture (largest difference {diff})");
+        // What is chained beyond the rays' needs: measured none here (120, 40, 72 bricks both ways).
+        assert!(*p2 as f64 <= *p0 as f64 * 1.1, "{name}: chaining produced {p2} bricks where the rays' own requests made {p0}");
+    }
+}
+
+/// Node lists (paper §6.1.1): a ray reports at most LIST_LEN uses a frame, a 2×2 package
+/// 4·LIST_LEN; the window of uses shifts every 4 frames over LIST_WINDOWS, so within
+/// 4·LIST_WINDOWS frames every node among the first 4·LIST_LEN·LIST_WINDOWS visits of every
+/// ray is reported — before, visits past the first 48 of a package never were.
+#[test]
+fn node_lists_report_later_visits_in_later_frames() {
+    use gigavoxels::cache::stream::render_with_feedback;
+    use gigavoxels::cache::{LIST_LEN, LIST_WINDOWS};
+    use gigavoxels::reference::render::{for_each_pixel, trace_volume, volume_hits};
+    use std::sync::Mutex;
+    // A thin cloud refined to 64 leaves a side: rays cross more than 4·LIST_LEN nodes.
+    let mut desc = small("cloud");
+    let thin = NoiseCloud { m: 4, max_level: 6, octaves: 2, sigma: 0.5, ..NoiseCloud::default() };
+    desc.volumes[0].producer = ProducerDesc::Noise(thin);
+    (desc.settings.width, desc.settings.height, desc.settings.lod_bias) = (16, 16, 0.4);
+    desc.camera.fov_y_degrees = 2.0;
+    let scene = build_scene(desc.clone(), Path::new(".")).unwrap();
+    let (frame, settings) = (desc.camera.frame().unwrap(), &desc.settings);
+    let visits: Vec<Mutex<Vec<(usize, u32)>>> = (0..settings.width * settings.height).map(|_| Mutex::new(Vec::new())).collect();
+    for_each_pixel(&frame, settings, |pixel, ray| {
+        let mut acc = gigavoxels::reference::raycast::Accum::default();
+        let mut stats = gigavoxels::reference::raycast::RayStats::default();
+        let mut list = visits[pixel as usize].lock().unwrap();
+        for hit in volume_hits(&scene.volumes, ray, settings.lod_bias) {
+            trace_volume(&scene.volumes[hit.volume], &hit.ray, -ray.dir, settings, &mut acc, &mut stats, |v| {
+                list.push((hit.volume, v.index));
+                true
+            });
+            if 1.0 - acc.transmittance >= settings.opacity_threshold {
+                break;
+            }
+        }
+        (acc, stats)
+    });
+    let visits: Vec<Vec<(usize, u32)>> = visits.into_iter().map(|m| m.into_inner().unwrap()).collect();
+    let frames = 4 * LIST_WINDOWS as u64;
+    let mut reported: Vec<std::collections::BTreeSet<u32>> = vec![Default::default(); scene.volumes.len()];
+    for f in 0..frames {
+        let (_, fb, ..) = render_with_feedback(&scene.volumes, &frame, settings, FeedbackMode::NodeLists, f);
+        for (r, v) in reported.iter_mut().zip(&fb) {
+            assert!(v.requests.is_empty(), "the preloaded tree is refined to the camera's LOD: no requests");
+            r.extend(&v.nodes);
+        }
+    }
+    let first = 4 * LIST_LEN as usize;
+    let covered = first * LIST_WINDOWS as usize;
+    let later: usize = visits.iter().map(|v| v.len().clamp(first, covered) - first).sum();
+    let longest = visits.iter().map(Vec::len).max().unwrap();
+    println!("longest ray {longest} visits; {later} visits past the first {first} of a ray; {} nodes reported in {frames} frames", reported.iter().map(|r| r.len()).sum::<usize>());
+    assert!(later > 0, "the view must have rays of more than {first} visits (longest {longest})");
+    for (p, v) in visits.iter().enumerate() {
+        for (k, &(vol, index)) in v.iter().take(covered).enumerate() {
+            assert!(reported[vol].contains(&index), "pixel {p}: visit {k} (volume {vol} node {index}) was never reported in {frames} frames");
+        }
     }
 }

@@ -123,26 +123,45 @@ fn stamp_brick(vol: GpuVolume, q: QueueEntry) {
 // entries, `global node + 1` with bit 31 = "subdivide", written to 3 Rgba32Uint targets by
 // the fragment entry. The rays of a 2×2 package record different slices of the nodes they
 // traverse (visit k is kept by the ray whose slice is k mod 4); the slice rotates with the
-// frame, a temporal window of 4 frames. CPU twin: src/cache/stream.rs (NodeLists).
+// frame, a temporal window of 4 frames. The uses go into a FIFO (a ring over the entries
+// the requests leave) and the ray stops pushing after LIST_LEN·(window + 1) of them: in
+// window 0 it keeps its first LIST_LEN, in window w the LIST_LEN before that bound, so a
+// ray of more than 4·LIST_LEN visits reports its later nodes in later frames, and a
+// shorter one still reports its last ones (the window shifts every 4 frames over
+// LIST_WINDOWS). Requests fill the entries from the last one down, outranking uses.
+// CPU twin: src/cache/stream.rs (`NodeList`).
 const LIST_LEN: u32 = #{GV_LIST_LEN}u;
 var<private> node_list: array<u32, LIST_LEN>;
-var<private> node_list_len: u32;
 var<private> list_slice: u32;
 var<private> list_visits: u32;
+// Uses pushed, the bound on them, and requests written.
+var<private> list_uses: u32;
+var<private> list_stop: u32;
+var<private> list_requests: u32;
 
-fn list_push(e: u32) {
-    if node_list_len < LIST_LEN {
-        node_list[node_list_len] = e;
-        node_list_len += 1u;
-    } else if (e & 0x80000000u) != 0u {
-        node_list[LIST_LEN - 1u] = e; // a request outranks a use
+fn list_push_use(e: u32) {
+    if list_uses < list_stop {
+        let ring = LIST_LEN - list_requests;
+        if ring > 0u {
+            node_list[list_uses % ring] = e;
+        }
+        list_uses += 1u;
     }
 }
 
-fn begin_node_list(slice: u32) {
-    node_list_len = 0u;
+fn list_push_request(e: u32) {
+    if list_requests < LIST_LEN {
+        node_list[LIST_LEN - 1u - list_requests] = e;
+        list_requests += 1u;
+    }
+}
+
+fn begin_node_list(slice: u32, window: u32) {
     list_visits = 0u;
     list_slice = slice;
+    list_uses = 0u;
+    list_stop = LIST_LEN * (window + 1u);
+    list_requests = 0u;
     for (var i = 0u; i < LIST_LEN; i++) {
         node_list[i] = 0u;
     }
@@ -543,11 +562,11 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
 #endif
 #ifdef GV_NODE_LISTS
         if request && !requested {
-            list_push((vol.node_offset + index + 1u) | 0x80000000u);
+            list_push_request((vol.node_offset + index + 1u) | 0x80000000u);
             requested = true;
         }
         if list_visits % 4u == list_slice {
-            list_push(vol.node_offset + index + 1u);
+            list_push_use(vol.node_offset + index + 1u);
         }
         list_visits += 1u;
 #endif

@@ -43,11 +43,13 @@ pub struct LodControl {
     probing: u32,
     /// The last probe from this scale failed.
     proven: bool,
+    /// The camera (eye, forward) the proof was made for.
+    view: Option<([f64; 3], [f32; 3])>,
 }
 
 impl Default for LodControl {
     fn default() -> Self {
-        LodControl { scale: 1.0, hold: 0, calm: 0, wait: BASE_WAIT, probing: 0, proven: false }
+        LodControl { scale: 1.0, hold: 0, calm: 0, wait: BASE_WAIT, probing: 0, proven: false, view: None }
     }
 }
 
@@ -65,6 +67,17 @@ impl LodControl {
     /// The scale will not change while the view stays as it is (see the module docs).
     pub fn settled(&self) -> bool {
         self.hold == 0 && self.probing == 0 && (self.scale <= 1.0 || self.proven || self.scale >= MAX_SCALE)
+    }
+
+    /// The camera of this frame: a failed probe proves a scale only for the view it was made
+    /// in, so a moved camera probes down again after the base wait (a stream that converges
+    /// within a few frames of a move otherwise kept the last view's coarser scale).
+    pub fn view(&mut self, eye: [f64; 3], forward: [f32; 3]) {
+        if self.view.is_some_and(|v| v != (eye, forward)) {
+            self.proven = false;
+            self.wait = BASE_WAIT;
+        }
+        self.view = Some((eye, forward));
     }
 
     /// At the cap and still refusing: the pools cannot hold even the coarsest view allowed.

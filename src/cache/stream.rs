@@ -17,17 +17,20 @@ use std::time::Instant;
 use bevy::math::{Affine3A, DAffine3, Vec3};
 
 use super::lod_control::LodControl;
+pub use super::node_list::{LIST_LEN, LIST_WINDOWS, NODE_LIST_WINDOW, list_slice, list_window};
+use super::node_list::NodeList;
 use super::ram_tier::{DEFAULT_RAM_TIER_BYTES, RamTier, next_volume_key, produce_tile};
 use super::volume_cache::{Insert, ProducedTile, VolumeCache};
 use crate::production::BrickProducer;
 use crate::reference::camera::{Camera, CameraFrame};
+use crate::reference::preload::{CameraLod, CentreLod};
 use crate::reference::image::Image;
 use crate::reference::instance::{VolumeInstance, affine_f64, volume_frames};
 use crate::reference::raycast::{Accum, NO_SLOT, RayStats};
 use crate::reference::render::{for_each_pixel, trace_volume, volume_hits};
 use crate::reference::settings::RenderSettings;
 use crate::reference::transfer::{PreIntegratedTable, TransferFunction};
-use crate::structure::{NodeKey, TreeError, TreeLimits};
+use crate::structure::{NodeKey, RefinePolicy, TreeError, TreeLimits};
 
 /// How much a frame may change.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -63,6 +66,12 @@ pub struct StreamingConfig {
     /// shifts the rounding of its texture coordinates (one pixel of the default scene at 64²
     /// moved by 6e-3 between two runs). Default false: a slow producer never holds a frame.
     pub deterministic: bool,
+    /// Levels below a ray's request that are requested at once where the camera's LOD
+    /// refines them (`super::volume_cache` `chain`): a view `D` levels deeper than what is
+    /// resident converges in about `D / (1 + chain_levels)` feedback round trips instead of
+    /// `D`. Chained tiles take only free slots. 0: one level per request, as the paper.
+    /// Default 2.
+    pub chain_levels: u32,
 }
 
 impl StreamingConfig {
@@ -89,6 +98,7 @@ impl Default for StreamingConfig {
             gpu_producers: false,
             ram_tier_bytes: DEFAULT_RAM_TIER_BYTES,
             deterministic: false,
+            chain_levels: 2,
         }
     }
 }
@@ -166,19 +176,6 @@ pub enum FeedbackMode {
     NodeLists,
 }
 
-/// Entries of a ray's node list in node-list feedback (3 Rgba32Uint targets × 4). Shared
-/// by this twin, the GPU pass (shader def `GV_LIST_LEN`) and the list compaction.
-pub const LIST_LEN: u32 = 12;
-
-/// Frames of use that protect data in node-list mode (its slices rotate over 4 frames).
-pub const NODE_LIST_WINDOW: u64 = 4;
-
-/// Which slice of its visits the ray of pixel `(x, y)` records in node-list mode at `frame`
-/// (the 2×2 package position, rotated every frame: a temporal window of 4 frames).
-pub fn list_slice(x: u32, y: u32, frame: u64) -> u32 {
-    (((x & 1) + 2 * (y & 1)) as u64 + frame) as u32 % 4
-}
-
 /// What the rays of one frame said about one volume (sorted, deduplicated).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct VolumeFeedback {
@@ -216,7 +213,8 @@ pub fn render_with_feedback(
         let mut acc = Accum::default();
         let mut stats = RayStats::default();
         let slice = list_slice(pixel % settings.width, pixel / settings.width, frame_no);
-        let (mut list_len, mut visits) = (0usize, 0u32);
+        let mut list = NodeList::new(list_window(frame_no));
+        let mut visits = 0u32;
         for hit in volume_hits(volumes, ray, settings.lod_bias) {
             let v = &volumes[hit.volume];
             let tl = v.tree.info.n.pow(3);
@@ -233,15 +231,12 @@ pub fn render_with_feedback(
                         }
                     }
                     FeedbackMode::NodeLists => {
-                        // The twin of list_push: a request takes the last entry of a full list.
                         if visit.request && !requested {
-                            local.requests.insert(visit.index);
+                            list.push_request((hit.volume, visit.index, true));
                             requested = true;
-                            list_len = (list_len + 1).min(LIST_LEN as usize);
                         }
-                        if visits % 4 == slice && list_len < LIST_LEN as usize {
-                            local.nodes.insert(visit.index);
-                            list_len += 1;
+                        if visits % 4 == slice {
+                            list.push_use((hit.volume, visit.index, false));
                         }
                         visits += 1;
                     }
@@ -249,12 +244,19 @@ pub fn render_with_feedback(
                 true
             });
             let mut g = sets[hit.volume].lock().unwrap();
-            g.nodes.extend(local.nodes);
             g.tiles.extend(local.tiles);
             g.bricks.extend(local.bricks);
             g.requests.extend(local.requests);
             if 1.0 - acc.transmittance >= settings.opacity_threshold {
                 break;
+            }
+        }
+        for &(vi, index, request) in list.entries.iter().flatten() {
+            let mut g = sets[vi].lock().unwrap();
+            if request {
+                g.requests.insert(index);
+            } else {
+                g.nodes.insert(index);
             }
         }
         (acc, stats)
@@ -326,9 +328,33 @@ pub fn screen_score(frame: &CameraFrame, world_from_volume: &Affine3A, n: u32, k
     to.dot(frame.forward).clamp(-1.0, 1.0).acos()
 }
 
+/// The camera as the streaming steps see it: its frame orders the requests
+/// ([`screen_score`]); its pixel size and LOD bias chain them (the LOD each volume's
+/// chained requests refine to, [`crate::reference::preload::CameraLod`]).
+#[derive(Clone, Copy, Debug)]
+pub struct RequestView {
+    pub frame: CameraFrame,
+    pub width: u32,
+    pub height: u32,
+    pub lod_bias: f32,
+}
+
+impl RequestView {
+    pub fn new(frame: CameraFrame, settings: &RenderSettings) -> Self {
+        RequestView { frame, width: settings.width, height: settings.height, lod_bias: settings.lod_bias }
+    }
+
+    /// The LOD the camera wants of `v`, at the volume's current LOD scale (fault F4).
+    pub fn lod(&self, v: &StreamedVolume) -> CameraLod {
+        let info = v.cache.info();
+        CameraLod::new(self.frame, v.placement, self.width, self.height, self.lod_bias * v.lod.scale(), info.n, info.m)
+    }
+}
+
 /// Applies one frame's feedback to every cache: LRU update, requests, production (on the
-/// calling thread, within the time budget) and insertion within the upload cap; drains the
-/// changes as the upload would.
+/// calling thread, within the time budget) and insertion within the upload cap, then the
+/// chained requests of what was inserted (`chain_levels`), produced in the same frame while
+/// the caps allow; drains the changes as the upload would.
 /// `frame_no` is the frame the feedback was rendered in, `now` the frame being built, `window`
 /// how many recent frames of use protect data (1 for usage stamps,
 /// [`NODE_LIST_WINDOW`] for node lists).
@@ -338,7 +364,7 @@ pub fn apply_feedback(
     frame_no: u64,
     now: u64,
     window: u64,
-    camera: &CameraFrame,
+    view: &RequestView,
     config: &StreamingConfig,
 ) -> StreamFrame {
     let mut out = StreamFrame { frame: frame_no, lod_scale: 1.0, lod_settled: true, ..Default::default() };
@@ -347,6 +373,8 @@ pub fn apply_feedback(
         v.cache.begin_frame(frame_no);
         v.cache.set_now(now);
         v.cache.set_window(window);
+        v.cache.set_chain_levels(config.chain_levels);
+        v.lod.view(view.frame.position.to_array(), view.frame.forward.to_array());
         for &i in &fb.nodes {
             v.cache.touch_node(i);
         }
@@ -359,31 +387,43 @@ pub fn apply_feedback(
         for &r in &fb.requests {
             v.cache.request(r);
         }
-        let (n, xf) = (v.cache.info().n, v.world_from_volume);
-        let taken = v.cache.take_requests(config.max_requests, |k| screen_score(camera, &xf, n, k));
-        out.requests += taken.len() as u64;
+        let (n, xf, lod) = (v.cache.info().n, v.world_from_volume, CentreLod(view.lod(v)));
         let start = Instant::now();
         let mut budget = config.max_upload_bytes;
-        for (i, &(node, key)) in taken.iter().enumerate() {
-            let produced: ProducedTile = v.produce(node, key, false);
-            if produced.from_ram {
-                out.ram_hits += 1;
-            } else {
-                out.ram_misses += 1;
-            }
-            let bytes = v.cache.upload_bytes(&produced);
-            // The caps bind from the second insertion on, so a cap below one tile still progresses.
-            let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
-            if i > 0 && (bytes > budget || over_time) {
-                for &(rest, _) in &taken[i..] {
-                    v.cache.cancel(rest);
-                }
+        let (mut room, mut first) = (config.max_requests, true);
+        'frame: while room > 0 {
+            let taken = v.cache.take_requests(room, |k| screen_score(&view.frame, &xf, n, k));
+            if taken.is_empty() {
                 break;
             }
-            if let Insert::Inserted { .. } = v.cache.insert(&produced, v.producer.as_ref()) {
-                budget = budget.saturating_sub(bytes);
+            room -= taken.len();
+            out.requests += taken.len() as u64;
+            for (i, &(node, key)) in taken.iter().enumerate() {
+                let produced: ProducedTile = v.produce(node, key, false);
+                if produced.from_ram {
+                    out.ram_hits += 1;
+                } else {
+                    out.ram_misses += 1;
+                }
+                let bytes = v.cache.upload_bytes(&produced);
+                // The caps bind from the second insertion on, so a cap below one tile still progresses.
+                let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
+                if !first && (bytes > budget || over_time) {
+                    for &(rest, _) in &taken[i..] {
+                        v.cache.cancel(rest);
+                    }
+                    break 'frame;
+                }
+                first = false;
+                if let Insert::Inserted { .. } = v.cache.insert(&produced, v.producer.as_ref()) {
+                    budget = budget.saturating_sub(bytes);
+                }
+            }
+            if v.cache.chain(Some(&lod as &dyn RefinePolicy)) == 0 {
+                break;
             }
         }
+        v.cache.chain(Some(&lod as &dyn RefinePolicy));
         let (tiles, slots) = v.cache.take_dirty();
         out.upload_bytes += tiles.len() as u64 * n.pow(3) as u64 * 8 + slots.len() as u64 * v.cache.brick_bytes();
         let after = v.cache.counters;
@@ -434,7 +474,7 @@ pub fn stream_cpu(
         if queue.len() > latency {
             let (ff, fb, stats, threads, render_ms) = queue.pop_front().unwrap();
             let window = if mode == FeedbackMode::NodeLists { NODE_LIST_WINDOW } else { 1 };
-            let report = apply_feedback(volumes, &fb, ff, f, window, &frame, config);
+            let report = apply_feedback(volumes, &fb, ff, f, window, &RequestView::new(frame, settings), config);
             reports.push(StreamFrame {
                 nodes_visited: stats.nodes,
                 node_fetches: stats.fetches,

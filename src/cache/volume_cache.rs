@@ -29,6 +29,7 @@
 
 use std::collections::{BTreeSet, HashMap, HashSet};
 
+mod chain;
 mod check;
 
 use super::lru::Lru;
@@ -52,6 +53,9 @@ pub enum Insert {
     Stale,
     /// Every evictable slot is in current use: nothing done.
     PoolFull,
+    /// A chained tile (no ray asked for it yet) found no free slots: dropped, nothing
+    /// evicted (`chain`).
+    NoRoom,
     /// The producer failed: the tile is tried again later (`super::retry`).
     Retry,
     /// The producer failed for the last time: the parent is now terminal (drawn with its
@@ -72,6 +76,8 @@ pub struct CacheCounters {
     pub failed: u64,
     /// Failed productions to be tried again.
     pub retried: u64,
+    /// Chained tiles dropped for want of free slots.
+    pub chained_dropped: u64,
 }
 
 /// The resident tree of one volume and its two LRU pools.
@@ -94,6 +100,7 @@ pub struct VolumeCache {
     retries: Retries,
     requests: Vec<u32>,
     requested: HashSet<u32>,
+    chain: chain::Chain,
     dirty_tiles: BTreeSet<u32>,
     dirty_slots: BTreeSet<u32>,
     frame: u64,
@@ -135,6 +142,7 @@ impl VolumeCache {
             retries: Retries::default(),
             requests: Vec::new(),
             requested: HashSet::new(),
+            chain: chain::Chain::default(),
             dirty_tiles: BTreeSet::new(),
             dirty_slots: BTreeSet::new(),
             frame: 0,
@@ -165,6 +173,10 @@ impl VolumeCache {
     }
     /// Starts applying the feedback of `frame` (frames only grow).
     pub fn begin_frame(&mut self, frame: u64) {
+        if frame > self.frame {
+            // The previous feedback frame's touches are in: judge the guesses uploaded before it.
+            self.chain_judge(self.frame);
+        }
         self.frame = self.frame.max(frame);
         self.now = self.now.max(self.frame);
         self.requests.clear();
@@ -231,6 +243,7 @@ impl VolumeCache {
 
     /// Stamps `tile` and all its ancestor tiles with the current frame.
     pub fn touch_tile(&mut self, tile: u32) {
+        self.chain_used(tile);
         self.touch_tile_at(tile, self.frame);
     }
 
@@ -286,12 +299,11 @@ impl VolumeCache {
     /// Records a subdivision request for node `index`; ignored unless the node is resident,
     /// holds a brick, is not terminal, has no child tile and is not in production.
     pub fn request(&mut self, index: u32) {
-        let tl = self.tile_len();
-        if index as usize >= self.tree.nodes.nodes().len() || !self.tiles.is_used(index / tl) || (index % tl != 0 && index / tl == 0) {
+        if self.pending.contains(&index) {
+            self.promote(index);
             return;
         }
-        let node = self.tree.nodes.get(index);
-        if node.is_constant() || node.is_terminal() || node.child_tile() != 0 || self.pending.contains(&index) {
+        if !self.can_request(index) {
             return;
         }
         let key = self.tree.keys[index as usize];
@@ -306,22 +318,6 @@ impl VolumeCache {
         if self.requested.insert(index) {
             self.requests.push(index);
         }
-    }
-
-    /// This frame's valid requests: coarser levels first, then by `score` (lower first),
-    /// at most `max`; they become pending until inserted or dropped.
-    pub fn take_requests(&mut self, max: usize, score: impl Fn(NodeKey) -> f32) -> Vec<(u32, NodeKey)> {
-        let mut list: Vec<(u32, NodeKey, f32)> = self.requests.drain(..).map(|i| (i, self.tree.keys[i as usize], 0.0)).collect();
-        self.requested.clear();
-        for e in &mut list {
-            e.2 = score(e.1);
-        }
-        list.sort_by(|a, b| a.1.level.cmp(&b.1.level).then(a.2.total_cmp(&b.2)).then(a.0.cmp(&b.0)));
-        list.truncate(max);
-        for e in &list {
-            self.pending.insert(e.0);
-        }
-        list.into_iter().map(|(i, k, _)| (i, k)).collect()
     }
 
     /// Tiles whose production failed and waits for another attempt.
@@ -339,6 +335,7 @@ impl VolumeCache {
     /// Forgets a pending request without inserting (a dropped production).
     pub fn cancel(&mut self, index: u32) {
         self.pending.remove(&index);
+        self.requeue_chained(index);
     }
 
     /// Bytes a produced tile uploads: its nodes, its new bricks and the parent's tile.
@@ -354,6 +351,7 @@ impl VolumeCache {
     /// Makes a produced tile resident under its parent, evicting as needed.
     pub fn insert(&mut self, produced: &ProducedTile, producer: &dyn BrickProducer) -> Insert {
         self.pending.remove(&produced.parent);
+        let chain = self.chain.pending.remove(&produced.parent);
         let tl = self.tile_len();
         let parent = produced.parent;
         let parent_tile = parent / tl;
@@ -377,6 +375,10 @@ impl VolumeCache {
             self.counters.failed += 1;
             self.make_terminal(parent);
             return Insert::Failed;
+        }
+        if chain.is_some_and(|c| !c.asked) && self.no_room_for_chained(&produced.children) {
+            self.counters.chained_dropped += 1;
+            return Insert::NoRoom;
         }
         let ancestors = self.ancestor_tiles(parent_tile);
         // The tile slot.
@@ -438,6 +440,14 @@ impl VolumeCache {
         self.counters.tiles_inserted += 1;
         self.counters.bricks_produced += bricks as u64;
         self.retries.succeeded(produced.parent_key);
+        if let Some(c) = chain {
+            if !c.asked {
+                self.chain_guess(tile, self.new_stamp());
+            }
+            if c.left > 0 {
+                self.chain.inserted.push((tile, c.left));
+            }
+        }
         Insert::Inserted { tile, bricks, evicted_tiles: evicted }
     }
 
@@ -534,6 +544,7 @@ impl VolumeCache {
         let mut stack = vec![tile];
         let mut freed = 0;
         while let Some(t) = stack.pop() {
+            self.chain_evicted(t);
             for c in 0..tl {
                 let index = t * tl + c;
                 let node = self.tree.nodes.get(index);
@@ -546,6 +557,7 @@ impl VolumeCache {
                     }
                 }
                 self.pending.remove(&index);
+                self.chain.pending.remove(&index);
                 std::sync::Arc::make_mut(&mut self.tree).nodes.set(index, GpuNode::EMPTY);
             }
             self.tile_parent[t as usize] = NONE;

@@ -33,9 +33,12 @@ impl CameraLod {
     }
 }
 
-impl RefinePolicy for CameraLod {
+impl CameraLod {
+    /// Whether the camera wants `key` refined: by the footprint at its nearest point (the
+    /// preload's conservative test: at least as deep as any ray), or at its centre
+    /// (`at_centre`: as deep as a typical ray through it).
     // In f64, like the camera: a deep zoom refines nodes 2^-40 wide next to the eye.
-    fn refine(&self, key: NodeKey) -> bool {
+    pub fn wants(&self, key: NodeKey, at_centre: bool) -> bool {
         let size = key.size(self.n);
         let centre_local = DVec3::from(key.min_corner(self.n)) + DVec3::splat(0.5 * size);
         let m3 = self.placement.matrix3;
@@ -52,7 +55,26 @@ impl RefinePolicy for CameraLod {
                 return false;
             }
         }
-        let nearest = (dist - radius).max(self.frame.near as f64);
-        size / self.m as f64 * s_max > self.slope as f64 * nearest
+        let distance = if at_centre { dist } else { dist - radius };
+        size / self.m as f64 * s_max > self.slope as f64 * distance.max(self.frame.near as f64)
+    }
+}
+
+impl RefinePolicy for CameraLod {
+    fn refine(&self, key: NodeKey) -> bool {
+        self.wants(key, false)
+    }
+}
+
+/// The camera's LOD at the node's centre: the chained requests' test
+/// (`crate::cache::volume_cache`'s `chain`). The nearest point's test chains what the rays do
+/// not reach: measured at 48² (CPU twin, 2 chained levels), the cloud's stream produced 72
+/// bricks where its rays use 40; at the centre it produced 40, as did the sphere (120) and
+/// the default scene (72) against their unchained streams.
+pub struct CentreLod(pub CameraLod);
+
+impl RefinePolicy for CentreLod {
+    fn refine(&self, key: NodeKey) -> bool {
+        self.0.wants(key, true)
     }
 }

@@ -2,7 +2,7 @@
 //! Float constants travel as their bit patterns (`bitcast<f32>(#{NAME_BITS}u)`), so the
 //! GPU uses exactly the CPU's value.
 
-use crate::cache::LIST_LEN;
+use crate::cache::{LIST_LEN, LIST_WINDOWS};
 use crate::reference::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS};
 use crate::reference::raycast::{MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
 use crate::structure::APRON;
@@ -42,5 +42,6 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("GV_COMPACT_WORKGROUP", COMPACT_WORKGROUP),
         ("GV_COMPACT_HEADER", COMPACT_HEADER),
         ("GV_LIST_LEN", LIST_LEN),
+        ("GV_LIST_WINDOWS", LIST_WINDOWS),
     ]
 }
