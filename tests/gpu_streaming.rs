@@ -117,14 +117,22 @@ fn readback_is_a_small_fraction_of_raw_node_lists() {
 /// nothing after them may be produced, and the still camera requests nothing. With one level
 /// per request (`chain_levels` 0) only the root and its children are resident; with chained
 /// requests the first frames' request also chains what the camera's LOD would refine were
-/// the wall not there — never more than the unobstructed view converges to.
+/// the wall not there — never more than the unobstructed view converges to. Deterministic
+/// streaming: each frame waits for the tasks it started, so the chain's production ends in
+/// the frames that asked for it whatever the machine's load (with the time budget it spread
+/// over frames 3–5 in one run and 4–7 in another).
 #[test]
 fn mesh_wall_hides_what_is_behind_it() {
-    let open = stream(&small("cloud", SIZE), |_| {});
-    let unobstructed = open.stream.last().unwrap().resident_bricks;
-    for chain_levels in [0, StreamingConfig::default().chain_levels] {
+    let cloud = |chain_levels| {
         let mut desc = small("cloud", SIZE);
         desc.streaming.chain_levels = chain_levels;
+        desc.streaming.deterministic = true;
+        desc
+    };
+    let open = stream(&cloud(StreamingConfig::default().chain_levels), |_| {});
+    let unobstructed = open.stream.last().unwrap().resident_bricks;
+    for chain_levels in [0, StreamingConfig::default().chain_levels] {
+        let desc = cloud(chain_levels);
         let frame = stream(&desc, |world| {
             let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
             let grey = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color: Color::srgb(0.5, 0.5, 0.5), unlit: true, ..default() });

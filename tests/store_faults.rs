@@ -177,6 +177,12 @@ fn a_level_that_fails_for_good_is_given_up_and_not_read_again() {
     // Close to the data, so the finest level (dataset 0) is asked for.
     desc.camera.position = [-0.23, -0.32, 0.25];
     desc.camera.look_at = [-0.23, -0.32, -0.35];
+    // The rays' own requests only: a chained request (a guess) whose read fails is held back
+    // like any other, but the rays may never ask for that tile again, so it is retried fewer
+    // than MAX_TILE_ATTEMPTS times and never given up, and the counters below could not tell
+    // its attempts from those of the given-up tiles (measured with 2 chained levels: 129
+    // retried attempts for 30 tiles given up, 9 more than 30·3).
+    desc.streaming.chain_levels = 0;
     let flaky = Flaky::new(&root);
     let mut volumes = streamed_through(&desc, &root, flaky.clone());
     flaky.broken.lock().unwrap().push("0/c/".into());

@@ -226,6 +226,9 @@ fn chained_requests_converge_sooner_to_the_same_picture() {
         for levels in [0, 2] {
             let mut desc = small(name);
             desc.streaming.chain_levels = levels;
+            // No time budget: a frame produces all it takes (a frame over budget drops its
+            // leftover guesses, which would make this depend on the machine's speed).
+            desc.streaming.deterministic = true;
             let mut volumes = stream_scene(&desc, Path::new(".")).unwrap();
             let (image, frames) = stream_cpu(&mut volumes, &desc.camera, &desc.settings, &desc.streaming, FeedbackMode::UsageStamps, MAX_FRAMES, 2);
             let converged = frames.iter().rposition(|f| f.requests > 0 || f.produced > 0).and_then(|i| frames.get(i + 1).map(|f| f.frame));

@@ -419,11 +419,16 @@ pub fn apply_feedback(
                     budget = budget.saturating_sub(bytes);
                 }
             }
-            if v.cache.chain(Some(&lod as &dyn RefinePolicy)) == 0 {
+            let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
+            if v.cache.chain(Some(&lod as &dyn RefinePolicy)) == 0 || over_time {
                 break;
             }
         }
         v.cache.chain(Some(&lod as &dyn RefinePolicy));
+        if !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms {
+            // Guesses are for fast producers: what did not fit this frame is dropped.
+            v.cache.drop_chained();
+        }
         let (tiles, slots) = v.cache.take_dirty();
         out.upload_bytes += tiles.len() as u64 * n.pow(3) as u64 * 8 + slots.len() as u64 * v.cache.brick_bytes();
         let after = v.cache.counters;

@@ -106,6 +106,10 @@ pub(super) fn collect_production(
             let out_of_time = !config.deterministic && std::time::Instant::now() >= deadline;
             let room = config.max_requests.saturating_sub(s.taken.max(s.tasks.in_flight + s.ready.len()));
             if chained == 0 || out_of_time || room == 0 || !s.ready.is_empty() {
+                if out_of_time {
+                    // Guesses are for fast producers: what did not fit this frame is dropped.
+                    s.volume.cache.drop_chained();
+                }
                 break;
             }
             let spawned = spawn_requests(s, room, view.as_ref(), &threads, config.gpu_producers);

@@ -172,6 +172,12 @@ impl VolumeCache {
         }
     }
 
+    /// Forgets the chained requests not taken yet (a frame that ran out of time: a slow
+    /// producer does not spend later frames on guesses; the rays ask for what they need).
+    pub fn drop_chained(&mut self) {
+        self.chain.queue.clear();
+    }
+
     /// Chained requests waiting to be taken.
     pub fn chained(&self) -> usize {
         self.chain.queue.len()
