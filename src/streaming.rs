@@ -33,9 +33,7 @@ use bevy::render::storage::ShaderBuffer;
 use bevy::render::{ExtractSchedule, MainWorld, RenderApp};
 
 use crate::cache::{NODE_LIST_WINDOW, ProducedTile, RamTier, StreamedVolume};
-use crate::components::{
-    GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, VolumeError, VolumePool, VolumeProducer, VoxelCamera, VoxelVolume,
-};
+use crate::components::{GigaVoxelsSystems, InvalidTransform, PoolShrink, Residency, VolumeError, VolumePool, VolumeProducer, VoxelCamera, VoxelVolume};
 use crate::reference::instance::{VolumeInstance, volume_frames};
 use crate::render::feedback::{DecodedFeedback, VolumeUpload, decode};
 use crate::render::pack::{LayoutVolume, PackError, PoolLayout, PoolLimits, brick_texels, layout_volumes};

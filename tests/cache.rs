@@ -254,7 +254,11 @@ fn chained_tiles_take_only_free_slots() {
     let (b, kb) = cache.take_requests(1, |_| 0.0)[0];
     assert_ne!(a, b);
     assert_eq!(cache.insert(&produce_children(&cloud, b, kb), &cloud), Insert::NoRoom);
-    assert_eq!((cache.counters.tiles_evicted, cache.counters.pool_full), (before.tiles_evicted, before.pool_full), "a chained tile neither evicts nor counts as a refusal");
+    assert_eq!(
+        (cache.counters.tiles_evicted, cache.counters.pool_full),
+        (before.tiles_evicted, before.pool_full),
+        "a chained tile neither evicts nor counts as a refusal"
+    );
     assert_eq!(cache.counters.chained_dropped, before.chained_dropped + 1);
     // A chained request in production that a ray then asks for is the rays': it evicts.
     assert!(bricks >= 3, "the test needs three brick children, found {bricks}");

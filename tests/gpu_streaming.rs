@@ -135,7 +135,8 @@ fn mesh_wall_hides_what_is_behind_it() {
         let desc = cloud(chain_levels);
         let frame = stream(&desc, |world| {
             let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
-            let grey = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color: Color::srgb(0.5, 0.5, 0.5), unlit: true, ..default() });
+            let grey =
+                world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color: Color::srgb(0.5, 0.5, 0.5), unlit: true, ..default() });
             // Between the camera (z = 2.2) and the cloud, covering the whole view.
             world.spawn((Mesh3d(mesh), MeshMaterial3d(grey), Transform::from_xyz(0.0, 0.3, 1.6).with_scale(Vec3::new(6.0, 6.0, 0.05))));
         });

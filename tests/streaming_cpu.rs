@@ -21,7 +21,6 @@ const SIZE: u32 = 48;
 /// Frames a still camera may take to converge at SIZE² with 2 frames of feedback latency.
 const MAX_FRAMES: u32 = 40;
 
-
 fn small(name: &str) -> SceneDesc {
     let mut d = builtin::scene(name).unwrap();
     d.settings.width = SIZE;
@@ -241,7 +240,9 @@ fn chained_requests_converge_sooner_to_the_same_picture() {
         let ((plain, f0, p0), (chained, f2, p2)) = (&runs[0], &runs[1]);
         let (mean, _) = flip(plain, chained);
         let diff = plain.pixels.iter().zip(&chained.pixels).map(|(a, b)| (0..4).map(|c| (a[c] - b[c]).abs()).fold(0f32, f32::max)).fold(0f32, f32::max);
-        println!("{name}: converged at frame {f0:?} → {f2:?} with 2 chained levels; bricks produced {p0} → {p2}; largest pixel difference {diff:.2e}, FLIP {mean:.5}");
+        println!(
+            "{name}: converged at frame {f0:?} → {f2:?} with 2 chained levels; bricks produced {p0} → {p2}; largest pixel difference {diff:.2e}, FLIP {mean:.5}"
+        );
         let (f0, f2) = (f0.expect("converges unchained"), f2.expect("converges chained"));
         assert!(f2 < f0, "{name}: chaining must converge sooner ({f2} vs {f0} frames)");
         assert!(diff <= 1e-6, "{name}: the chained stream converged to another picture (largest difference {diff})");
@@ -298,7 +299,10 @@ fn node_lists_report_later_visits_in_later_frames() {
     let covered = first * LIST_WINDOWS as usize;
     let later: usize = visits.iter().map(|v| v.len().clamp(first, covered) - first).sum();
     let longest = visits.iter().map(Vec::len).max().unwrap();
-    println!("longest ray {longest} visits; {later} visits past the first {first} of a ray; {} nodes reported in {frames} frames", reported.iter().map(|r| r.len()).sum::<usize>());
+    println!(
+        "longest ray {longest} visits; {later} visits past the first {first} of a ray; {} nodes reported in {frames} frames",
+        reported.iter().map(|r| r.len()).sum::<usize>()
+    );
     assert!(later > 0, "the view must have rays of more than {first} visits (longest {longest})");
     for (p, v) in visits.iter().enumerate() {
         for (k, &(vol, index)) in v.iter().take(covered).enumerate() {

@@ -17,15 +17,15 @@ use std::time::Instant;
 use bevy::math::{Affine3A, DAffine3, Vec3};
 
 use super::lod_control::LodControl;
-pub use super::node_list::{LIST_LEN, LIST_WINDOWS, NODE_LIST_WINDOW, list_slice, list_window};
 use super::node_list::NodeList;
+pub use super::node_list::{LIST_LEN, LIST_WINDOWS, NODE_LIST_WINDOW, list_slice, list_window};
 use super::ram_tier::{DEFAULT_RAM_TIER_BYTES, RamTier, next_volume_key, produce_tile};
 use super::volume_cache::{Insert, ProducedTile, VolumeCache};
 use crate::production::BrickProducer;
 use crate::reference::camera::{Camera, CameraFrame};
-use crate::reference::preload::{CameraLod, CentreLod};
 use crate::reference::image::Image;
 use crate::reference::instance::{VolumeInstance, affine_f64, volume_frames};
+use crate::reference::preload::{CameraLod, CentreLod};
 use crate::reference::raycast::{Accum, NO_SLOT, RayStats};
 use crate::reference::render::{for_each_pixel, trace_volume, volume_hits};
 use crate::reference::settings::RenderSettings;

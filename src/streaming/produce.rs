@@ -139,4 +139,3 @@ pub(super) fn collect_production(
         stats.0.in_flight += (s.tasks.in_flight + s.ready.len()) as u64;
     }
 }
-
