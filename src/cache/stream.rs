@@ -389,6 +389,7 @@ pub fn apply_feedback(
         }
         let (n, xf, lod) = (v.cache.info().n, v.world_from_volume, CentreLod(view.lod(v)));
         let start = Instant::now();
+        let over_time = || !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
         let mut budget = config.max_upload_bytes;
         let (mut room, mut first) = (config.max_requests, true);
         'frame: while room > 0 {
@@ -407,8 +408,7 @@ pub fn apply_feedback(
                 }
                 let bytes = v.cache.upload_bytes(&produced);
                 // The caps bind from the second insertion on, so a cap below one tile still progresses.
-                let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
-                if !first && (bytes > budget || over_time) {
+                if !first && (bytes > budget || over_time()) {
                     for &(rest, _) in &taken[i..] {
                         v.cache.cancel(rest);
                     }
@@ -419,13 +419,12 @@ pub fn apply_feedback(
                     budget = budget.saturating_sub(bytes);
                 }
             }
-            let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
-            if v.cache.chain(Some(&lod as &dyn RefinePolicy)) == 0 || over_time {
+            if v.cache.chain(Some(&lod as &dyn RefinePolicy)) == 0 || over_time() {
                 break;
             }
         }
         v.cache.chain(Some(&lod as &dyn RefinePolicy));
-        if !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms {
+        if over_time() {
             // Guesses are for fast producers: what did not fit this frame is dropped.
             v.cache.drop_chained();
         }

@@ -96,7 +96,8 @@ pub struct VolumeCache {
     brick_refs: Vec<u32>,
     instance_slot: HashMap<u64, u32>,
     slot_instance: HashMap<u32, u64>,
-    pending: HashSet<u32>,
+    /// Taken requests until inserted or dropped (`chain`: levels left, asked by a ray).
+    pending: HashMap<u32, chain::Pending>,
     retries: Retries,
     requests: Vec<u32>,
     requested: HashSet<u32>,
@@ -138,7 +139,7 @@ impl VolumeCache {
             brick_refs: vec![0; bricks_cap as usize],
             instance_slot: HashMap::new(),
             slot_instance: HashMap::new(),
-            pending: HashSet::new(),
+            pending: HashMap::new(),
             retries: Retries::default(),
             requests: Vec::new(),
             requested: HashSet::new(),
@@ -299,7 +300,7 @@ impl VolumeCache {
     /// Records a subdivision request for node `index`; ignored unless the node is resident,
     /// holds a brick, is not terminal, has no child tile and is not in production.
     pub fn request(&mut self, index: u32) {
-        if self.pending.contains(&index) {
+        if self.pending.contains_key(&index) {
             self.promote(index);
             return;
         }
@@ -334,7 +335,6 @@ impl VolumeCache {
 
     /// Forgets a pending request without inserting (a dropped production).
     pub fn cancel(&mut self, index: u32) {
-        self.pending.remove(&index);
         self.requeue_chained(index);
     }
 
@@ -350,8 +350,7 @@ impl VolumeCache {
 
     /// Makes a produced tile resident under its parent, evicting as needed.
     pub fn insert(&mut self, produced: &ProducedTile, producer: &dyn BrickProducer) -> Insert {
-        self.pending.remove(&produced.parent);
-        let chain = self.chain.pending.remove(&produced.parent);
+        let chain = self.pending.remove(&produced.parent);
         let tl = self.tile_len();
         let parent = produced.parent;
         let parent_tile = parent / tl;
@@ -557,7 +556,6 @@ impl VolumeCache {
                     }
                 }
                 self.pending.remove(&index);
-                self.chain.pending.remove(&index);
                 std::sync::Arc::make_mut(&mut self.tree).nodes.set(index, GpuNode::EMPTY);
             }
             self.tile_parent[t as usize] = NONE;

@@ -44,8 +44,6 @@ pub(super) struct Chain {
     /// Chained requests not taken yet: node, its key when chained, levels left. They are
     /// kept across frames (a ray request is made again by the rays; these are not).
     pub queue: Vec<(u32, NodeKey, u32)>,
-    /// Taken requests until inserted or dropped.
-    pub pending: HashMap<u32, Pending>,
     /// Tiles inserted since the last [`VolumeCache::chain`], with the levels they may chain.
     pub inserted: Vec<(u32, u32)>,
     /// Chained tiles not judged yet, with the frame they were inserted for.
@@ -56,7 +54,7 @@ pub(super) struct Chain {
 
 impl Default for Chain {
     fn default() -> Self {
-        Chain { levels: 0, queue: Vec::new(), pending: HashMap::new(), inserted: Vec::new(), guesses: HashMap::new(), hit_rate: 1.0 }
+        Chain { levels: 0, queue: Vec::new(), inserted: Vec::new(), guesses: HashMap::new(), hit_rate: 1.0 }
     }
 }
 
@@ -86,9 +84,8 @@ impl VolumeCache {
         self.chain.queue.extend(list.iter().skip(max).filter_map(|e| e.3.map(|left| (e.0, e.1, left))));
         list.truncate(max);
         for e in &list {
-            self.pending.insert(e.0);
             let p = e.3.map_or(Pending { left: self.chain.levels, asked: true }, |left| Pending { left, asked: false });
-            self.chain.pending.insert(e.0, p);
+            self.pending.insert(e.0, p);
         }
         list.into_iter().map(|(i, k, ..)| (i, k)).collect()
     }
@@ -191,7 +188,7 @@ impl VolumeCache {
             return false;
         }
         let node = self.tree.nodes.get(index);
-        !(node.is_constant() || node.is_terminal() || node.child_tile() != 0 || self.pending.contains(&index))
+        !(node.is_constant() || node.is_terminal() || node.child_tile() != 0 || self.pending.contains_key(&index))
     }
 
     /// The chained requests still valid (their node unchanged) and not asked for by a ray,
@@ -207,16 +204,17 @@ impl VolumeCache {
     /// A ray asks for a node in production as a chained request: it is the rays' now.
     pub(super) fn promote(&mut self, index: u32) {
         let levels = self.chain.levels;
-        if let Some(p) = self.chain.pending.get_mut(&index) {
+        if let Some(p) = self.pending.get_mut(&index) {
             if !p.asked {
                 *p = Pending { left: levels, asked: true };
             }
         }
     }
 
-    /// A dropped production: a chained one waits in the queue again (the rays would not ask).
+    /// A dropped production is no longer pending; a chained one waits in the queue again
+    /// (the rays would not ask for it).
     pub(super) fn requeue_chained(&mut self, index: u32) {
-        if let Some(p) = self.chain.pending.remove(&index).filter(|p| !p.asked) {
+        if let Some(p) = self.pending.remove(&index).filter(|p| !p.asked) {
             self.chain.queue.push((index, self.tree.keys[index as usize], p.left));
         }
     }
