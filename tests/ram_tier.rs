@@ -3,8 +3,9 @@
 //! its producer, in the CPU twin's loop and through the Bevy stages on the GPU; the tier
 //! stays within its byte budget, dropping the least recently used.
 
+use std::collections::HashSet;
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use gigavoxels::cache::stream::stream_cpu;
@@ -15,10 +16,11 @@ use gigavoxels::scene::load::stream_scene;
 use gigavoxels::scene::{SceneDesc, builtin};
 use gigavoxels::structure::{NodeKey, TreeLimits, Voxel};
 
-/// A producer that counts the bricks it is asked for.
+/// A producer that counts the bricks it is asked for and remembers their keys.
 struct Counting {
     inner: Arc<dyn BrickProducer>,
     calls: AtomicU64,
+    keys: Mutex<Vec<NodeKey>>,
 }
 
 impl BrickProducer for Counting {
@@ -27,6 +29,7 @@ impl BrickProducer for Counting {
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         self.calls.fetch_add(1, Ordering::Relaxed);
+        self.keys.lock().unwrap().push(key);
         self.inner.produce(key, brick)
     }
     fn brick_instance(&self, key: NodeKey) -> Option<u64> {
@@ -118,8 +121,12 @@ fn working_set(desc: &SceneDesc) -> (u32, u32) {
 struct Path3 {
     first: Image,
     back: Image,
-    /// Producer calls while returning to the first view, and the frames' RAM counters.
-    calls_back: u64,
+    /// Producer calls while returning to the first view for bricks produced before (on the
+    /// first visit or away): each is an evicted tile that did not come back from RAM. Other
+    /// calls are bricks no view asked for before (chained guesses can differ between visits:
+    /// the pools are full on the return, and the hit-rate gate is in another state).
+    reproduced_back: u64,
+    /// RAM hits on the return.
     hits_back: u64,
     evicted_away: u64,
 }
@@ -137,7 +144,9 @@ fn opposite_close_ups(ram: u64) -> (SceneDesc, SceneDesc, TreeLimits) {
     (a.streaming, b.streaming) = (big, big);
     let ((ta, ba), (tb, bb)) = (working_set(&a), working_set(&b));
     let pool = TreeLimits { node_tiles: ta.max(tb) + 2, brick_slots: ba.max(bb) + 16 };
-    let config = StreamingConfig { pool, ram_tier_bytes: ram, ..StreamingConfig::default() };
+    // Deterministic: a frame over its time budget would drop chained guesses depending on
+    // the machine's load, and the visits would then produce different bricks.
+    let config = StreamingConfig { pool, ram_tier_bytes: ram, deterministic: true, ..StreamingConfig::default() };
     (a.streaming, b.streaming) = (config, config);
     (a, b, pool)
 }
@@ -146,38 +155,41 @@ fn opposite_close_ups(ram: u64) -> (SceneDesc, SceneDesc, TreeLimits) {
 fn a_b_a(ram: u64) -> Path3 {
     let (a, b, pool) = opposite_close_ups(ram);
     let mut volumes = stream_scene(&a, Path::new(".")).unwrap();
-    let counting = Arc::new(Counting { inner: volumes[0].producer.clone(), calls: AtomicU64::new(0) });
+    let counting = Arc::new(Counting { inner: volumes[0].producer.clone(), calls: AtomicU64::new(0), keys: Mutex::new(Vec::new()) });
     volumes[0].producer = counting.clone();
     let (first, _) = settle(&mut volumes, &a);
     let (_, away) = settle(&mut volumes, &b);
     let before = counting.calls.load(Ordering::Relaxed);
+    let seen: HashSet<NodeKey> = counting.keys.lock().unwrap().iter().copied().collect();
     let (back, frames) = settle(&mut volumes, &a);
+    let reproduced_back = counting.keys.lock().unwrap()[before as usize..].iter().filter(|k| seen.contains(k)).count() as u64;
     volumes[0].cache.check().unwrap();
     assert_eq!(volumes[0].lod.scale(), 1.0, "the pools hold each view: no LOD coarsening");
     let evicted_away = away.iter().map(|f| f.evicted).sum();
     println!(
-        "ram {ram} B: pools {pool:?} (each view fits, both do not); away evicted {evicted_away} tiles; back: {} producer calls, {} RAM hits, {} misses; tier {:?}",
+        "ram {ram} B: pools {pool:?} (each view fits, both do not); away evicted {evicted_away} tiles; back: {} producer calls ({reproduced_back} for bricks made before), {} RAM hits, {} misses; tier {:?}",
         counting.calls.load(Ordering::Relaxed) - before,
         frames.iter().map(|f| f.ram_hits).sum::<u64>(),
         frames.iter().map(|f| f.ram_misses).sum::<u64>(),
         volumes[0].ram.stats()
     );
-    Path3 { first, back, calls_back: counting.calls.load(Ordering::Relaxed) - before, hits_back: frames.iter().map(|f| f.ram_hits).sum(), evicted_away }
+    Path3 { first, back, reproduced_back, hits_back: frames.iter().map(|f| f.ram_hits).sum(), evicted_away }
 }
 
 /// The GPU pools evict part of view A while the camera looks elsewhere; back at A, every
-/// tile comes from the RAM tier: the producer is not called once, and the picture is the
-/// first visit's bit for bit. Without the tier the same path calls the producer again.
+/// tile comes from the RAM tier: the producer is not called once for a brick it made before,
+/// and the picture is the first visit's bit for bit. Without the tier the same path calls the
+/// producer again for bricks it made before.
 #[test]
 fn evicted_tiles_come_back_from_ram_not_from_the_producer() {
     let with = a_b_a(64 << 20);
     assert!(with.evicted_away > 0, "the close-up must evict part of the first view (the premise)");
     assert!(with.hits_back > 0, "returning must refill evicted tiles from RAM");
-    assert_eq!(with.calls_back, 0, "a tile the GPU evicted must come back from RAM, not from the producer");
+    assert_eq!(with.reproduced_back, 0, "a tile the GPU evicted must come back from RAM, not from the producer");
     let diff = with.first.pixels.iter().zip(&with.back.pixels).flat_map(|(a, b)| (0..4).map(move |c| (a[c] - b[c]).abs())).fold(0f32, f32::max);
     assert_eq!(diff, 0.0, "the picture after the return differs from the first visit by {diff}");
     let without = a_b_a(0);
-    assert!(without.calls_back > 0, "without a tier the evicted tiles must be produced again");
+    assert!(without.reproduced_back > 0, "without a tier the evicted tiles must be produced again");
 }
 
 /// The same path through the Bevy stages on the GPU (lavapipe in CI): back at A after B
