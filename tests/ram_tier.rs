@@ -5,8 +5,8 @@
 
 use std::collections::HashSet;
 use std::path::Path;
-use std::sync::{Arc, Mutex};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use gigavoxels::cache::stream::stream_cpu;
 use gigavoxels::cache::{FeedbackMode, RamTier, StreamedVolume, StreamingConfig, produce_children, produce_tile};
