@@ -125,6 +125,11 @@ struct BenchArgs {
     /// asserted (exit status 1 if one fails), times only reported.
     #[arg(long)]
     quick: bool,
+    /// The big group instead (scan2048, bunny, cumulus, menger6 at 256²): finest levels that
+    /// do not fit, against dense at equal memory and at --dense-budget-mib; writes big.md
+    /// and big.csv. Not in CI: on 2 CPU cores and lavapipe it takes about an hour.
+    #[arg(long, conflicts_with = "quick")]
+    big: bool,
     /// Results folder.
     #[arg(long, default_value = "results")]
     out: PathBuf,
@@ -157,10 +162,19 @@ struct BenchArgs {
 
 fn bench(args: &BenchArgs) -> Result<(), String> {
     use gigavoxels::bench::{BenchConfig, bench_all, check_budgets, report};
-    let mut cfg = if args.quick { BenchConfig::quick(args.out.clone()) } else { BenchConfig::full(args.out.clone()) };
+    let mut cfg = if args.quick {
+        BenchConfig::quick(args.out.clone())
+    } else if args.big {
+        BenchConfig::big(args.out.clone())
+    } else {
+        BenchConfig::full(args.out.clone())
+    };
     if let Some(s) = &args.scenes {
         for name in s {
-            if gigavoxels::scene::builtin::scene(name).is_none() {
+            if args.big && gigavoxels::bench::big::big_scene(name).is_none() {
+                return Err(format!("unknown big scene `{name}` (big: {})", gigavoxels::bench::big::BIG_SCENES.join(", ")));
+            }
+            if !args.big && gigavoxels::scene::builtin::scene(name).is_none() {
                 return Err(format!("unknown scene `{name}` (built-in: {})", gigavoxels::scene::builtin::NAMES.join(", ")));
             }
         }
@@ -176,6 +190,12 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
     let adapter = gigavoxels::render::device::find_adapter().map_err(|e| format!("bench needs a GPU adapter: {e}"))?;
     eprintln!("gigavoxels bench on {adapter}: {} scenes at {}², results in {}", cfg.scenes.len(), cfg.size, cfg.out.display());
     let mut log = |line: &str| eprintln!("{line}");
+    if args.big {
+        let results = gigavoxels::bench::big::run(&cfg, &adapter, &mut log)?;
+        println!("{}", gigavoxels::bench::big::markdown(&results, &cfg, &adapter));
+        eprintln!("wrote {}", cfg.out.join("big.md").display());
+        return Ok(());
+    }
     if let Some(path) = &args.scene_results {
         let [_] = cfg.scenes.as_slice() else { return Err("--scene-results needs exactly one scene".into()) };
         let result = bench_all(&cfg, &mut log)?.pop().ok_or("the bench of one scene gave no result")?;

@@ -35,6 +35,7 @@
 //! each scene in a child process instead, for drivers whose memory grows per frame (Mesa
 //! 22.3's lavapipe, which `scripts/setup.sh` falls back to: about 5 MB per frame).
 
+pub mod big;
 pub mod budgets;
 pub mod compaction;
 pub mod convergence;
@@ -104,6 +105,20 @@ impl BenchConfig {
             dense_budget: 512 << 20,
             quick: false,
             out,
+        }
+    }
+
+    /// The big group ([`big`]): 256², the overview, few frames, an area reference of 2² rays
+    /// at one step per finest voxel (the analytic fields of 2048^3 scenes are costly).
+    pub fn big(out: PathBuf) -> Self {
+        BenchConfig {
+            scenes: big::BIG_SCENES.iter().map(|s| s.to_string()).collect(),
+            size: 256,
+            frames: 5,
+            warmup: 2,
+            oversample: 1.0,
+            supersample: 2,
+            ..Self::full(out)
         }
     }
 
@@ -220,6 +235,9 @@ fn dense_finest_bytes(desc: &SceneDesc) -> Result<u64, String> {
     Ok(total)
 }
 
+/// The error against a reference not made (NaN: the report shows a dash).
+const NO_ERROR: ImageError = ImageError { rmse: f64::NAN, max: f64::NAN, psnr: f64::NAN, flip_mean: f64::NAN, flip_p95: f64::NAN };
+
 /// Measures one converged setting of a session: converge, capture, warm up, time. With
 /// `paired` (the reference session, converged at the overview's baseline) the two are
 /// stepped alternately frame by frame, so both see the same machine load; the row keeps the
@@ -227,7 +245,8 @@ fn dense_finest_bytes(desc: &SceneDesc) -> Result<u64, String> {
 fn measure(
     session: &mut HeadlessSession,
     cfg: &BenchConfig,
-    reference: &Truth,
+    area: &Image,
+    matched: Option<&Image>,
     row: &mut Row,
     mut paired: Option<&mut HeadlessSession>,
 ) -> Result<Image, String> {
@@ -279,8 +298,8 @@ fn measure(
     row.pool_bytes_in_use = pools.iter().map(|p| p.bytes_in_use).sum();
     row.pool_bytes_allocated = pools.iter().map(|p| p.bytes_allocated).sum();
     row.adapter = session.adapter.clone();
-    row.error = image_error(&reference.area, &image);
-    row.matched = image_error(&reference.matched, &image);
+    row.error = image_error(area, &image);
+    row.matched = matched.map_or(NO_ERROR, |m| image_error(m, &image));
     Ok(image)
 }
 
@@ -385,7 +404,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     let overview = views[0].apply(&desc);
     let mut reference_session = new_session(&overview, Residency::Streaming(desc.streaming))?;
     let mut row = base_row("gigavoxels", "overview", "reference", "scene".into());
-    measure(&mut reference_session, cfg, &truth[0], &mut row, None)?;
+    measure(&mut reference_session, cfg, &truth[0].area, Some(&truth[0].matched), &mut row, None)?;
     log(&describe(&row));
     result.rows.push(row);
 
@@ -401,7 +420,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         }
         session.set_view(&d.camera, &d.settings, FeedbackMode::UsageStamps);
         let mut row = base_row("gigavoxels", v.name, "baseline", "scene".into());
-        let image = measure(&mut session, cfg, reference, &mut row, Some(&mut reference_session))?;
+        let image = measure(&mut session, cfg, &reference.area, Some(&reference.matched), &mut row, Some(&mut reference_session))?;
         image.save_png(&dir.join(format!("{}.png", v.name))).map_err(|e| e.to_string())?;
         gpu_images.push(image);
         reference.area.save_png(&dir.join(format!("{}-oracle.png", v.name))).map_err(|e| e.to_string())?;
@@ -422,7 +441,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
             volumes_changed = point.new_volumes;
             session.set_view(&point.desc.camera, &point.desc.settings, point.feedback);
             let mut row = base_row("gigavoxels", "overview", point.knob, point.value.clone());
-            measure(&mut session, cfg, &truth[0], &mut row, Some(&mut reference_session))?;
+            measure(&mut session, cfg, &truth[0].area, Some(&truth[0].matched), &mut row, Some(&mut reference_session))?;
             row.counters = Some(counters::twin_counters(&point.desc)?);
             log(&describe(&row));
             result.rows.push(row);
@@ -455,7 +474,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
             ds.step = step;
             s.set_view(&d.camera, &ds, FeedbackMode::UsageStamps);
             let mut row = base_row("dense", "overview", "step", format!("{step} @ {}", label.join(",")));
-            measure(s, cfg, &truth[0], &mut row, Some(&mut reference_session))?;
+            measure(s, cfg, &truth[0].area, Some(&truth[0].matched), &mut row, Some(&mut reference_session))?;
             row.pool_bytes_in_use = dense_pool_bytes;
             row.pool_bytes_allocated = row.pool_bytes_in_use;
             log(&describe(&row));
