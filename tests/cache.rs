@@ -229,9 +229,10 @@ fn stale_production_is_dropped() {
 }
 
 /// Chained requests (`StreamingConfig::chain_levels`): the children of an inserted tile that
-/// the LOD refines are requested without a ray asking, their tiles take only free slots —
-/// never evicting, never counted as a refusal — and a ray's request for one makes it the
-/// rays' (it may evict then).
+/// the LOD refines are requested without a ray asking, and their tiles take only free slots:
+/// a chained request is taken only while the pools have room for it, one whose room a ray's
+/// tile took meanwhile is dropped — never evicting, never counted as a refusal — and a ray's
+/// request for one makes it the rays' (it may evict then).
 #[test]
 fn chained_tiles_take_only_free_slots() {
     let cloud = NoiseCloud { m: 4, max_level: 6, octaves: 2, ..NoiseCloud::default() };
@@ -247,12 +248,30 @@ fn chained_tiles_take_only_free_slots() {
     let (a, ka) = cache.take_requests(1, |_| 0.0)[0];
     assert!(matches!(cache.insert(&produce_children(&cloud, a, ka), &cloud), Insert::Inserted { .. }));
     assert_eq!(cache.chained(), bricks - 1, "chained requests over the cap wait");
-    // The pools are full; a frame later nothing is protected, yet a chained tile evicts nothing.
+    // The pools are full: a frame later nothing is protected, yet no chained request is
+    // taken (it would be produced only to be dropped); they wait in the queue.
+    cache.begin_frame(2);
+    cache.touch_tile(tile);
+    assert!(cache.take_requests(8, |_| 0.0).is_empty(), "a chained request is taken only while the pools have free room");
+    assert_eq!(cache.chained(), bricks - 1, "chained requests without room wait");
+    cache.check().unwrap();
+
+    // Another brick child of the root than `not`, for a ray to ask for.
+    let other = |cache: &VolumeCache, not: u32| (0..8).map(|c| tile * 8 + c).find(|&i| i != not && cache.tree.nodes.get(i).brick_slot().is_some()).unwrap();
+    // A chained request taken while there was room, whose room a ray's tile takes before it
+    // is inserted, is dropped: it neither evicts nor counts as a refusal.
+    let (mut cache, tile2) = root_children(&cloud, 2);
+    assert_eq!(tile2, tile);
+    cache.chain(Some(&UpToLevel(6)));
+    let (b, kb) = cache.take_requests(1, |_| 0.0)[0];
+    let ray = other(&cache, b);
+    cache.request(ray);
+    let [(r, kr)] = cache.take_requests(8, |_| 0.0)[..] else { panic!("only the ray's request fits the room left") };
+    assert_eq!(r, ray);
+    assert!(matches!(cache.insert(&produce_children(&cloud, r, kr), &cloud), Insert::Inserted { .. }));
     cache.begin_frame(2);
     cache.touch_tile(tile);
     let before = cache.counters;
-    let (b, kb) = cache.take_requests(1, |_| 0.0)[0];
-    assert_ne!(a, b);
     assert_eq!(cache.insert(&produce_children(&cloud, b, kb), &cloud), Insert::NoRoom);
     assert_eq!(
         (cache.counters.tiles_evicted, cache.counters.pool_full),
@@ -260,13 +279,21 @@ fn chained_tiles_take_only_free_slots() {
         "a chained tile neither evicts nor counts as a refusal"
     );
     assert_eq!(cache.counters.chained_dropped, before.chained_dropped + 1);
+    cache.check().unwrap();
+
     // A chained request in production that a ray then asks for is the rays': it evicts.
-    assert!(bricks >= 3, "the test needs three brick children, found {bricks}");
+    let (mut cache, _) = root_children(&cloud, 2);
+    cache.chain(Some(&UpToLevel(6)));
     let (c, kc) = cache.take_requests(1, |_| 0.0)[0];
-    assert!(c != a && c != b);
+    let ray = other(&cache, c);
+    cache.request(ray);
+    let [(r, kr)] = cache.take_requests(8, |_| 0.0)[..] else { panic!("only the ray's request fits the room left") };
+    assert!(matches!(cache.insert(&produce_children(&cloud, r, kr), &cloud), Insert::Inserted { .. }));
+    cache.begin_frame(2);
+    cache.touch_tile(tile);
     cache.request(c);
     match cache.insert(&produce_children(&cloud, c, kc), &cloud) {
-        Insert::Inserted { evicted_tiles, .. } => assert_eq!(evicted_tiles, 1, "the rays' request evicts the unused chained tile"),
+        Insert::Inserted { evicted_tiles, .. } => assert_eq!(evicted_tiles, 1, "the rays' request evicts the unused tile"),
         other => panic!("a ray's request must be inserted: {other:?}"),
     }
     cache.check().unwrap();

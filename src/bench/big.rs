@@ -4,7 +4,11 @@
 //! so there the engine's memory advantage never turns into time. The big group's finest
 //! levels do not fit: the scan tiled 8×8×8 (2048^3, §7 Example 1), the bunny's shell
 //! (1024^3, Example 3), the cumulus (2048^3, Example 4) and a Menger sponge of depth 6
-//! (19683^3, Example 2). Per scene, at the overview and 256²:
+//! (19683^3, Example 2). Per scene, at 256², at two of the bench's views ([`super::views`]):
+//! the `overview` (the whole volume: a dense lattice of about one voxel per pixel already
+//! fits) and `deep_zoom` (FOV 4°: the finest voxels cover pixels, where a dense lattice that
+//! fits is far too coarse, the regime of the paper's claims), the second after the first (a
+//! camera jump):
 //!
 //! 1. **Reference**: the area reference ([`super::references::area`]: the analytic field,
 //!    `supersample²` rays per pixel, `oversample` steps per finest voxel), cached on disk.
@@ -15,7 +19,7 @@
 //!    allocates are a setting (the default 2048 slots hold 614 MiB of the cumulus' M = 32
 //!    bricks), what it needs is what the view uses; both are in the table.
 //! 3. **Dense** at two budgets: that equal memory, and the finest level that fits 512 MiB
-//!    (`dense_budget`), each at steps 1, ½ and ¼ of the scene's. Every dense frame is paired
+//!    (`dense_budget`), each at steps 1 and ½ of the scene's. Every dense frame is paired
 //!    with a gigavoxels frame ([`super::measure`]), so `relative_time` is dense ÷ gigavoxels
 //!    per pair, immune to the machine's load.
 //!
@@ -44,6 +48,9 @@ pub fn big_scene(name: &str) -> Option<SceneDesc> {
             let ProducerDesc::File(f) = &mut s.volumes[0].producer else { return None };
             // The brain's 256^3 (padded) tiled 8×8×8: the paper's own tiling.
             f.tiling = 8;
+            // At 256² the overview's rays ask for more than the default 2048 bricks (2041
+            // resident there, pools full): 8192 slots of M = 16, 373 MiB.
+            s.streaming.pool.brick_slots = 8192;
             Some(s)
         }
         "bunny" | "cumulus" => builtin(name),
@@ -57,7 +64,10 @@ pub fn big_scene(name: &str) -> Option<SceneDesc> {
 }
 
 /// Dense step factors of the scene's step.
-const STEPS: [f32; 3] = [1.0, 0.5, 0.25];
+const STEPS: [f32; 2] = [1.0, 0.5];
+
+/// The views measured, by their names in [`super::views`].
+const VIEWS: [&str; 2] = ["overview", "deep_zoom"];
 
 /// Runs the big group's scene `name`; `log` gets a line per measurement.
 pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> Result<SceneResult, String> {
@@ -65,10 +75,13 @@ pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str))
     desc.settings.width = cfg.size;
     desc.settings.height = cfg.size;
     let dense_finest = super::dense_finest_bytes(&desc)?;
-    let base_row = |renderer: &str, knob: &str, value: String| Row {
+    let (p, _) = crate::scene::load::make_producer(&desc.volumes[0].producer, &super::scene_dir()).map_err(|e| e.to_string())?;
+    let info = p.info();
+    let views: Vec<_> = super::views::views(&desc, (info.n, info.m, info.max_level)).into_iter().filter(|v| VIEWS.contains(&v.name)).collect();
+    let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row {
         scene: name.to_string(),
         renderer: renderer.into(),
-        view: "overview".into(),
+        view: view.into(),
         knob: knob.into(),
         value,
         width: cfg.size,
@@ -81,52 +94,57 @@ pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str))
         relative_time: f64::NAN,
         ..Row::default()
     };
-    let t = std::time::Instant::now();
-    let (area, cached) = super::references::area(&desc, cfg.oversample, cfg.supersample)?;
-    log(&format!("{name}: area reference in {:.1} s{}", t.elapsed().as_secs_f64(), if cached { " (cached)" } else { "" }));
     let dir = cfg.out.join("big").join(name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    area.save_png(&dir.join("overview-oracle.png")).map_err(|e| e.to_string())?;
-
     let mut result = SceneResult { scene: name.to_string(), ..Default::default() };
-    let mut engine = new_session(&desc, Residency::Streaming(desc.streaming))?;
-    let mut row = base_row("gigavoxels", "baseline", "scene".into());
-    let image = measure(&mut engine, cfg, &area, None, &mut row, None)?;
-    image.save_png(&dir.join("overview.png")).map_err(|e| e.to_string())?;
-    log(&describe(&row));
-    let equal_memory = row.pool_bytes_in_use;
-    result.rows.push(row);
-
+    let mut engine = new_session(&views[0].apply(&desc), Residency::Streaming(desc.streaming))?;
     let mut dense = None::<crate::headless::HeadlessSession>;
-    for (budget_name, budget) in [("equal memory", equal_memory), ("512 MiB", cfg.dense_budget)] {
-        let mut d = desc.clone();
-        d.volumes = match dense_volumes(&desc, budget, 0) {
-            Ok(v) => v,
-            Err(e) => {
-                log(&format!("{name}: no dense level at {budget_name}: {e}"));
-                continue;
+    for view in &views {
+        let d = view.apply(&desc);
+        let v = view.name;
+        let t = std::time::Instant::now();
+        let (area, cached) = super::references::area(&d, cfg.oversample, cfg.supersample)?;
+        log(&format!("{name}/{v}: area reference in {:.1} s{}", t.elapsed().as_secs_f64(), if cached { " (cached)" } else { "" }));
+        area.save_png(&dir.join(format!("{v}-oracle.png"))).map_err(|e| e.to_string())?;
+
+        engine.set_view(&d.camera, &d.settings, FeedbackMode::UsageStamps);
+        let mut row = base_row("gigavoxels", v, "baseline", "scene".into());
+        let image = measure(&mut engine, cfg, &area, None, &mut row, None)?;
+        image.save_png(&dir.join(format!("{v}.png"))).map_err(|e| e.to_string())?;
+        log(&describe(&row));
+        let equal_memory = row.pool_bytes_in_use;
+        result.rows.push(row);
+
+        for (budget_name, budget) in [("equal memory", equal_memory), ("512 MiB", cfg.dense_budget)] {
+            let mut dd = d.clone();
+            dd.volumes = match dense_volumes(&d, budget, 0) {
+                Ok(v) => v,
+                Err(e) => {
+                    log(&format!("{name}/{v}: no dense level at {budget_name}: {e}"));
+                    continue;
+                }
+            };
+            let level = match &dd.volumes[0].producer {
+                ProducerDesc::Dense(x) => x.level,
+                _ => unreachable!("dense_volumes makes dense volumes"),
+            };
+            match dense.as_mut() {
+                Some(s) => s.set_volumes(&dd.volumes),
+                None => dense = Some(new_session(&dd, Residency::Preload)?),
             }
-        };
-        let level = match &d.volumes[0].producer {
-            ProducerDesc::Dense(x) => x.level,
-            _ => unreachable!("dense_volumes makes dense volumes"),
-        };
-        match dense.as_mut() {
-            Some(s) => s.set_volumes(&d.volumes),
-            None => dense = Some(new_session(&d, Residency::Preload)?),
-        }
-        let s = dense.as_mut().expect("the dense session was just made");
-        let bytes = d.volumes.iter().map(dense_bytes).sum::<Result<u64, String>>()?;
-        for f in STEPS {
-            let mut ds = d.settings;
-            ds.step = desc.settings.step * f;
-            s.set_view(&d.camera, &ds, FeedbackMode::UsageStamps);
-            let mut row = base_row("dense", budget_name, format!("L{level} step {}", ds.step));
-            let image = measure(s, cfg, &area, None, &mut row, Some(&mut engine))?;
-            image.save_png(&dir.join(format!("dense-L{level}-step{}.png", ds.step))).map_err(|e| e.to_string())?;
-            (row.pool_bytes_in_use, row.pool_bytes_allocated) = (bytes, bytes);
-            log(&describe(&row));
-            result.rows.push(row);
+            let s = dense.as_mut().expect("the dense session was just made");
+            let bytes = dd.volumes.iter().map(dense_bytes).sum::<Result<u64, String>>()?;
+            for f in STEPS {
+                let mut ds = dd.settings;
+                ds.step = desc.settings.step * f;
+                s.set_view(&dd.camera, &ds, FeedbackMode::UsageStamps);
+                let mut row = base_row("dense", v, budget_name, format!("L{level} step {}", ds.step));
+                let image = measure(s, cfg, &area, None, &mut row, Some(&mut engine))?;
+                image.save_png(&dir.join(format!("{v}-dense-L{level}-step{}.png", ds.step))).map_err(|e| e.to_string())?;
+                (row.pool_bytes_in_use, row.pool_bytes_allocated) = (bytes, bytes);
+                log(&describe(&row));
+                result.rows.push(row);
+            }
         }
     }
     Ok(result)
@@ -158,12 +176,13 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
          ({3}² rays per pixel, {4} steps per finest voxel). Dense times are the median of frame pairs interleaved with gigavoxels' (× = dense ÷ gigavoxels).\n\n",
         cfg.size, cfg.frames, cfg.warmup, cfg.supersample, cfg.oversample
     );
-    out += "| scene | renderer | budget | setting | ms | × gigavoxels | FLIP mean | PSNR dB | pool bytes in use (allocated) | finest dense would need | frames to converge |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+    out += "| scene | view | renderer | budget | setting | ms | × gigavoxels | FLIP mean | PSNR dB | pool bytes in use (allocated) | finest dense would need | frames to converge |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in results.iter().flat_map(|s| &s.rows) {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {:.2} ({}) | {} | {:.4} | {:.1} | {} ({}) | {} | {} |",
+            "| {} | {} | {} | {} | {} | {:.2} ({}) | {} | {:.4} | {:.1} | {} ({}) | {} | {} |",
             r.scene,
+            r.view,
             r.renderer,
             if r.renderer == "dense" { r.knob.as_str() } else { "–" },
             r.value,
@@ -178,21 +197,24 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
             r.frames_to_converge.map_or("–".into(), |f| f.to_string()),
         );
     }
-    out += "\n| scene | gigavoxels FLIP | dense at equal error | its time ÷ gigavoxels' | best dense at equal memory | its FLIP |\n|---|---|---|---|---|---|\n";
+    out += "\n| scene | view | gigavoxels FLIP | dense at equal error | its time ÷ gigavoxels' | best dense at equal memory | its FLIP |\n|---|---|---|---|---|---|---|\n";
     for s in results {
-        let Some(gv) = s.rows.iter().find(|r| r.renderer == "gigavoxels") else { continue };
-        let (eq, reached) = report::dense_at_equal_error(&s.rows, gv.error.flip_mean);
-        let mem = s.rows.iter().filter(|r| r.renderer == "dense" && r.knob == "equal memory").min_by(|a, b| a.error.flip_mean.total_cmp(&b.error.flip_mean));
-        let _ = writeln!(
-            out,
-            "| {} | {:.4} | {} | {} | {} | {} |",
-            s.scene,
-            gv.error.flip_mean,
-            eq.map_or("–".into(), |r| format!("{} {}{}", r.knob, r.value, if reached { "" } else { " (none as accurate: the most accurate)" })),
-            eq.map_or("–".into(), |r| format!("{:.2}", r.relative())),
-            mem.map_or("–".into(), |r| r.value.clone()),
-            mem.map_or("–".into(), |r| format!("{:.4}", r.error.flip_mean)),
-        );
+        for gv in s.rows.iter().filter(|r| r.renderer == "gigavoxels") {
+            let rows: Vec<Row> = s.rows.iter().filter(|r| r.view == gv.view).cloned().collect();
+            let (eq, reached) = report::dense_at_equal_error(&rows, gv.error.flip_mean);
+            let mem = rows.iter().filter(|r| r.renderer == "dense" && r.knob == "equal memory").min_by(|a, b| a.error.flip_mean.total_cmp(&b.error.flip_mean));
+            let _ = writeln!(
+                out,
+                "| {} | {} | {:.4} | {} | {} | {} | {} |",
+                s.scene,
+                gv.view,
+                gv.error.flip_mean,
+                eq.map_or("–".into(), |r| format!("{} {}{}", r.knob, r.value, if reached { "" } else { " (none as accurate: the most accurate)" })),
+                eq.map_or("–".into(), |r| format!("{:.2}", r.relative())),
+                mem.map_or("–".into(), |r| r.value.clone()),
+                mem.map_or("–".into(), |r| format!("{:.4}", r.error.flip_mean)),
+            );
+        }
     }
     out
 }

@@ -12,8 +12,9 @@
 //! its resident parent), then the nodes below, in the frame that asked when they are fast.
 //!
 //! What the rays did not ask for is speculative: a chained child may be hidden behind an
-//! opaque one. So a chained tile takes only *free* slots — it never evicts and never
-//! counts as a refusal (the F4 LOD controller, `super::super::lod_control`, reacts only to
+//! opaque one. So a chained tile takes only *free* slots — it is taken for production only
+//! while the pools have room for it and what the chained requests in production will take,
+//! it never evicts and never counts as a refusal (the F4 LOD controller, `super::super::lod_control`, reacts only to
 //! the rays' own needs) — and a ray's request for the same node makes it a ray request.
 //! Unused, it ages out of the LRU like any tile. The rays then judge the guess: a chained
 //! tile that a ray (or a ray below it) uses in the first feedback after its upload is a hit,
@@ -80,9 +81,23 @@ impl VolumeCache {
         }
         // The rays' before the chained ones, coarser first in each.
         list.sort_by(|a, b| a.3.is_some().cmp(&b.3.is_some()).then(a.1.level.cmp(&b.1.level)).then(a.2.total_cmp(&b.2)).then(a.0.cmp(&b.0)));
-        // Chained requests over the cap wait for a later frame (the rays ask again for theirs).
-        self.chain.queue.extend(list.iter().skip(max).filter_map(|e| e.3.map(|left| (e.0, e.1, left))));
-        list.truncate(max);
+        // Chained requests over the cap, or past the free room of the pools, wait for a later
+        // frame (the rays ask again for theirs): a chained tile never evicts, so one taken
+        // without room would be produced only to be dropped.
+        let mut room = self.chained_room();
+        let mut kept = Vec::with_capacity(list.len().min(max));
+        for e in list {
+            let fits = kept.len() < max && (e.3.is_none() || room > 0);
+            if fits && e.3.is_some() {
+                room -= 1;
+            }
+            match (fits, e.3) {
+                (true, _) => kept.push(e),
+                (false, Some(left)) => self.chain.queue.push((e.0, e.1, left)),
+                (false, None) => {}
+            }
+        }
+        let list = kept;
         for e in &list {
             let p = e.3.map_or(Pending { left: self.chain.levels, asked: true }, |left| Pending { left, asked: false });
             self.pending.insert(e.0, p);
@@ -217,6 +232,16 @@ impl VolumeCache {
         if let Some(p) = self.pending.remove(&index).filter(|p| !p.asked) {
             self.chain.queue.push((index, self.tree.keys[index as usize], p.left));
         }
+    }
+
+    /// How many more chained requests the pools' free slots can take: a free tile each and
+    /// a free brick for each child, less what the chained requests in production will take.
+    fn chained_room(&self) -> usize {
+        let tl = self.tile_len() as usize;
+        let in_production = self.pending.values().filter(|p| !p.asked).count();
+        let tiles = self.tiles.capacity().saturating_sub(self.tiles.len()) as usize;
+        let bricks = self.bricks.capacity().saturating_sub(self.bricks.len()) as usize / tl;
+        tiles.min(bricks).saturating_sub(in_production)
     }
 
     /// Whether the pools lack the free slots for a chained tile's children (a chained tile
