@@ -23,6 +23,10 @@
 //!    with a gigavoxels frame ([`super::measure`]), so `relative_time` is dense ÷ gigavoxels
 //!    per pair, immune to the machine's load.
 //!
+//! 4. **gigavoxels at a coarser LOD** (`lod_bias` × 4), paired with the last dense setting
+//!    (512 MiB, the finer step): where no dense lattice that fits is as accurate as the
+//!    engine, this is the engine traded down in error for time, against dense.
+//!
 //! The report ([`markdown`]) gives *time at equal error* (the cheapest dense row at least as
 //! accurate as gigavoxels, FLIP mean against the area reference; the paper's claim is that
 //! it is ≥ 3× slower) and *error at equal memory* (the best dense row within gigavoxels'
@@ -53,7 +57,13 @@ pub fn big_scene(name: &str) -> Option<SceneDesc> {
             s.streaming.pool.brick_slots = 8192;
             Some(s)
         }
-        "bunny" | "cumulus" => builtin(name),
+        "bunny" => {
+            let mut s = builtin(name)?;
+            // The built-in's 4096 slots are full at the 256² overview (4096 resident).
+            s.streaming.pool.brick_slots = 8192;
+            Some(s)
+        }
+        "cumulus" => builtin(name),
         "menger6" => {
             let mut s = builtin("menger")?;
             s.volumes[0].producer = ProducerDesc::Menger(Menger { max_level: 6, ..Menger::default() });
@@ -65,6 +75,10 @@ pub fn big_scene(name: &str) -> Option<SceneDesc> {
 
 /// Dense step factors of the scene's step.
 const STEPS: [f32; 2] = [1.0, 0.5];
+
+/// The LOD bias factor of the coarser gigavoxels row (voxels up to 4 pixels wide: two tree
+/// levels coarser for N = 2).
+const COARSE_LOD: f32 = 4.0;
 
 /// The views measured, by their names in [`super::views`].
 const VIEWS: [&str; 2] = ["overview", "deep_zoom"];
@@ -101,6 +115,7 @@ pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str))
     let mut dense = None::<crate::headless::HeadlessSession>;
     for view in &views {
         let d = view.apply(&desc);
+        let mut last_dense = None::<String>;
         let v = view.name;
         let t = std::time::Instant::now();
         let (area, cached) = super::references::area(&d, cfg.oversample, cfg.supersample)?;
@@ -143,8 +158,21 @@ pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str))
                 image.save_png(&dir.join(format!("{v}-dense-L{level}-step{}.png", ds.step))).map_err(|e| e.to_string())?;
                 (row.pool_bytes_in_use, row.pool_bytes_allocated) = (bytes, bytes);
                 log(&describe(&row));
+                last_dense = Some(row.value.clone());
                 result.rows.push(row);
             }
+        }
+        // gigavoxels with a coarser LOD, paired with the last dense setting (the 512 MiB
+        // level at the finer step): its time ÷ that dense march's, at its own error.
+        if let (Some(s), Some(label)) = (dense.as_mut(), last_dense.take()) {
+            let mut coarse = d.settings;
+            coarse.lod_bias *= COARSE_LOD;
+            engine.set_view(&d.camera, &coarse, FeedbackMode::UsageStamps);
+            let mut row = base_row("gigavoxels", v, "lod_bias", format!("{} (× = ÷ dense 512 MiB {label})", coarse.lod_bias));
+            let image = measure(&mut engine, cfg, &area, None, &mut row, Some(s))?;
+            image.save_png(&dir.join(format!("{v}-lod_bias{}.png", coarse.lod_bias))).map_err(|e| e.to_string())?;
+            log(&describe(&row));
+            result.rows.push(row);
         }
     }
     Ok(result)
@@ -173,10 +201,10 @@ fn mib(b: u64) -> String {
 pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> String {
     let mut out = format!(
         "# The big group: finest levels that do not fit\n\n{adapter}; {0}×{0}, overview, {1} timed frames after {2}; error against the area reference \
-         ({3}² rays per pixel, {4} steps per finest voxel). Dense times are the median of frame pairs interleaved with gigavoxels' (× = dense ÷ gigavoxels).\n\n",
+         ({3}² rays per pixel, {4} steps per finest voxel). Times in × are medians of interleaved frame pairs: a dense row's is its time ÷ gigavoxels' at the scene's settings; the lod_bias row's is gigavoxels' ÷ the dense row it names.\n\n",
         cfg.size, cfg.frames, cfg.warmup, cfg.supersample, cfg.oversample
     );
-    out += "| scene | view | renderer | budget | setting | ms | × gigavoxels | FLIP mean | PSNR dB | pool bytes in use (allocated) | finest dense would need | frames to converge |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    out += "| scene | view | renderer | budget | setting | ms | × | FLIP mean | PSNR dB | pool bytes in use (allocated) | finest dense would need | frames to converge |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in results.iter().flat_map(|s| &s.rows) {
         let _ = writeln!(
             out,
@@ -184,7 +212,7 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
             r.scene,
             r.view,
             r.renderer,
-            if r.renderer == "dense" { r.knob.as_str() } else { "–" },
+            if r.renderer == "dense" { r.knob.as_str() } else { "pools" },
             r.value,
             r.time_ms(),
             r.clock(),
@@ -197,15 +225,16 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
             r.frames_to_converge.map_or("–".into(), |f| f.to_string()),
         );
     }
-    out += "\n| scene | view | gigavoxels FLIP | dense at equal error | its time ÷ gigavoxels' | best dense at equal memory | its FLIP |\n|---|---|---|---|---|---|---|\n";
+    out += "\n| scene | view | gigavoxels FLIP | dense at equal error | its time ÷ gigavoxels' | best dense at equal memory | its FLIP | gigavoxels, lod_bias × 4: FLIP | its time ÷ dense 512 MiB, finer step |\n|---|---|---|---|---|---|---|---|---|\n";
     for s in results {
-        for gv in s.rows.iter().filter(|r| r.renderer == "gigavoxels") {
+        for gv in s.rows.iter().filter(|r| r.renderer == "gigavoxels" && r.knob == "baseline") {
             let rows: Vec<Row> = s.rows.iter().filter(|r| r.view == gv.view).cloned().collect();
             let (eq, reached) = report::dense_at_equal_error(&rows, gv.error.flip_mean);
             let mem = rows.iter().filter(|r| r.renderer == "dense" && r.knob == "equal memory").min_by(|a, b| a.error.flip_mean.total_cmp(&b.error.flip_mean));
+            let coarse = rows.iter().find(|r| r.renderer == "gigavoxels" && r.knob == "lod_bias");
             let _ = writeln!(
                 out,
-                "| {} | {} | {:.4} | {} | {} | {} | {} |",
+                "| {} | {} | {:.4} | {} | {} | {} | {} | {} | {} |",
                 s.scene,
                 gv.view,
                 gv.error.flip_mean,
@@ -213,6 +242,8 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
                 eq.map_or("–".into(), |r| format!("{:.2}", r.relative())),
                 mem.map_or("–".into(), |r| r.value.clone()),
                 mem.map_or("–".into(), |r| format!("{:.4}", r.error.flip_mean)),
+                coarse.map_or("–".into(), |r| format!("{:.4}", r.error.flip_mean)),
+                coarse.map_or("–".into(), |r| format!("{:.2}", r.relative())),
             );
         }
     }
