@@ -92,22 +92,7 @@ pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str))
     let (p, _) = crate::scene::load::make_producer(&desc.volumes[0].producer, &super::scene_dir()).map_err(|e| e.to_string())?;
     let info = p.info();
     let views: Vec<_> = super::views::views(&desc, (info.n, info.m, info.max_level)).into_iter().filter(|v| VIEWS.contains(&v.name)).collect();
-    let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row {
-        scene: name.to_string(),
-        renderer: renderer.into(),
-        view: view.into(),
-        knob: knob.into(),
-        value,
-        width: cfg.size,
-        height: cfg.size,
-        dense_finest_bytes: dense_finest,
-        gpu_median_ms: f64::NAN,
-        gpu_p95_ms: f64::NAN,
-        compact_median_ms: f64::NAN,
-        paired_ms: f64::NAN,
-        relative_time: f64::NAN,
-        ..Row::default()
-    };
+    let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row::new(name, cfg.size, dense_finest, [renderer, view, knob], value);
     let dir = cfg.out.join("big").join(name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let mut result = SceneResult { scene: name.to_string(), ..Default::default() };

@@ -187,6 +187,27 @@ pub struct Row {
 }
 
 impl Row {
+    /// A row of `scene` at `size`² for `[renderer, view, knob]` = `value`, nothing measured
+    /// yet (times NaN).
+    fn new(scene: &str, size: u32, dense_finest_bytes: u64, [renderer, view, knob]: [&str; 3], value: String) -> Row {
+        Row {
+            scene: scene.to_string(),
+            renderer: renderer.into(),
+            view: view.into(),
+            knob: knob.into(),
+            value,
+            width: size,
+            height: size,
+            dense_finest_bytes,
+            gpu_median_ms: f64::NAN,
+            gpu_p95_ms: f64::NAN,
+            compact_median_ms: f64::NAN,
+            paired_ms: f64::NAN,
+            relative_time: f64::NAN,
+            ..Row::default()
+        }
+    }
+
     /// The time the comparisons use: GPU timestamps where present, else wall time.
     pub fn time_ms(&self) -> f64 {
         if self.gpu_median_ms.is_finite() { self.gpu_median_ms } else { self.wall_median_ms }
@@ -365,22 +386,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     let views = views::views(&desc, (info.n, info.m, info.max_level));
     let dense_finest = dense_finest_bytes(&desc)?;
     let mut result = SceneResult { scene: name.to_string(), ..Default::default() };
-    let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row {
-        scene: name.to_string(),
-        renderer: renderer.into(),
-        view: view.into(),
-        knob: knob.into(),
-        value,
-        width: cfg.size,
-        height: cfg.size,
-        dense_finest_bytes: dense_finest,
-        gpu_median_ms: f64::NAN,
-        gpu_p95_ms: f64::NAN,
-        compact_median_ms: f64::NAN,
-        paired_ms: f64::NAN,
-        relative_time: f64::NAN,
-        ..Row::default()
-    };
+    let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row::new(name, cfg.size, dense_finest, [renderer, view, knob], value);
 
     // Ground truth per view.
     let mut truth = Vec::new();
