@@ -536,16 +536,6 @@ fn gpu_options(args: &RenderArgs, desc: &gigavoxels::scene::SceneDesc) -> gigavo
     }
 }
 
-fn bench_producers(bricks: usize, m: u32, level: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
-    let speed = gigavoxels::bench::producers::measure(bricks, m, level, rounds)?;
-    let table = speed.markdown();
-    print!("{table}");
-    if let Some(path) = out {
-        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    Ok(())
-}
-
 fn soak(renderer: SoakRenderer, frames: u32, size: u32, scenes: &[String], out: Option<&std::path::Path>) -> Result<(), String> {
     let names: Vec<String> = if scenes.is_empty() { gigavoxels::scene::builtin::NAMES.iter().map(|s| s.to_string()).collect() } else { scenes.to_vec() };
     let start = std::time::Instant::now();
@@ -577,16 +567,6 @@ fn soak(renderer: SoakRenderer, frames: u32, size: u32, scenes: &[String], out: 
     Ok(())
 }
 
-fn bench_mesh_sdf(res: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
-    use gigavoxels::bench::mesh_sdf;
-    let table = mesh_sdf::markdown(&mesh_sdf::measure(res, rounds)?, rounds);
-    print!("{table}");
-    if let Some(path) = out {
-        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    Ok(())
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -595,9 +575,9 @@ fn main() -> ExitCode {
         Some(Command::View { scene }) => gigavoxels::view::run(scene),
         Some(Command::Import(args)) => gigavoxels::importer::run(args).map(|_| ()),
         Some(Command::Convergence { out }) => gigavoxels::bench::convergence::run(out, &mut |l| eprintln!("{l}")).map(|_| ()),
-        Some(Command::BenchProducers { bricks, m, level, rounds, out }) => bench_producers(*bricks, *m, *level, *rounds, out.as_deref()),
+        Some(Command::BenchProducers { bricks, m, level, rounds, out }) => gigavoxels::bench::producers::run(*bricks, *m, *level, *rounds, out.as_deref()),
         Some(Command::Soak { renderer, frames, size, scenes, out }) => soak(*renderer, *frames, *size, scenes, out.as_deref()),
-        Some(Command::BenchMeshSdf { res, rounds, out }) => bench_mesh_sdf(*res, *rounds, out.as_deref()),
+        Some(Command::BenchMeshSdf { res, rounds, out }) => gigavoxels::bench::mesh_sdf::run(*res, *rounds, out.as_deref()),
         Some(Command::BenchCompaction { scene, size, tiles, frames, out }) => gigavoxels::bench::compaction::run(scene, *size, tiles, *frames, out.as_deref()),
         None => render(&RenderArgs::default()),
     };

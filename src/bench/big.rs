@@ -207,7 +207,7 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
             mib(r.pool_bytes_in_use),
             mib(r.pool_bytes_allocated),
             mib(r.dense_finest_bytes),
-            r.frames_to_converge.map_or("–".into(), |f| f.to_string()),
+            r.frames_to_converge.map_or("–".into(), |f| if r.converged { f.to_string() } else { format!("{f} (not converged)") }),
         );
     }
     out += "\n| scene | view | gigavoxels FLIP | dense at equal error | its time ÷ gigavoxels' | best dense at equal memory | its FLIP | gigavoxels, lod_bias × 4: FLIP | its time ÷ dense 512 MiB, finer step |\n|---|---|---|---|---|---|---|---|---|\n";

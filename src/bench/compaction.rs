@@ -97,10 +97,5 @@ pub fn markdown(scene: &str, size: u32, frames: u32, rows: &[CompactionSpeed]) -
 
 /// `gigavoxels bench-compaction`: measures, prints the table and writes it to `out`.
 pub fn run(scene: &str, size: u32, tiles: &[u32], frames: u32, out: Option<&std::path::Path>) -> Result<(), String> {
-    let table = markdown(scene, size, frames, &measure(scene, size, tiles, frames)?);
-    print!("{table}");
-    if let Some(path) = out {
-        std::fs::write(path, &table).map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    Ok(())
+    super::print_table(&markdown(scene, size, frames, &measure(scene, size, tiles, frames)?), out)
 }

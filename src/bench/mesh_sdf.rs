@@ -103,3 +103,8 @@ pub fn markdown(rows: &[MeshSdfSpeed], rounds: usize) -> String {
     }
     s
 }
+
+/// `gigavoxels bench-mesh-sdf`: [`measure`]'s table on stdout, and into `out` if given.
+pub fn run(res: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
+    super::print_table(&markdown(&measure(res, rounds)?, rounds), out)
+}

@@ -343,6 +343,15 @@ fn dense_volumes(desc: &SceneDesc, budget: u64, coarser: u32) -> Result<Vec<Volu
     Ok(out)
 }
 
+/// Prints a Markdown `table` and writes it to `out` if given.
+fn print_table(table: &str, out: Option<&std::path::Path>) -> Result<(), String> {
+    print!("{table}");
+    match out {
+        Some(path) => std::fs::write(path, table).map_err(|e| format!("{}: {e}", path.display())),
+        None => Ok(()),
+    }
+}
+
 fn new_session(desc: &SceneDesc, residency: Residency) -> Result<HeadlessSession, String> {
     let opts = GpuOptions { residency, feedback: FeedbackMode::UsageStamps, ..GpuOptions::default() };
     HeadlessSession::new(desc, &opts, |_| {}).map_err(|e| e.to_string())

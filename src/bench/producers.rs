@@ -109,3 +109,8 @@ pub fn measure(bricks: usize, m: u32, level: u32, rounds: usize) -> Result<Produ
     }
     Ok(ProducerSpeed { adapter: gpu.adapter_name(), bricks: keys.len(), m, level, threads, gpu: median(g), cpu_all: median(a), cpu_one: median(o) })
 }
+
+/// `gigavoxels bench-producers`: [`measure`]'s table on stdout, and into `out` if given.
+pub fn run(bricks: usize, m: u32, level: u32, rounds: usize, out: Option<&std::path::Path>) -> Result<(), String> {
+    super::print_table(&measure(bricks, m, level, rounds)?.markdown(), out)
+}
