@@ -185,8 +185,8 @@ fn mib(b: u64) -> String {
 /// The big group's tables: every row, then time at equal error and error at equal memory.
 pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> String {
     let mut out = format!(
-        "# The big group: finest levels that do not fit\n\n{adapter}; {0}×{0}, overview, {1} timed frames after {2}; error against the area reference \
-         ({3}² rays per pixel, {4} steps per finest voxel). Times in × are medians of interleaved frame pairs: a dense row's is its time ÷ gigavoxels' at the scene's settings; the lod_bias row's is gigavoxels' ÷ the dense row it names.\n\n",
+        "# The big group: finest levels that do not fit\n\n{adapter}; {0}×{0}, the overview and deep_zoom views, {1} timed frames after {2}; error against the area reference \
+         ({3}² rays per pixel, oracle step 1/{4} of a finest voxel). Times in × are medians of interleaved frame pairs: a dense row's is its time ÷ gigavoxels' at the scene's settings; the lod_bias row's is gigavoxels' ÷ the dense row it names.\n\n",
         cfg.size, cfg.frames, cfg.warmup, cfg.supersample, cfg.oversample
     );
     out += "| scene | view | renderer | budget | setting | ms | × | FLIP mean | PSNR dB | pool bytes in use (allocated) | finest dense would need | frames to converge |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
