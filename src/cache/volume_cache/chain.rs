@@ -12,10 +12,11 @@
 //! its resident parent), then the nodes below, in the frame that asked when they are fast.
 //!
 //! What the rays did not ask for is speculative: a chained child may be hidden behind an
-//! opaque one. So a chained tile takes only *free* slots — it is taken for production only
-//! while the pools have room for it and what the chained requests in production will take,
-//! it never evicts and never counts as a refusal (the F4 LOD controller, `super::super::lod_control`, reacts only to
-//! the rays' own needs) — and a ray's request for the same node makes it a ray request.
+//! opaque one. So a chained tile takes only *free* slots: it is taken for production only
+//! while the pools have free room for it besides what the requests in production will
+//! take, it never evicts and it never counts as a refusal (the F4 LOD controller,
+//! `super::super::lod_control`, reacts only to the rays' own needs); and a ray's request
+//! for the same node makes it a ray request.
 //! Unused, it ages out of the LRU like any tile. The rays then judge the guess: a chained
 //! tile that a ray (or a ray below it) uses in the first feedback after its upload is a hit,
 //! one unused or evicted first is a miss, and a volume chains only while its hit rate (a
@@ -88,8 +89,9 @@ impl VolumeCache {
         let mut kept = Vec::with_capacity(list.len().min(max));
         for e in list {
             let fits = kept.len() < max && (e.3.is_none() || room > 0);
-            if fits && e.3.is_some() {
-                room -= 1;
+            if fits {
+                // A ray's tile takes a free slot first too (it evicts only without one).
+                room = room.saturating_sub(1);
             }
             match (fits, e.3) {
                 (true, _) => kept.push(e),
@@ -234,11 +236,12 @@ impl VolumeCache {
         }
     }
 
-    /// How many more chained requests the pools' free slots can take: a free tile each and
-    /// a free brick for each child, less what the chained requests in production will take.
+    /// How many more requests the pools' free slots can take: a free tile each and a free
+    /// brick for each child, less what the requests in production will take (chained or
+    /// the rays': both take free slots first).
     fn chained_room(&self) -> usize {
         let tl = self.tile_len() as usize;
-        let in_production = self.pending.values().filter(|p| !p.asked).count();
+        let in_production = self.pending.len();
         let tiles = self.tiles.capacity().saturating_sub(self.tiles.len()) as usize;
         let bricks = self.bricks.capacity().saturating_sub(self.bricks.len()) as usize / tl;
         tiles.min(bricks).saturating_sub(in_production)
