@@ -197,10 +197,32 @@ pub enum SoakError {
     Setup(String),
 }
 
-/// Resident set size of this process (`/proc/self/statm`), 0 where unavailable.
+/// Resident set size of this process (`/proc/self/statm`), 0 where unavailable, read after
+/// the allocator hands its free memory back to the system ([`release_free_memory`]): the
+/// soak asks what the process holds, not what the allocator keeps for later.
 pub fn rss_bytes() -> u64 {
+    release_free_memory();
     std::fs::read_to_string("/proc/self/statm").ok().and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok()).map_or(0, |p| p * 4096)
 }
+
+/// Returns the free pages of glibc's heaps to the kernel (`malloc_trim`). glibc keeps freed
+/// chunks of its per-thread arenas resident, so without this the resident set counted them
+/// as growth: the cumulus' CPU soak grew 110 MiB alone and 125 MiB after the other scenes in
+/// one process (0.5 MiB over its bound), with the same pools and RAM tier.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn release_free_memory() {
+    unsafe extern "C" {
+        fn malloc_trim(pad: usize) -> std::ffi::c_int;
+    }
+    // SAFETY: malloc_trim has no preconditions; it only releases free memory of the heaps.
+    unsafe {
+        malloc_trim(0);
+    }
+}
+
+/// Other allocators: nothing to release here.
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn release_free_memory() {}
 
 /// The scene as the soak runs it: `size`², tiny pools (no per-volume pools), one tile of
 /// uploads per frame.
