@@ -53,7 +53,7 @@ pub fn big_scene(name: &str) -> Option<SceneDesc> {
             // The brain's 256^3 (padded) tiled 8×8×8: the paper's own tiling.
             f.tiling = 8;
             // At 256² the overview's rays ask for more than the default 2048 bricks (2041
-            // resident there, pools full): 8192 slots of M = 16, 373 MiB.
+            // resident there, pools full): 8192 slots of M = 16, 365 MiB.
             s.streaming.pool.brick_slots = 8192;
             Some(s)
         }
