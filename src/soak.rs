@@ -202,7 +202,7 @@ pub enum SoakError {
 /// soak asks what the process holds, not what the allocator keeps for later.
 pub fn rss_bytes() -> u64 {
     release_free_memory();
-    std::fs::read_to_string("/proc/self/statm").ok().and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok()).map_or(0, |p| p * 4096)
+    crate::bench::metrics::rss_bytes().unwrap_or(0)
 }
 
 /// Returns the free pages of glibc's heaps to the kernel (`malloc_trim`). glibc keeps freed
