@@ -6,10 +6,12 @@
 //! largest neighbouring change (linear colour, largest channel), on the CPU twin at 64²
 //! (the GPU pass equals it within 1e-4, `tests/gpu_contract.rs`).
 //!
-//! Measured (CPU twin, 64²): sphere 0.041, slab 0.021, cloud 0.022, brain 0.027, menger
-//! 0.034. Before the shading gradient was blended across the two mip levels and the surface
-//! weight made continuous in the mip level, brain 0.100 and menger 0.098: the finer brick's
-//! gradient alone gave the normal, and it jumped where the finer level changed.
+//! Measured (CPU twin, 64²), the gradient blended over the lower half of the mip fraction
+//! (`GRADIENT_BLEND` = 0.5): sphere 0.024, slab 0.017, cloud 0.027, brain 0.039, menger 0.042;
+//! blended over all of it: 0.041, 0.021, 0.022, 0.027, 0.034. Before the shading gradient was
+//! blended across the two mip levels and the surface weight made continuous in the mip level,
+//! brain 0.100 and menger 0.098: the finer brick's gradient alone gave the normal, and it
+//! jumped where the finer level changed.
 
 use std::path::Path;
 

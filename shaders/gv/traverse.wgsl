@@ -22,6 +22,11 @@
 fn min_dir() -> f32 {
     return bitcast<f32>(#{MIN_DIR_BITS}u);
 }
+// The part of the mip fraction over which the shading gradient is blended (raycast.rs
+// GRADIENT_BLEND).
+fn gradient_blend() -> f32 {
+    return bitcast<f32>(#{GRADIENT_BLEND_BITS}u);
+}
 const ON_PLANE_ULPS: f32 = #{ON_PLANE_ULPS}.0;
 // Every loop is bounded by construction: drivers may assume forward progress (LLVM does)
 // and miscompile loops whose termination they cannot prove.
@@ -276,12 +281,14 @@ fn entry_gradient(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32, ch: u32
     return vec3<f32>(gx, gy, gz) / (2.0 * h);
 }
 
-// raycast.rs `gradient`: the blended bricks' gradients with the sample's weights, per unit
-// of the finer brick's node (the coarser one's scaled by scale_c / scale_f, squared when
-// scale-free), so the normal is continuous where the LOD crosses a level.
+// raycast.rs `gradient`: the blended bricks' gradients with weight w / GRADIENT_BLEND (the
+// finer one's alone above it), per unit of the finer brick's node (the coarser one's scaled
+// by scale_c / scale_f, squared when scale-free), so the normal is continuous where the LOD
+// crosses a level.
 fn gradient(vol: GpuVolume, ms: MipSample, dir: vec3<f32>, t: f32, ch: u32) -> vec3<f32> {
     let fine = entry_gradient(vol, ms.entry, dir, t, ch);
-    if ms.w >= 1.0 {
+    let w = min(ms.w / gradient_blend(), 1.0);
+    if w >= 1.0 {
         return fine;
     }
     var k = ms.coarse.scale / ms.entry.scale;
@@ -289,7 +296,7 @@ fn gradient(vol: GpuVolume, ms: MipSample, dir: vec3<f32>, t: f32, ch: u32) -> v
         k = k * k;
     }
     let coarse = entry_gradient(vol, ms.coarse, dir, t, ch) * k;
-    return coarse + (fine - coarse) * ms.w;
+    return coarse + (fine - coarse) * w;
 }
 
 struct Shade {

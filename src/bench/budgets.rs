@@ -11,33 +11,34 @@ pub struct BudgetFailure(pub String);
 
 /// The CI error budgets of the quick mode's converged views at 96², FLIP mean against the
 /// *area* reference: 0.15 at every view (issue 14). Measured on llvmpipe, the largest view
-/// of each scene: sphere 0.061 (deep zoom), slab 0.030, cloud 0.047, brain 0.024 (the
-/// LOD-transition or inside views). The two Menger scenes do not meet it yet: menger 0.321
-/// and default 0.347 at the inside view, 0.29 and 0.27 at the LOD transition (0.41 and 0.37
-/// before their coarse levels were filtered and lit by the surface weight). Their faces are
-/// opaque within one finest voxel (σ = 600, voxel 1/729), so a step-1 march and a coarse
-/// level's one gradient cannot carry the lighting of the sub-voxel faces the area reference
-/// averages; their gate is 0.40 (it was 0.45), a regression gate, not the goal.
+/// of each scene: sphere 0.061 (deep zoom), slab 0.029 (inside), cloud 0.037 (LOD
+/// transition), brain 0.021 (inside). The two Menger scenes do not meet it yet: default
+/// 0.315 and menger 0.288 at the inside view (0.347 and 0.321 before the shading gradient's
+/// blend was narrowed to half the mip fraction, 0.41 and 0.37 before their coarse levels
+/// were filtered and lit by the surface weight). Their faces are opaque within one finest
+/// voxel (σ = 600, voxel 1/729), so a step-1 march and a coarse level's one gradient cannot
+/// carry the lighting of the sub-voxel faces the area reference averages; their gate is 0.35
+/// (it was 0.45, then 0.40), a regression gate, not the goal.
 pub fn quick_budget(scene: &str) -> f64 {
     match scene {
-        "default" | "menger" => 0.40,
+        "default" | "menger" => 0.35,
         _ => 0.15,
     }
 }
 
 /// The quick mode's floor on every converged view's PSNR against the *matched* reference
 /// (the engine's own error), dB: 1.5 dB under the smallest view measured at 96² on
-/// llvmpipe (sphere 33.9, slab 47.1, cloud 34.8, brain 35.6, menger 15.6, default 15.0; the
+/// llvmpipe (sphere 34.4, slab 50.2, cloud 35.4, brain 38.0, menger 16.3, default 15.5; the
 /// Menger scenes' filtered coarse levels are far from the point-sampled finest data at a
 /// distance, which is what the area reference is for).
 pub fn matched_floor(scene: &str) -> f64 {
     match scene {
-        "sphere" => 32.4,
-        "slab" => 45.6,
-        "cloud" => 33.3,
-        "brain" => 34.1,
-        "menger" => 14.1,
-        "default" => 13.5,
+        "sphere" => 32.9,
+        "slab" => 48.7,
+        "cloud" => 33.9,
+        "brain" => 36.5,
+        "menger" => 14.8,
+        "default" => 14.0,
         _ => 0.0,
     }
 }
@@ -47,7 +48,8 @@ pub fn matched_floor(scene: &str) -> f64 {
 /// as a worse one; the twin defines "correct"). Measured at 40² on llvmpipe (Mesa 25.0.7):
 /// 0.0028 at the overviews (the 8-bit capture's rounding against the f32 twin), up to 0.0101
 /// at the sphere's deep zoom; twice that is the bound. At 96²: 0.0003–0.0103 (the sphere's
-/// deep zoom again).
+/// deep zoom again); 0.0003–0.0143 (the sphere's inside view) after the shading gradient's
+/// blend was narrowed to half the mip fraction.
 pub const TWIN_MARGIN: f64 = 0.02;
 
 /// Checks the quick mode's budgets: every view converged, within [`quick_budget`] of the

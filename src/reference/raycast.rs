@@ -45,6 +45,16 @@ pub const ON_PLANE_ULPS: f32 = 4.0;
 pub const MAX_DESCENT: u32 = 64;
 /// Most ray-march steps in one brick node.
 pub const MAX_BRICK_STEPS: u32 = 1 << 16;
+/// The part of a quadrilinear sample's mip fraction `w` over which its shading gradient is
+/// blended (issue 15): the normal goes from the coarser brick's gradient at `w = 0` to the
+/// finer one's at `w = GRADIENT_BLEND`, and is the finer one's alone above, so half the lit
+/// samples skip the coarser brick's six fetches. The normal is still continuous where the
+/// LOD crosses a level. Measured on the CPU twin at 64² (`tests/popping.rs`, p99 of the
+/// largest change between neighbouring biases, bound 0.05), at 1 (the whole fraction) →
+/// 0.5 → 0.35: sphere 0.041 → 0.024 → 0.030, slab 0.021 → 0.017 → 0.016, cloud 0.022 →
+/// 0.027 → 0.036, brain 0.027 → 0.039 → 0.047, menger 0.034 → 0.042 → 0.056; at 0 (the
+/// finer gradient alone) brain 0.100 and menger 0.357.
+pub const GRADIENT_BLEND: f32 = 0.5;
 /// Entries of the mip queue (paper §5.2: "three levels are a must").
 pub const MIP_QUEUE: usize = 3;
 
@@ -485,22 +495,24 @@ fn transparent(c: [f32; 3], alpha: f32) -> bool {
 
 /// Central-difference gradient of channel `ch` at the point at `t` of a quadrilinear sample:
 /// each blended brick's, step ½ voxel (stays inside the one-voxel apron, testing.md H12),
-/// blended with the sample's own weights, per unit of the finer brick's node (`pick.entry.scale`
-/// times smaller than per unit of local length; [`shade`] takes both). Blending keeps the
-/// normal continuous where the LOD crosses a level (the finer brick's gradient alone jumped
-/// there: the popping of `tests/popping.rs`). The coarser brick's gradient is per unit of a
+/// blended with weight `w / GRADIENT_BLEND` (clamped to 1: the finer brick's alone above
+/// [`GRADIENT_BLEND`]), per unit of the finer brick's node (`pick.entry.scale` times smaller
+/// than per unit of local length; [`shade`] takes both). Blending keeps the normal
+/// continuous where the LOD crosses a level (the finer brick's gradient alone jumped there:
+/// the popping of `tests/popping.rs`). The coarser brick's gradient is per unit of a
 /// node `N` times larger, so it is scaled by `scale_c / scale_f` into the finer units, and
 /// once more for a scale-free volume, whose values are `scale` times the stored ones.
 fn gradient(tree: &VolumeTree, pick: &MipPick, dir: Vec3, t: f32, ch: usize) -> Vec3 {
     let at = |e: &QueueEntry| brick_gradient(tree, e.slot, e.rel + dir * (t * e.scale), ch);
     let fine = at(&pick.entry);
-    if pick.w >= 1.0 {
+    let w = (pick.w / GRADIENT_BLEND).min(1.0);
+    if w >= 1.0 {
         return fine;
     }
     let k = pick.coarse.scale / pick.entry.scale;
     let k = if tree.info.scale_free { k * k } else { k };
     let coarse = at(&pick.coarse) * k;
-    coarse + (fine - coarse) * pick.w
+    coarse + (fine - coarse) * w
 }
 
 /// The shading gradient of channel `ch` at node-local brick coordinate `u` of brick `slot`:

@@ -4,7 +4,7 @@
 
 use crate::cache::{LIST_LEN, LIST_WINDOWS};
 use crate::reference::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS};
-use crate::reference::raycast::{MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
+use crate::reference::raycast::{GRADIENT_BLEND, MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
 use crate::structure::APRON;
 use crate::structure::brick_pool::FETCH_MARGIN;
 use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
@@ -30,6 +30,7 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("APRON", APRON),
         ("FETCH_MARGIN_BITS", FETCH_MARGIN.to_bits()),
         ("MIN_DIR_BITS", MIN_DIR.to_bits()),
+        ("GRADIENT_BLEND_BITS", GRADIENT_BLEND.to_bits()),
         ("GV_ORIGIN_LEVELS", ORIGIN_LEVELS as u32),
         ("GV_DELTA_LIMIT", DELTA_LIMIT as u32),
         ("GV_DESCENT_DELTA", DESCENT_DELTA as u32),
