@@ -492,6 +492,8 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
             measure(s, cfg, &truth[0].area, Some(&truth[0].matched), &mut row, Some(&mut reference_session))?;
             row.pool_bytes_in_use = dense_pool_bytes;
             row.pool_bytes_allocated = row.pool_bytes_in_use;
+            // The dense march is the same traversal on one brick: the twin counts its samples.
+            row.counters = Some(counters::twin_counters(&SceneDesc { settings: ds, ..d.clone() })?);
             log(&describe(&row));
             result.rows.push(row);
         }
