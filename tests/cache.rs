@@ -107,7 +107,7 @@ fn run_cache(producer: &dyn BrickProducer, limits: TreeLimits, ops: Vec<CacheOp>
                     cache.request(t * tl + c);
                 }
                 cache.chain(Some(&UpToLevel(3)));
-                pending.extend(cache.take_requests(4, |_| 0.0));
+                pending.extend(cache.take_requests(4, producer, |_| 0.0));
             }
             CacheOp::Produce(k) => {
                 for _ in 0..k.min(pending.len() as u8) {
@@ -168,7 +168,7 @@ fn root_children(cloud: &NoiseCloud, chain_levels: u32) -> (VolumeCache, u32) {
     cache.set_chain_levels(chain_levels);
     cache.begin_frame(1);
     cache.request(0);
-    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
+    let (node, key) = cache.take_requests(8, cloud, |_| 0.0)[0];
     match cache.insert(&produce_children(cloud, node, key), cloud) {
         Insert::Inserted { tile, .. } => (cache, tile),
         other => panic!("root's children not inserted: {other:?}"),
@@ -184,7 +184,7 @@ fn full_pool_refuses_then_evicts_oldest() {
     // Subdivide the first brick child of the root.
     let child = (0..8).map(|c| tile * 8 + c).find(|i| cache.tree.nodes.get(*i).brick_slot().is_some()).expect("a brick child");
     cache.request(child);
-    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
+    let (node, key) = cache.take_requests(8, &cloud, |_| 0.0)[0];
     let second = match cache.insert(&produce_children(&cloud, node, key), &cloud) {
         Insert::Inserted { tile, .. } => tile,
         other => panic!("{other:?}"),
@@ -192,14 +192,14 @@ fn full_pool_refuses_then_evicts_oldest() {
     // Pools hold 3 tiles, all used in frame 1: a third insertion must be refused.
     let other = (0..8).map(|c| tile * 8 + c).find(|i| *i != child && cache.tree.nodes.get(*i).brick_slot().is_some()).expect("another brick child");
     cache.request(other);
-    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
+    let (node, key) = cache.take_requests(8, &cloud, |_| 0.0)[0];
     let produced = produce_children(&cloud, node, key);
     assert_eq!(cache.insert(&produced, &cloud), Insert::PoolFull);
     // Next frame only the root's children are used: the grandchildren tile goes.
     cache.begin_frame(2);
     cache.touch_tile(tile);
     cache.request(other);
-    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
+    let (node, key) = cache.take_requests(8, &cloud, |_| 0.0)[0];
     let produced = produce_children(&cloud, node, key);
     match cache.insert(&produced, &cloud) {
         Insert::Inserted { tile: t, evicted_tiles, .. } => {
@@ -219,12 +219,12 @@ fn stale_production_is_dropped() {
     let mut cache = VolumeCache::new(&cloud, TreeLimits { node_tiles: 8, brick_slots: 64 }).unwrap();
     cache.begin_frame(1);
     cache.request(0);
-    let (node, key) = cache.take_requests(8, |_| 0.0)[0];
+    let (node, key) = cache.take_requests(8, &cloud, |_| 0.0)[0];
     let produced = produce_children(&cloud, node, key);
     assert!(matches!(cache.insert(&produced, &cloud), Insert::Inserted { .. }));
     assert_eq!(cache.insert(&produced, &cloud), Insert::Stale);
     cache.request(0); // already has children: not a valid request
-    assert!(cache.take_requests(8, |_| 0.0).is_empty());
+    assert!(cache.take_requests(8, &cloud, |_| 0.0).is_empty());
     cache.check().unwrap();
 }
 
@@ -245,14 +245,14 @@ fn chained_tiles_take_only_free_slots() {
     assert_eq!(cache.chain(Some(&UpToLevel(6))), bricks, "every brick child of the root is chained");
     assert_eq!(cache.chained(), bricks);
     // The first chained tile takes the last free tile slot.
-    let (a, ka) = cache.take_requests(1, |_| 0.0)[0];
+    let (a, ka) = cache.take_requests(1, &cloud, |_| 0.0)[0];
     assert!(matches!(cache.insert(&produce_children(&cloud, a, ka), &cloud), Insert::Inserted { .. }));
     assert_eq!(cache.chained(), bricks - 1, "chained requests over the cap wait");
     // The pools are full: a frame later nothing is protected, yet no chained request is
     // taken (it would be produced only to be dropped); they wait in the queue.
     cache.begin_frame(2);
     cache.touch_tile(tile);
-    assert!(cache.take_requests(8, |_| 0.0).is_empty(), "a chained request is taken only while the pools have free room");
+    assert!(cache.take_requests(8, &cloud, |_| 0.0).is_empty(), "a chained request is taken only while the pools have free room");
     assert_eq!(cache.chained(), bricks - 1, "chained requests without room wait");
     cache.check().unwrap();
 
@@ -263,10 +263,10 @@ fn chained_tiles_take_only_free_slots() {
     let (mut cache, tile2) = root_children(&cloud, 2);
     assert_eq!(tile2, tile);
     cache.chain(Some(&UpToLevel(6)));
-    let (b, kb) = cache.take_requests(1, |_| 0.0)[0];
+    let (b, kb) = cache.take_requests(1, &cloud, |_| 0.0)[0];
     let ray = other(&cache, b);
     cache.request(ray);
-    let [(r, kr)] = cache.take_requests(8, |_| 0.0)[..] else { panic!("only the ray's request fits the room left") };
+    let [(r, kr)] = cache.take_requests(8, &cloud, |_| 0.0)[..] else { panic!("only the ray's request fits the room left") };
     assert_eq!(r, ray);
     assert!(matches!(cache.insert(&produce_children(&cloud, r, kr), &cloud), Insert::Inserted { .. }));
     cache.begin_frame(2);
@@ -284,10 +284,10 @@ fn chained_tiles_take_only_free_slots() {
     // A chained request in production that a ray then asks for is the rays': it evicts.
     let (mut cache, _) = root_children(&cloud, 2);
     cache.chain(Some(&UpToLevel(6)));
-    let (c, kc) = cache.take_requests(1, |_| 0.0)[0];
+    let (c, kc) = cache.take_requests(1, &cloud, |_| 0.0)[0];
     let ray = other(&cache, c);
     cache.request(ray);
-    let [(r, kr)] = cache.take_requests(8, |_| 0.0)[..] else { panic!("only the ray's request fits the room left") };
+    let [(r, kr)] = cache.take_requests(8, &cloud, |_| 0.0)[..] else { panic!("only the ray's request fits the room left") };
     assert!(matches!(cache.insert(&produce_children(&cloud, r, kr), &cloud), Insert::Inserted { .. }));
     cache.begin_frame(2);
     cache.touch_tile(tile);

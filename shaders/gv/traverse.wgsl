@@ -76,7 +76,7 @@ struct QueueEntry {
 
 #ifdef GV_FEEDBACK
 // Streaming feedback (usage-stamp mode): the frame number is stored into the stamp of every
-// node tile integrated, every brick of its mip queue, and the node a ray wants subdivided.
+// node tile integrated, every brick of its mip queue, and every node a ray wants subdivided.
 // CPU twin: the Visit fields `queue` and `request` (src/reference/raycast.rs), collected by
 // src/cache/stream.rs::render_with_feedback.
 // An entry stamped for the first time this frame also stamps its block and super-block of
@@ -449,7 +449,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
     // The next descent follows `path` down to target_level (the neighbour of the last exit).
     var target_level = 0u;
     var iterations = 0u;
-    var requested = false; // at most one subdivision request per ray
+    var requested = false; // node lists: at most one subdivision request per ray
     var requested_stat = false;
     while t < ray.t_end && 1.0 - (*acc).transmittance < params.opacity_threshold {
         if iterations == params.max_iterations {
@@ -555,9 +555,10 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
         stamp_brick(vol, q0);
         stamp_brick(vol, q1);
         stamp_brick(vol, q2);
-        if request && !requested {
+        // Every node on the ray's way that wants finer data is flagged, not only the first:
+        // a path through k such nodes would otherwise take k feedback round trips.
+        if request {
             stamp_request(vol.node_offset + index);
-            requested = true;
         }
 #ifdef GV_EXACT
         // Exact mode (paper §5.3): stop before a node whose finer data is missing; the

@@ -3,9 +3,11 @@
 //! exact mode (§5.3).
 //!
 //! A frame: every ray reports, per volume, the tiles of the nodes it integrated, the brick
-//! slots of their mip queues and at most one subdivision request (the first node on its way
-//! that was too coarse and had no children) — exactly what the GPU's usage-stamp feedback
-//! writes. The caches then stamp the used slots, take the requests (coarser first, then
+//! slots of their mip queues and a subdivision request for every node on its way that was
+//! too coarse and had no children (node lists: the first only, as the paper's list has room
+//! for few) — exactly what the GPU's feedback writes. One request per ray made a path
+//! through `k` such nodes (inside a volume, behind a semi-transparent one) take `k`
+//! feedback round trips. The caches then stamp the used slots, take the requests (coarser first, then
 //! nearer the screen centre, capped per frame), produce them and insert them within the
 //! frame's upload budget. Data is never missing: a ray without the children it wants uses
 //! the node's own coarser brick.
@@ -198,8 +200,8 @@ struct FeedbackSets {
 }
 
 /// Renders frame `frame_no` with the f32 mirror and collects the rays' feedback per volume,
-/// as the GPU's `mode` records it: every use and one request per ray and volume (usage
-/// stamps), or each ray's slice of its visits and its request in a list of
+/// as the GPU's `mode` records it: every use and request (usage stamps), or each ray's
+/// slice of its visits and its first request per volume in a list of
 /// [`LIST_LEN`] entries shared by all volumes (node lists).
 pub fn render_with_feedback(
     volumes: &[VolumeInstance],
@@ -225,9 +227,8 @@ pub fn render_with_feedback(
                     FeedbackMode::UsageStamps => {
                         local.tiles.insert(visit.index / tl);
                         local.bricks.extend(visit.queue.iter().copied().filter(|s| *s != NO_SLOT));
-                        if visit.request && !requested {
+                        if visit.request {
                             local.requests.insert(visit.index);
-                            requested = true;
                         }
                     }
                     FeedbackMode::NodeLists => {
@@ -393,7 +394,7 @@ pub fn apply_feedback(
         let mut budget = config.max_upload_bytes;
         let (mut room, mut first) = (config.max_requests, true);
         'frame: while room > 0 {
-            let taken = v.cache.take_requests(room, |k| screen_score(&view.frame, &xf, n, k));
+            let taken = v.cache.take_requests(room, v.producer.as_ref(), |k| screen_score(&view.frame, &xf, n, k));
             if taken.is_empty() {
                 break;
             }
@@ -406,7 +407,7 @@ pub fn apply_feedback(
                 } else {
                     out.ram_misses += 1;
                 }
-                let bytes = v.cache.upload_bytes(&produced);
+                let bytes = v.cache.upload_bytes(&produced, v.producer.as_ref());
                 // The caps bind from the second insertion on, so a cap below one tile still progresses.
                 if !first && (bytes > budget || over_time()) {
                     for &(rest, _) in &taken[i..] {
@@ -553,7 +554,7 @@ pub fn render_exact(volumes: &mut [StreamedVolume], camera: &Camera, settings: &
             for &r in req {
                 v.cache.request(r);
             }
-            for (node, key) in v.cache.take_requests(usize::MAX, |_| 0.0) {
+            for (node, key) in v.cache.take_requests(usize::MAX, v.producer.as_ref(), |_| 0.0) {
                 let produced = v.produce(node, key, false);
                 if let Insert::Inserted { .. } = v.cache.insert(&produced, v.producer.as_ref()) {
                     inserted += 1;

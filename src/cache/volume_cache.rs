@@ -338,9 +338,12 @@ impl VolumeCache {
         self.requeue_chained(index);
     }
 
-    /// Bytes a produced tile uploads: its nodes, its new bricks and the parent's tile.
-    pub fn upload_bytes(&self, produced: &ProducedTile) -> u64 {
-        let bricks = produced.children.iter().filter(|(p, _)| p.content == NodeContent::Brick).count() as u64;
+    /// Bytes a produced tile uploads: its nodes, its new bricks (an instanced one only while
+    /// not resident) and the parent's tile.
+    pub fn upload_bytes(&self, produced: &ProducedTile, producer: &dyn BrickProducer) -> u64 {
+        let n = self.tree.info.n;
+        let keys = produced.children.iter().enumerate().filter(|(_, (p, _))| p.content == NodeContent::Brick);
+        let bricks = self.new_brick_slots(keys.map(|(c, _)| produced.parent_key.child(n, child_offset(n, c as u32))), producer) as u64;
         2 * self.tile_len() as u64 * 8 + bricks * self.brick_bytes()
     }
     /// GPU bytes of one brick slot (Rgba16Float).

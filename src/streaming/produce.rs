@@ -24,7 +24,7 @@ fn request_view(cameras: &Query<(&Camera, &ValidCamera)>) -> Option<RequestView>
 /// producer tasks; returns how many.
 fn spawn_requests(s: &mut VolumeStream, room: usize, view: Option<&RequestView>, threads: &ProducerThreads, gpu: bool) -> usize {
     let (n, wfv) = (s.volume.cache.info().n, s.volume.world_from_volume);
-    let taken = s.volume.cache.take_requests(room, |k| view.map_or(0.0, |v| screen_score(&v.frame, &wfv, n, k)));
+    let taken = s.volume.cache.take_requests(room, s.volume.producer.as_ref(), |k| view.map_or(0.0, |v| screen_score(&v.frame, &wfv, n, k)));
     for &(node, key) in &taken {
         let (producer, tier, ram_key) = (s.volume.producer.clone(), s.volume.ram.clone(), s.volume.ram_key);
         s.tasks.spawn(threads, move || produce_tile(&tier, ram_key, producer.as_ref(), node, key, gpu));
@@ -91,7 +91,7 @@ pub(super) fn collect_production(
             // finished in), popped from the back.
             s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key));
             while let Some(p) = s.ready.last() {
-                let bytes = s.volume.cache.upload_bytes(p);
+                let bytes = s.volume.cache.upload_bytes(p, s.volume.producer.as_ref());
                 let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
                 if (bytes > budget || over_time) && !first {
                     break;

@@ -27,7 +27,8 @@
 use std::collections::HashMap;
 
 use super::VolumeCache;
-use crate::production::NodeContent;
+use crate::production::{BrickProducer, NodeContent};
+use crate::structure::addressing::child_offset;
 use crate::structure::{NodeKey, RefinePolicy};
 
 /// A taken request: how many levels it may still chain below its own tile, and whether a
@@ -71,7 +72,7 @@ impl VolumeCache {
     /// This frame's valid requests, the rays' then the chained ones, each coarser levels
     /// first, then by `score` (lower first), at most `max`; they become pending until
     /// inserted or dropped.
-    pub fn take_requests(&mut self, max: usize, score: impl Fn(NodeKey) -> f32) -> Vec<(u32, NodeKey)> {
+    pub fn take_requests(&mut self, max: usize, producer: &dyn BrickProducer, score: impl Fn(NodeKey) -> f32) -> Vec<(u32, NodeKey)> {
         // The rays' requests, then the chained ones (`chain`) not asked for again.
         let chained = self.valid_chained();
         let mut list: Vec<(u32, NodeKey, f32, Option<u32>)> = self.requests.drain(..).map(|i| (i, self.tree.keys[i as usize], 0.0, None)).collect();
@@ -85,13 +86,15 @@ impl VolumeCache {
         // Chained requests over the cap, or past the free room of the pools, wait for a later
         // frame (the rays ask again for theirs): a chained tile never evicts, so one taken
         // without room would be produced only to be dropped.
-        let mut room = self.chained_room();
+        let (mut tiles, mut bricks) = self.free_room(producer);
         let mut kept = Vec::with_capacity(list.len().min(max));
         for e in list {
-            let fits = kept.len() < max && (e.3.is_none() || room > 0);
+            let need = self.tile_bricks(e.1, producer);
+            let fits = kept.len() < max && (e.3.is_none() || (tiles > 0 && bricks >= need));
             if fits {
-                // A ray's tile takes a free slot first too (it evicts only without one).
-                room = room.saturating_sub(1);
+                // A ray's tile takes free slots first too (it evicts only without them).
+                tiles = tiles.saturating_sub(1);
+                bricks = bricks.saturating_sub(need);
             }
             match (fits, e.3) {
                 (true, _) => kept.push(e),
@@ -236,15 +239,40 @@ impl VolumeCache {
         }
     }
 
-    /// How many more requests the pools' free slots can take: a free tile each and a free
-    /// brick for each child, less what the requests in production will take (chained or
-    /// the rays': both take free slots first).
-    fn chained_room(&self) -> usize {
-        let tl = self.tile_len() as usize;
-        let in_production = self.pending.len();
+    /// The pools' free tile and brick slots, less what the requests in production will take
+    /// (chained or the rays': both take free slots first).
+    fn free_room(&self, producer: &dyn BrickProducer) -> (usize, usize) {
+        let taken: usize = self.pending.keys().map(|&i| self.tile_bricks(self.tree.keys[i as usize], producer)).sum();
         let tiles = self.tiles.capacity().saturating_sub(self.tiles.len()) as usize;
-        let bricks = self.bricks.capacity().saturating_sub(self.bricks.len()) as usize / tl;
-        tiles.min(bricks).saturating_sub(in_production)
+        let bricks = self.bricks.capacity().saturating_sub(self.bricks.len()) as usize;
+        (tiles.saturating_sub(self.pending.len()), bricks.saturating_sub(taken))
+    }
+
+    /// At most how many brick slots the tile of `key`'s children takes (their content is not
+    /// known before production: each may be a brick).
+    fn tile_bricks(&self, key: NodeKey, producer: &dyn BrickProducer) -> usize {
+        let n = self.tree.info.n;
+        self.new_brick_slots((0..self.tile_len()).map(|c| key.child(n, child_offset(n, c))), producer)
+    }
+
+    /// Brick slots that bricks at `keys` take: one each, but an instanced brick
+    /// ([`BrickProducer::brick_instance`]) one per instance not resident yet. The Menger
+    /// sponge's 20 brick children of a tile share one slot: counted as 20, its 64 slots in the
+    /// default scene left room for 2 chained tiles, and the byte cap let 2 tiles a frame in.
+    pub(super) fn new_brick_slots(&self, keys: impl Iterator<Item = NodeKey>, producer: &dyn BrickProducer) -> usize {
+        let mut instances = Vec::new();
+        let mut slots = 0;
+        for key in keys {
+            match producer.brick_instance(key) {
+                Some(id) if self.instance_slot.contains_key(&id) || instances.contains(&id) => {}
+                Some(id) => {
+                    instances.push(id);
+                    slots += 1;
+                }
+                None => slots += 1,
+            }
+        }
+        slots
     }
 
     /// Whether the pools lack the free slots for a chained tile's children (a chained tile
