@@ -159,7 +159,7 @@ fn mesh_wall_hides_what_is_behind_it() {
 /// views in the bench's order (`gigavoxels bench`). What is counted is the round trips:
 /// `deterministic` streaming waits for the producer tasks each frame started, so the
 /// producers' speed does not count (on this VM two cores shared with lavapipe's rasteriser;
-/// the bench, which waits at most `produce_budget_ms` a frame, takes up to 35 frames at some
+/// the bench, which waits at most `produce_budget_ms` a frame, takes up to 25 frames at some
 /// views here). The byte cap does: a view whose bricks take `U` frames of
 /// `max_upload_bytes` may take `U − 1` more. Measured (llvmpipe, 96²), frames: overviews
 /// 6–9; inside the volume 6–8, brain 11 (734 bricks, 5 frames of the cap); the LOD-transition
