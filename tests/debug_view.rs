@@ -42,10 +42,13 @@ fn residency_view_shows_missing_data_until_converged() {
     desc.settings.width = 64;
     desc.settings.height = 64;
     desc.streaming = StreamingConfig { pool: TreeLimits { node_tiles: 2048, brick_slots: 1024 }, ..StreamingConfig::default() };
-    let early = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 3, debug: DebugView::Residency, ..GpuOptions::default() };
+    // One frame: its feedback has not come back yet (2–3 frames late), so only the root is
+    // resident. After 3 frames the cloud's whole view can be (every node a ray wants is
+    // requested at once, and chained): the early picture would be all green.
+    let early = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 1, debug: DebugView::Residency, ..GpuOptions::default() };
     let frame = render_gpu_opts(&desc, &early, |_| {}).expect("a GPU adapter");
     let (red, green) = (count(&frame.image, MISSING), count(&frame.image, RESIDENT));
-    println!("early (3 frames): {red} red, {green} green pixels");
+    println!("early (1 frame): {red} red, {green} green pixels");
     assert!(red > 100, "early in streaming most rays must still ask for data");
     let late = GpuOptions { max_frames: 150, ..early };
     let frame = render_gpu_opts(&desc, &late, |_| {}).expect("a GPU adapter");
