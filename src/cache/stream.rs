@@ -7,9 +7,9 @@
 //! too coarse and had no children (node lists: the first only, as the paper's list has room
 //! for few) — exactly what the GPU's feedback writes. One request per ray made a path
 //! through `k` such nodes (inside a volume, behind a semi-transparent one) take `k`
-//! feedback round trips. The caches then stamp the used slots, take the requests (coarser first, then
-//! nearer the screen centre, capped per frame), produce them and insert them within the
-//! frame's upload budget. Data is never missing: a ray without the children it wants uses
+//! feedback round trips. The caches then stamp the used slots, take the requests (coarser
+//! first, then nearer the screen centre, capped per frame), produce them and insert them
+//! within the frame's upload budget. Data is never missing: a ray without the children it wants uses
 //! the node's own coarser brick.
 
 use std::collections::BTreeSet;
