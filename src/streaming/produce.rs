@@ -71,10 +71,13 @@ pub(super) fn collect_production(
             s.volume.lod.view(v.frame.position.to_array(), v.frame.forward.to_array());
         }
         // The byte cap and the time budget bind from the second insertion on (a cap below
-        // one tile still progresses).
+        // one tile still progresses). The budget bounds the waiting (`deadline`) and, on its
+        // own, the inserting: counted from the wait's end, not from the frame's start, or a
+        // frame whose wait spent the budget on tasks still running inserted one finished
+        // tile and left the rest (a full producer queue: the scan2048 overview at 256²
+        // landed one tile a frame with 60 finished ones waiting).
         let mut budget = config.max_upload_bytes;
         let mut first = true;
-        let start = std::time::Instant::now();
         // Wait, insert, chain (`chain_levels`) and spawn the chained requests, until nothing
         // is chained, the frame's request cap is spent or the time budget is.
         loop {
@@ -90,6 +93,7 @@ pub(super) fn collect_production(
             // Coarser first, as requested, then in key order (not the order the threads
             // finished in), popped from the back.
             s.ready.sort_by_key(|p| std::cmp::Reverse(p.parent_key));
+            let start = std::time::Instant::now();
             while let Some(p) = s.ready.last() {
                 let bytes = s.volume.cache.upload_bytes(p, s.volume.producer.as_ref());
                 let over_time = !config.deterministic && start.elapsed().as_secs_f64() * 1e3 > config.produce_budget_ms;
