@@ -75,7 +75,7 @@ pub(super) fn collect_production(
         // own, the inserting: counted from the wait's end, not from the frame's start, or a
         // frame whose wait spent the budget on tasks still running inserted one finished
         // tile and left the rest (a full producer queue: the scan2048 overview at 256²
-        // landed one tile a frame with 60 finished ones waiting).
+        // landed one tile a frame, 63 of 64 requests in flight or waiting).
         let mut budget = config.max_upload_bytes;
         let mut first = true;
         // Wait, insert, chain (`chain_levels`) and spawn the chained requests, until nothing
