@@ -341,10 +341,7 @@ impl VolumeCache {
     /// Bytes a produced tile uploads: its nodes, its new bricks (an instanced one only while
     /// not resident) and the parent's tile.
     pub fn upload_bytes(&self, produced: &ProducedTile, producer: &dyn BrickProducer) -> u64 {
-        let n = self.tree.info.n;
-        let keys = produced.children.iter().enumerate().filter(|(_, (p, _))| p.content == NodeContent::Brick);
-        let bricks = self.new_brick_slots(keys.map(|(c, _)| produced.parent_key.child(n, child_offset(n, c as u32))), producer) as u64;
-        2 * self.tile_len() as u64 * 8 + bricks * self.brick_bytes()
+        2 * self.tile_len() as u64 * 8 + self.produced_brick_slots(produced, producer) as u64 * self.brick_bytes()
     }
     /// GPU bytes of one brick slot (Rgba16Float).
     pub fn brick_bytes(&self) -> u64 {
@@ -378,7 +375,7 @@ impl VolumeCache {
             self.make_terminal(parent);
             return Insert::Failed;
         }
-        if chain.is_some_and(|c| !c.asked) && self.no_room_for_chained(&produced.children) {
+        if chain.is_some_and(|c| !c.asked) && self.no_room_for_chained(produced, producer) {
             self.counters.chained_dropped += 1;
             return Insert::NoRoom;
         }

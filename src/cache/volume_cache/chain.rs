@@ -26,7 +26,7 @@
 
 use std::collections::HashMap;
 
-use super::VolumeCache;
+use super::{ProducedTile, VolumeCache};
 use crate::production::{BrickProducer, NodeContent};
 use crate::structure::addressing::child_offset;
 use crate::structure::{NodeKey, RefinePolicy};
@@ -89,7 +89,7 @@ impl VolumeCache {
         let (mut tiles, mut bricks) = self.free_room(producer);
         let mut kept = Vec::with_capacity(list.len().min(max));
         for e in list {
-            let need = self.tile_bricks(e.1, producer);
+            let need = if kept.len() < max { self.tile_bricks(e.1, producer) } else { 0 };
             let fits = kept.len() < max && (e.3.is_none() || (tiles > 0 && bricks >= need));
             if fits {
                 // A ray's tile takes free slots first too (it evicts only without them).
@@ -275,10 +275,18 @@ impl VolumeCache {
         slots
     }
 
+    /// Brick slots a produced tile's brick children take ([`Self::new_brick_slots`]): what
+    /// its upload counts and what a chained tile needs free.
+    pub(super) fn produced_brick_slots(&self, produced: &ProducedTile, producer: &dyn BrickProducer) -> usize {
+        let n = self.tree.info.n;
+        let bricks = produced.children.iter().enumerate().filter(|(_, (p, _))| p.content == NodeContent::Brick);
+        self.new_brick_slots(bricks.map(|(c, _)| produced.parent_key.child(n, child_offset(n, c as u32))), producer)
+    }
+
     /// Whether the pools lack the free slots for a chained tile's children (a chained tile
-    /// never evicts; counted without the instanced bricks' sharing, so conservatively).
-    pub(super) fn no_room_for_chained(&self, children: &[(crate::production::Produced, std::sync::Arc<Vec<crate::structure::Voxel>>)]) -> bool {
-        let bricks = children.iter().filter(|(p, _)| p.content == NodeContent::Brick).count() as u32;
-        self.tiles.len() >= self.tiles.capacity() || self.bricks.capacity() - self.bricks.len() < bricks
+    /// never evicts), counted as `take_requests` counts its room.
+    pub(super) fn no_room_for_chained(&self, produced: &ProducedTile, producer: &dyn BrickProducer) -> bool {
+        let free = self.bricks.capacity().saturating_sub(self.bricks.len()) as usize;
+        self.tiles.len() >= self.tiles.capacity() || free < self.produced_brick_slots(produced, producer)
     }
 }
