@@ -12,7 +12,7 @@ use gigavoxels::cache::{FeedbackMode, StreamingConfig};
 use gigavoxels::components::Residency;
 use gigavoxels::headless::{GpuFrame, GpuOptions, HeadlessSession, render_gpu_opts};
 use gigavoxels::reference::render::render_cpu;
-use gigavoxels::scene::load::{build_scene, make_producer};
+use gigavoxels::scene::load::build_scene;
 use gigavoxels::scene::{SceneDesc, builtin};
 use gigavoxels::structure::TreeLimits;
 
@@ -177,9 +177,7 @@ fn round_trips_converge_within_ten_frames_after_every_jump() {
         desc.settings.height = 96;
         desc.streaming.deterministic = true;
         let cap = desc.streaming.max_upload_bytes;
-        let (producer, _) = make_producer(&desc.volumes[0].producer, std::path::Path::new(".")).unwrap();
-        let info = producer.info();
-        let views = gigavoxels::bench::views::views(&desc, (info.n, info.m, info.max_level));
+        let views = gigavoxels::bench::views::scene_views(&desc, std::path::Path::new(".")).unwrap();
         let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), feedback: FeedbackMode::UsageStamps, ..GpuOptions::default() };
         let mut session = HeadlessSession::new(&views[0].apply(&desc), &opts, |_| {}).expect("a GPU adapter (lavapipe in CI)");
         let mut offset = views[0].offset;

@@ -89,9 +89,7 @@ pub fn bench_big_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str))
     desc.settings.width = cfg.size;
     desc.settings.height = cfg.size;
     let dense_finest = super::dense_finest_bytes(&desc)?;
-    let (p, _) = crate::scene::load::make_producer(&desc.volumes[0].producer, &super::scene_dir()).map_err(|e| e.to_string())?;
-    let info = p.info();
-    let views: Vec<_> = super::views::views(&desc, (info.n, info.m, info.max_level)).into_iter().filter(|v| VIEWS.contains(&v.name)).collect();
+    let views: Vec<_> = super::views::scene_views(&desc, &super::scene_dir())?.into_iter().filter(|v| VIEWS.contains(&v.name)).collect();
     let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row::new(name, cfg.size, dense_finest, [renderer, view, knob], value);
     let dir = cfg.out.join("big").join(name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;

@@ -22,7 +22,13 @@ pub struct RayCounters {
 /// The twin's counters for `desc` (its camera, settings and preloaded trees).
 pub fn twin_counters(desc: &SceneDesc) -> Result<RayCounters, String> {
     let scene = crate::scene::load::build_scene(desc.clone(), std::path::Path::new(".")).map_err(|e| e.to_string())?;
-    let (_, stats) = crate::reference::render::render_cpu(&scene.volumes, &scene.desc.camera, &scene.desc.settings).map_err(|e| e.to_string())?;
+    scene_counters(&scene, &scene.desc.settings)
+}
+
+/// The twin's counters for a built scene rendered with `settings` (one build serves the
+/// dense baseline's steps).
+pub fn scene_counters(scene: &crate::scene::load::Scene, settings: &crate::reference::settings::RenderSettings) -> Result<RayCounters, String> {
+    let (_, stats) = crate::reference::render::render_cpu(&scene.volumes, &scene.desc.camera, settings).map_err(|e| e.to_string())?;
     Ok(from_frame(&stats))
 }
 

@@ -389,10 +389,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     let (mut desc, _) = crate::scene::load::read_scene(name).map_err(|e| e.to_string())?;
     desc.settings.width = cfg.size;
     desc.settings.height = cfg.size;
-    let first = desc.volumes.first().ok_or_else(|| format!("scene {name} has no volume"))?;
-    let (p, _) = crate::scene::load::make_producer(&first.producer, &scene_dir()).map_err(|e| e.to_string())?;
-    let info = p.info();
-    let views = views::views(&desc, (info.n, info.m, info.max_level));
+    let views = views::scene_views(&desc, &scene_dir()).map_err(|e| format!("scene {name}: {e}"))?;
     let dense_finest = dense_finest_bytes(&desc)?;
     let mut result = SceneResult { scene: name.to_string(), ..Default::default() };
     let base_row = |renderer: &str, view: &str, knob: &str, value: String| Row::new(name, cfg.size, dense_finest, [renderer, view, knob], value);
@@ -484,6 +481,9 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
         }
         let s = dense.as_mut().expect("the dense session was just made");
         let dense_pool_bytes = d.volumes.iter().map(dense_bytes).sum::<Result<u64, String>>()?;
+        // The dense march is the same traversal on one brick: the twin counts its samples
+        // (one build of the lattice for every step).
+        let twin = crate::scene::load::build_scene(d.clone(), &scene_dir()).map_err(|e| e.to_string())?;
         for &step in steps {
             let mut ds = d.settings;
             ds.step = step;
@@ -492,8 +492,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
             measure(s, cfg, &truth[0].area, Some(&truth[0].matched), &mut row, Some(&mut reference_session))?;
             row.pool_bytes_in_use = dense_pool_bytes;
             row.pool_bytes_allocated = row.pool_bytes_in_use;
-            // The dense march is the same traversal on one brick: the twin counts its samples.
-            row.counters = Some(counters::twin_counters(&SceneDesc { settings: ds, ..d.clone() })?);
+            row.counters = Some(counters::scene_counters(&twin, &ds)?);
             log(&describe(&row));
             result.rows.push(row);
         }

@@ -52,6 +52,14 @@ fn mul(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     [a[0] * b[0], a[1] * b[1], a[2] * b[2]]
 }
 
+/// The six views of `desc`, its first volume's tree (made from `scene_dir`) giving the levels.
+pub fn scene_views(desc: &SceneDesc, scene_dir: &std::path::Path) -> Result<Vec<View>, String> {
+    let first = desc.volumes.first().ok_or("the scene has no volume")?;
+    let (p, _) = crate::scene::load::make_producer(&first.producer, scene_dir).map_err(|e| e.to_string())?;
+    let info = p.info();
+    Ok(views(desc, (info.n, info.m, info.max_level)))
+}
+
 /// The six views of `desc`; `levels` is `(N, M, deepest level)` of its first volume.
 pub fn views(desc: &SceneDesc, levels: (u32, u32, u32)) -> Vec<View> {
     let base = desc.camera.clone();
