@@ -325,17 +325,19 @@ fn exact_mode_gives_the_preloaded_image() {
         assert!(frame.stream.iter().all(|f| f.exact), "{name}: the exact mode gave way");
         assert!(mean <= 0.01, "{name}: exact-mode picture differs from the preload: FLIP {mean}");
     }
-    // After 3 frames most rays are still stopped on missing data: the picture is not yet
-    // the finished one.
+    // After one frame rays are still stopped on missing data: its feedback has not come back
+    // (it is 2–3 frames late), so only the root is resident and the picture is not yet the
+    // finished one. After 3 frames the cloud's whole view can be resident (every node a ray
+    // wants is requested at once, and chained): CI measured 0 pixels differing then.
     let mut desc = small("cloud", SIZE);
     desc.streaming.exact = true;
-    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 3, ..GpuOptions::default() };
+    let opts = GpuOptions { residency: Residency::Streaming(desc.streaming), max_frames: 1, ..GpuOptions::default() };
     let early = render_gpu_opts(&desc, &opts, |_| {}).unwrap();
     let finished = preload_cpu(&desc);
     let lum = |p: &[f32; 4]| p[0] + p[1] + p[2];
     let changed = early.image.pixels.iter().zip(&finished.pixels).filter(|(e, f)| (lum(e) - lum(f)).abs() > 0.05).count();
-    println!("exact mode after 3 frames: {changed} pixels differ from the finished picture");
-    assert!(changed > 100, "after 3 frames most rays must still be stopped");
+    println!("exact mode after 1 frame: {changed} pixels differ from the finished picture");
+    assert!(changed > 100, "after one frame most rays must still be stopped");
 }
 
 /// `StreamingConfig::gpu_producers`: the noise cloud's bricks are written into the atlas by
