@@ -233,6 +233,10 @@ pub struct SceneResult {
     /// The area reference's own convergence at the overview: FLIP mean of `supersample`
     /// against `2·supersample` rays per axis (full mode; `None` in quick mode).
     pub area_self_flip: Option<f64>,
+    /// Per view, the matched reference's FLIP mean against the area one: how far the
+    /// producer's finest voxels, integrated exactly, are from the analytic field's pixel
+    /// areas. Where it exceeds a gate, no LOD of those voxels is sure to reach the gate.
+    pub matched_vs_area: Vec<(String, f64)>,
     /// The process's resident set before and after the scene ([`bench_all`]), and its peak
     /// during the scene where the kernel lets it be reset; bytes, 0 where unknown. All
     /// scenes run in one process: after − before is what the scene left behind.
@@ -399,6 +403,7 @@ pub fn bench_scene(name: &str, cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> 
     for v in &views {
         let t = std::time::Instant::now();
         let (t_, cached) = references::truth(&v.apply(&desc), cfg.oversample, cfg.supersample)?;
+        result.matched_vs_area.push((v.name.to_string(), metrics::flip(&t_.area, &t_.matched).0));
         truth.push(t_);
         log(&format!("{name}/{}: references in {:.1} s{}", v.name, t.elapsed().as_secs_f64(), if cached { " (cached)" } else { "" }));
     }

@@ -288,6 +288,10 @@ pub fn markdown(results: &[SceneResult], cfg: &BenchConfig, adapter: &str) -> St
                 2 * cfg.supersample
             ))
         );
+        if !s.matched_vs_area.is_empty() {
+            let floors: Vec<String> = s.matched_vs_area.iter().map(|(v, f)| format!("{v} {f:.4}")).collect();
+            let _ = writeln!(out, "The finest voxels against the area reference (the matched reference's FLIP mean): {}.\n", floors.join(", "));
+        }
         let views: Vec<&Row> = s.rows.iter().filter(|r| r.knob == "baseline" || r.knob == "reference").collect();
         out += "### Views\n\n";
         out += &detail_table(&views);
