@@ -335,9 +335,15 @@ fn exact_mode_gives_the_preloaded_image() {
     let early = render_gpu_opts(&desc, &opts, |_| {}).unwrap();
     let finished = preload_cpu(&desc);
     let lum = |p: &[f32; 4]| p[0] + p[1] + p[2];
-    let changed = early.image.pixels.iter().zip(&finished.pixels).filter(|(e, f)| (lum(e) - lum(f)).abs() > 0.05).count();
-    println!("exact mode after 1 frame: {changed} pixels differ from the finished picture");
-    assert!(changed > 100, "after one frame most rays must still be stopped");
+    // A stopped ray misses the light of the missing node and beyond, and adds none: over the dark
+    // background every pixel that differs is darker (measured: 774 darker, 0 brighter of
+    // 4096). Coarser data instead, the non-exact mode's first frame, differs both ways
+    // (301 darker, 330 brighter).
+    let darker = early.image.pixels.iter().zip(&finished.pixels).filter(|(e, f)| lum(e) < lum(f) - 0.05).count();
+    let brighter = early.image.pixels.iter().zip(&finished.pixels).filter(|(e, f)| lum(e) > lum(f) + 0.05).count();
+    println!("exact mode after 1 frame: {darker} pixels darker, {brighter} brighter than the finished picture");
+    assert!(darker > 100, "after one frame rays must still be stopped on missing data");
+    assert_eq!(brighter, 0, "a stopped ray showed light the finished picture does not have (coarser data?)");
 }
 
 /// `StreamingConfig::gpu_producers`: the noise cloud's bricks are written into the atlas by
