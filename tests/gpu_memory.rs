@@ -3,6 +3,7 @@
 //! resident set after 300 frames must be within [`GROWTH_BOUND`] of its value after 30
 //! (warm-up: pipelines compiled, pools allocated, the working set streamed in).
 
+use gigavoxels::bench::metrics::rss_bytes;
 use gigavoxels::cache::FeedbackMode;
 use gigavoxels::components::Residency;
 use gigavoxels::headless::{GpuOptions, HeadlessSession};
@@ -12,13 +13,6 @@ use gigavoxels::scene::builtin;
 /// lavapipe grew by about 5 MB per frame here (a compiled shader variant per draw); a leak
 /// of ours of one brick or one bind group per frame would also exceed it.
 const GROWTH_BOUND: u64 = 24 << 20;
-
-/// Resident set size of this process (`/proc/self/statm`, pages of 4 KiB).
-fn rss_bytes() -> u64 {
-    let statm = std::fs::read_to_string("/proc/self/statm").expect("read /proc/self/statm");
-    let pages: u64 = statm.split_whitespace().nth(1).and_then(|p| p.parse().ok()).expect("statm's resident field");
-    pages * 4096
-}
 
 #[test]
 fn resident_memory_is_flat_over_300_frames() {
@@ -31,7 +25,7 @@ fn resident_memory_is_flat_over_300_frames() {
     for frame in 1..=300u32 {
         session.step().expect("frame");
         if frame == 30 || frame % 90 == 0 || frame == 300 {
-            at.push((frame, rss_bytes()));
+            at.push((frame, rss_bytes().expect("the resident set (/proc/self/statm)")));
         }
     }
     let (r30, r300) = (at[0].1, at.last().unwrap().1);
