@@ -71,11 +71,13 @@ pub(super) fn collect_production(
             s.volume.lod.view(v.frame.position.to_array(), v.frame.forward.to_array());
         }
         // The byte cap and the time budget bind from the second insertion on (a cap below
-        // one tile still progresses). The budget bounds the waiting (`deadline`) and, on its
-        // own, the inserting: counted from the wait's end, not from the frame's start, or a
-        // frame whose wait spent the budget on tasks still running inserted one finished
-        // tile and left the rest (a full producer queue: the scan2048 overview at 256²
-        // landed one tile a frame, 63 of 64 requests in flight or waiting).
+        // one tile still progresses). The budget bounds the waiting (`deadline`, shared by
+        // all volumes) and, on its own, each round's inserting, counted from the wait's end:
+        // a later round starts only before the deadline, so each volume inserts for at most
+        // one budget past it. Counted from the frame's start instead, a frame whose wait spent
+        // the budget on tasks still running inserted one finished tile and left the rest (a
+        // full producer queue: the scan2048 overview at 256² landed one tile a frame, 63 of
+        // 64 requests in flight or waiting).
         let mut budget = config.max_upload_bytes;
         let mut first = true;
         // Wait, insert, chain (`chain_levels`) and spawn the chained requests, until nothing
