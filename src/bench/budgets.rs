@@ -15,10 +15,11 @@ pub struct BudgetFailure(pub String);
 /// transition), brain 0.021 (inside). The two Menger scenes do not meet it yet: default
 /// 0.315 and menger 0.288 at the inside view (0.347 and 0.321 before the shading gradient's
 /// blend was narrowed to half the mip fraction, 0.41 and 0.37 before their coarse levels
-/// were filtered and lit by the surface weight). Their faces are opaque within one finest
-/// voxel (σ = 600, voxel 1/729), so a step-1 march and a coarse level's one gradient cannot
-/// carry the lighting of the sub-voxel faces the area reference averages; their gate is 0.35
-/// (it was 0.45, then 0.40), a regression gate, not the goal.
+/// were filtered and lit by the surface weight). What keeps them there is measured in
+/// `results/menger-investigation.md`: smallest cubes of one voxel, the oracle's gradient at
+/// a hard step, clamp-to-edge aprons next to removed nodes, empty children skipped under a
+/// coarser sample, and unlit unresolved faces. Their gate is 0.35 (it was 0.45, then 0.40),
+/// a regression gate, not the goal.
 pub fn quick_budget(scene: &str) -> f64 {
     match scene {
         "default" | "menger" => 0.35,
