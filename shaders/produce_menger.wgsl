@@ -1,8 +1,9 @@
-// GPU brick producer of the Menger sponge (src/production/menger.rs): its shared brick of
-// one level (`Menger::shared_brick`, used by every non-empty node of that level) written to
-// each job's slot. Integer-only: stored voxel `local` is solid iff its clamped index
+// GPU brick producer of the Menger sponge (src/production/menger.rs): its brick of one
+// level (`Menger::brick`, the level's pattern) written to each job's slot with the job's
+// apron mask. Integer-only: stored voxel `local` is solid iff its clamped index
 // v = clamp(local − apron, 0, m − 1) keeps, at each of the brick's `levels` base-3 digits,
-// fewer than two digits equal to 1 (`in_sponge(v, brick_levels)`); the solid value is the
+// fewer than two digits equal to 1 (`in_sponge(v, brick_levels)`) and the mask's bit of the
+// neighbour its apron lies towards (`neighbour_bit`) is clear; the solid value is the
 // host's `Menger::solid(level)`, so the bricks equal the CPU's bit for bit. Compiled
 // after produce_common.wgsl (`f16_rounded`, `thread_voxel`).
 //
@@ -24,7 +25,8 @@ struct MengerParams {
 struct MengerJob {
     // Atlas texel of the brick's first stored voxel (apron included).    offset 0
     slot: vec3<u32>,
-    pad: u32,
+    // Menger::apron_mask of the brick's node.                            offset 12
+    mask: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: MengerParams;
@@ -43,12 +45,15 @@ fn in_sponge(v: vec3<u32>, levels: u32) -> bool {
     return true;
 }
 
-// Stored voxel `local` of the shared brick.
-fn menger_voxel(local: vec3<u32>) -> vec4<f32> {
+// Stored voxel `local` of the brick whose node has apron mask `mask`.
+fn menger_voxel(local: vec3<u32>, mask: u32) -> vec4<f32> {
     let m = params.dims.x;
     // clamp(local − 1, 0, m − 1) (APRON = 1).
     let v = min(max(local, vec3<u32>(1u)) - vec3<u32>(1u), vec3<u32>(m - 1u));
-    if (in_sponge(v, params.dims.z)) {
+    // menger.rs `neighbour_bit`: per axis 0 below the interior, 1 in it, 2 above it.
+    let o = select(select(vec3<u32>(1u), vec3<u32>(2u), local > vec3<u32>(m)), vec3<u32>(0u), local == vec3<u32>(0u));
+    let removed = ((mask >> (o.x + 3u * o.y + 9u * o.z)) & 1u) != 0u;
+    if (!removed && in_sponge(v, params.dims.z)) {
         return params.solid;
     }
     return vec4<f32>(0.0);
@@ -63,10 +68,7 @@ fn produce_menger_buffer(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_i
     if (!thread_voxel(wid, lid, params.dims.y, params.dims.w, &j, &local)) {
         return;
     }
-    // The jobs are not read here (the brick is the same for every node), but binding 1 stays
-    // in this entry's layout, as in produce_noise_buffer's.
-    _ = jobs[j].pad;
-    store_voxel(j, local, params.dims.y, menger_voxel(local));
+    store_voxel(j, local, params.dims.y, menger_voxel(local, jobs[j].mask));
 }
 
 // The engine's path: into the brick atlas at jobs[j].slot + local, rounded to f16 by hand.
@@ -77,5 +79,5 @@ fn produce_menger_atlas(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     if (!thread_voxel(wid, lid, params.dims.y, params.dims.w, &j, &local)) {
         return;
     }
-    store_texel(jobs[j].slot + local, menger_voxel(local));
+    store_texel(jobs[j].slot + local, menger_voxel(local, jobs[j].mask));
 }

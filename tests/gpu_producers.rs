@@ -734,6 +734,8 @@ struct MengerRun {
     f16s: Agreement,
     /// The GPU's brick of job 0 (buffer entry).
     brick: Vec<[f32; 4]>,
+    /// Distinct apron masks among the jobs' nodes.
+    masks: usize,
 }
 
 /// `jobs` copies of `menger`'s brick of `level`, one per distinct non-empty node of that
@@ -756,7 +758,8 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level:
         .collect();
     let params = gpu_menger::params(menger, level, jobs as u32).unwrap();
     let (slot, size) = slots(jobs, side);
-    let gpu_jobs: Vec<_> = slot.iter().map(|&s| gpu_menger::job(s)).collect();
+    let masks: Vec<u32> = keys.iter().map(|&k| menger.apron_mask(k)).collect();
+    let gpu_jobs: Vec<_> = slot.iter().zip(&masks).map(|(&s, &mask)| gpu_menger::job(s, mask)).collect();
     let job = Job { uniform: bytemuck::bytes_of(&params), jobs: bytemuck::cast_slice(&gpu_jobs), extra: &[], bricks: jobs, side };
     let buffer = run_buffer_entry(gpu, &p[0], &job);
     let atlas = run_atlas_entry(gpu, &p[1], &job, &slot, size);
@@ -788,19 +791,22 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level:
     }
     let kept = 20usize.pow(menger.brick_levels);
     assert_eq!((full, empty), (kept, m.pow(3) - kept), "M = {m}: solid and empty voxels inside the apron");
+    let mut distinct = masks.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
     let brick = buffer.into_iter().next().unwrap();
-    MengerRun { f32s, f16s, brick }
+    MengerRun { f32s, f16s, brick, masks: distinct.len() }
 }
 
-/// The Menger kernel has no key among its inputs: every non-empty node of a level has the
-/// same brick (`Menger::shared_brick`; `brick_instance` is the level), so comparing more
-/// nodes of one level compares one brick again. What the kernel does read is the sponge's
-/// configuration — M = 3^brick_levels and the level's solid voxel `Menger::solid(level)` —
-/// and each job's slot. So: five configurations that differ in M (3, 9, 27, 81: the paper's)
-/// or, at equal M, in material or level, each dispatched for many jobs at distinct slots
-/// (8192 at M = 3, several workgroup rows) against the CPU brick of a distinct node; each
-/// GPU brick must be the filtered sponge (non-empty, [`menger_run`]), and the five bricks
-/// must differ from one another.
+/// The Menger kernel reads the sponge's configuration — M = 3^brick_levels and the level's
+/// solid voxel `Menger::solid(level)` — and each job's slot and apron mask (the node's
+/// removed neighbours, `Menger::apron_mask`; the key itself is not an input). So: five
+/// configurations that differ in M (3, 9, 27, 81: the paper's) or, at equal M, in material
+/// or level, each dispatched for many jobs at distinct slots (8192 at M = 3, several
+/// workgroup rows) against the CPU brick of a distinct node; the nodes of every
+/// configuration with more than one must have at least two distinct masks, each GPU brick
+/// must be the filtered sponge inside its apron (non-empty, [`menger_run`]), and the five
+/// bricks of job 0 must differ from one another.
 #[test]
 fn gpu_menger_equals_cpu_twin() {
     let gpu = Gpu::new();
@@ -817,7 +823,8 @@ fn gpu_menger_equals_cpu_twin() {
     for (menger, level, jobs) in &configs {
         let run = menger_run(&gpu, &p, menger, *level, *jobs);
         let name = format!("M={} colour={:?} sigma={} level {level}", menger.m(), menger.colour, menger.sigma);
-        println!("menger {name}: {jobs} jobs at distinct slots: buffer f32 {} | atlas f16 {}", run.f32s, run.f16s);
+        println!("menger {name}: {jobs} jobs at distinct slots, {} apron masks: buffer f32 {} | atlas f16 {}", run.masks, run.f32s, run.f16s);
+        assert!(*level == 0 || run.masks >= 2, "{name}: the nodes' apron masks are all alike, the masks go untested");
         if run.f32s.equal != run.f32s.values || run.f16s.equal != run.f16s.values {
             failures.push(name.clone());
         }

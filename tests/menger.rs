@@ -1,12 +1,14 @@
 //! T0: a Menger sponge viewed along an axis lets light through exactly the holes its
-//! construction predicts (the Sierpinski carpet), and nowhere else.
+//! construction predicts (the Sierpinski carpet), and nowhere else; a brick's apron holds its
+//! true neighbours' voxels.
 
 mod common;
 
 use bevy::math::Vec3;
 use common::{parallel_ray, trace, tree};
 use gigavoxels::production::menger::{Menger, in_sponge};
-use gigavoxels::structure::UpToLevel;
+use gigavoxels::production::{BrickProducer, NodeContent};
+use gigavoxels::structure::{APRON, NodeKey, UpToLevel};
 
 #[test]
 fn axis_view_shows_light_exactly_through_the_carpet_holes() {
@@ -52,4 +54,50 @@ fn axis_view_shows_light_exactly_through_the_carpet_holes() {
     // The carpet of 4 levels keeps 8^4 = 4096 of 81² cells. Interior hole cells: the 27-wide
     // hole has 25², each of the 8 9-wide ones 7², each of the 64 3-wide ones 1².
     assert_eq!((solid, holes), (3 * 4096, 3 * (25 * 25 + 8 * 49 + 64)));
+}
+
+/// Every apron voxel of every brick at level 2 (M = 9, so 27 nodes a side) is the voxel the
+/// brick of the node it lies in holds there: the neighbour's interior voxel, zero where that
+/// node is a removed cube, and outside the volume the brick's own edge voxel (clamped, as the
+/// oracle clamps its field). The neighbours' bricks come from `produce` of their own keys,
+/// so the mirror symmetry that lets a shared brick stand in for its neighbour's voxels is
+/// checked, not assumed. Aprons towards removed cubes must occur, or the test tests nothing.
+#[test]
+fn every_apron_voxel_is_the_true_neighbours() {
+    let sponge = Menger { brick_levels: 2, max_level: 3, ..Menger::default() };
+    let info = sponge.info();
+    let (m, side, level) = (sponge.m() as i64, info.brick_side() as i64, 2u32);
+    let cells = 9i64;
+    let produce = |c: [i64; 3]| {
+        let mut b = vec![[f32::NAN; 4]; info.brick_len()];
+        let key = NodeKey { level, coord: c.map(|x| x as u64) };
+        (sponge.produce(key, &mut b).content == NodeContent::Brick).then_some(b)
+    };
+    let bricks: Vec<Option<Vec<[f32; 4]>>> = (0..cells.pow(3)).map(|i| produce([i % cells, i / cells % cells, i / (cells * cells)])).collect();
+    let stored = |b: &[[f32; 4]], s: [i64; 3]| b[((s[2] * side + s[1]) * side + s[0]) as usize];
+    let (mut checked, mut zeroed) = (0usize, 0usize);
+    for (i, brick) in bricks.iter().enumerate() {
+        let Some(brick) = brick else { continue };
+        let i = i as i64;
+        let node = [i % cells, i / cells % cells, i / (cells * cells)];
+        for s in 0..side.pow(3) {
+            let s = [s % side, s / side % side, s / (side * side)];
+            let interior = s.map(|c| c - APRON as i64);
+            if interior.iter().all(|&c| (0..m).contains(&c)) {
+                continue;
+            }
+            // The global voxel this apron voxel stands for, clamped to the volume.
+            let global = [0, 1, 2].map(|a| (node[a] * m + interior[a]).clamp(0, cells * m - 1));
+            let owner = global.map(|g| g / m);
+            let want = match &bricks[(owner[0] + cells * (owner[1] + cells * owner[2])) as usize] {
+                Some(b) => stored(b, global.map(|g| g % m + APRON as i64)),
+                None => [0.0; 4],
+            };
+            let got = stored(brick, s);
+            assert_eq!(got, want, "node {node:?}, stored voxel {s:?} (global {global:?}, in node {owner:?})");
+            checked += 1;
+            zeroed += usize::from(want == [0.0; 4] && stored(brick, s.map(|c| c.clamp(APRON as i64, m))) != [0.0; 4]);
+        }
+    }
+    assert!(zeroed > 1000, "only {zeroed} of {checked} apron voxels face a removed cube");
 }

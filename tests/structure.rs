@@ -217,11 +217,27 @@ fn producers_are_deterministic_across_threads() {
     }
 }
 
+/// Instancing shares every brick that can be shared and nothing else: the tree's slots are
+/// the distinct bricks its nodes produce, counted by content (per level 1, 20 and 192 —
+/// a brick is the level's pattern and its node's removed neighbours, `Menger::apron_mask`).
 #[test]
-fn menger_shares_one_brick_and_removes_seven_of_27() {
+fn menger_shares_one_brick_per_apron_and_removes_seven_of_27() {
     let m = Menger { max_level: 2, ..Menger::default() };
     let t = common::tree(&m, &gigavoxels::structure::UpToLevel(2));
-    assert_eq!(t.bricks.slots(), 3, "one instanced brick for every node of a level");
+    let info = m.info();
+    let mut distinct = [std::collections::HashSet::new(), Default::default(), Default::default()];
+    for level in 0..=2u32 {
+        let cells = cells_per_axis(3, level);
+        for i in 0..cells.pow(3) {
+            let key = NodeKey { level, coord: [i % cells, i / cells % cells, i / (cells * cells)] };
+            let mut b = vec![[0.0f32; 4]; info.brick_len()];
+            if m.produce(key, &mut b).content == NodeContent::Brick {
+                distinct[level as usize].insert(b.iter().flat_map(|v| v.map(f32::to_bits)).collect::<Vec<_>>());
+            }
+        }
+    }
+    assert_eq!(distinct.each_ref().map(|d| d.len()), [1, 20, 192], "distinct bricks per level");
+    assert_eq!(t.bricks.slots(), 1 + 20 + 192, "one instanced brick per distinct brick");
     let level1 = (0..27).filter(|&i| t.nodes.get(27 + i).brick_slot().is_some()).count();
     assert_eq!(level1, 20, "20 of 27 children survive");
     assert_eq!(t.node_count(), 1 + 27 + 20 * 27);

@@ -1,6 +1,6 @@
 //! Host side of the GPU Menger-sponge producer (`shaders/produce_menger.wgsl`): the sponge's
-//! shared brick of one level (`Menger::shared_brick`, which every non-empty node of that
-//! level uses) written to a batch of slots. Occupancy is integer-only (the base-3 digits of
+//! brick of one level (`Menger::brick`, the level's pattern with each node's apron mask,
+//! `Menger::apron_mask`) written to a batch of slots. Occupancy is integer-only (the base-3 digits of
 //! the clamped voxel index) and the solid voxel is the CPU's own `Menger::solid(level)`,
 //! computed here on the host, so the GPU bricks equal the CPU's bit for bit by construction.
 //! Which nodes are non-empty (`in_sponge(key.coord, key.level)`) stays the caller's business.
@@ -38,12 +38,12 @@ pub struct GpuMengerParams {
 /// | offset | WGSL              | Rust       | meaning |
 /// |-------:|-------------------|------------|---------|
 /// |      0 | `slot: vec3<u32>` | `[u32; 3]` | atlas texel of the brick's first stored voxel (apron included) |
-/// |     12 | `pad: u32`        | `u32`      | 0 |
+/// |     12 | `mask: u32`       | `u32`      | `Menger::apron_mask` of the brick's node |
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
 pub struct GpuMengerJob {
     pub slot: [u32; 3],
-    pub pad: u32,
+    pub mask: u32,
 }
 
 /// The dispatch constants for `jobs` copies of `menger`'s shared brick of level `level`, or
@@ -56,8 +56,9 @@ pub fn params(menger: &Menger, level: u32, jobs: u32) -> Option<GpuMengerParams>
     Some(GpuMengerParams { solid: menger.solid(level), dims: [m, m + 2 * APRON, menger.brick_levels, jobs] })
 }
 
-pub fn job(slot: [u32; 3]) -> GpuMengerJob {
-    GpuMengerJob { slot, pad: 0 }
+/// The job of the brick at atlas texel `slot` of the node whose apron mask is `mask`.
+pub fn job(slot: [u32; 3], mask: u32) -> GpuMengerJob {
+    GpuMengerJob { slot, mask }
 }
 
 #[cfg(test)]
@@ -72,7 +73,7 @@ mod tests {
         assert_eq!(offset_of!(GpuMengerParams, dims), 16);
         assert_eq!(size_of::<GpuMengerJob>(), 16);
         assert_eq!(offset_of!(GpuMengerJob, slot), 0);
-        assert_eq!(offset_of!(GpuMengerJob, pad), 12);
+        assert_eq!(offset_of!(GpuMengerJob, mask), 12);
         let p = params(&Menger::default(), 2, 5).unwrap();
         assert_eq!(p.dims, [27, 29, 3, 5]);
         assert_eq!(p.solid, Menger::default().solid(2));

@@ -2,10 +2,10 @@
 //!
 //! A cell at level `L` is in the sponge iff at no level `1..=L` two or more of its three
 //! base-3 digits equal 1 (those are the 7 sub-cubes removed from each cube). The sponge is
-//! self-similar: every non-empty node holds the same pattern, so all bricks of a level are
-//! one shared brick of `M = 3^k` voxels per axis (the paper used 81^3, k = 4) —
-//! [`BrickProducer::brick_instance`] returns the same id for every node of a level and the
-//! pool stores it once.
+//! self-similar: every non-empty node holds the same pattern, so the bricks of a level are
+//! one brick of `M = 3^k` voxels per axis (the paper used 81^3, k = 4) up to their aprons —
+//! [`BrickProducer::brick_instance`] returns the same id for the nodes of a level whose
+//! removed neighbours are the same, and the pool stores it once.
 //!
 //! **Coarse levels are the box filter of the finest** (paper §4–5.2: a level is the mip of
 //! the one below). The sponge is finite: its finest cells are those of level
@@ -13,15 +13,24 @@
 //! the sponge at its own resolution (empty) or in it, and then, by self-similarity, exactly
 //! `(20/27)^(D − L − k) = (20/27)^(max_level − L)` of its finest cells are solid: its
 //! filtered extinction is `σ` times that fraction ([`Menger::fill`]). So every level's brick
-//! is the same pattern with one density, and instancing survives: one shared brick per level
-//! (`brick_instance` = the level; `max_level + 1` bricks in all). Truncating instead (every
+//! is the same pattern with one density, and instancing survives (but see the apron below). Truncating instead (every
 //! in-sponge voxel at full `σ`, the classic rendering) made the far sponge too opaque: at
 //! level 0 of a depth-3 tree it carries 2.5× the mass of the finest data.
 //! The scale-free sponge of the deep zoom has no finest field to filter (its `σ` is per node
 //! size, the same at every level by definition): it keeps one truncated brick.
-//! The brick's apron is clamp-to-edge: where the neighbour node exists its face
-//! layer is the same Sierpinski carpet, so the apron equals the neighbour's voxels exactly;
-//! where the neighbour is a removed cube the sponge ends with a crisp face.
+//!
+//! **The apron is the true neighbour's** ([`Menger::apron_mask`]). The pattern is mirror
+//! symmetric on every axis (a base-3 digit `d ↦ 2 − d` keeps its 1s), so where a neighbour
+//! node is in the sponge its voxels next to the shared face equal the brick's own edge
+//! voxels: clamp-to-edge is exact there. Where the neighbour is a removed cube (inside the
+//! volume, outside the sponge) the apron is zero, so the face gets its trilinear ramp and a
+//! gradient, as the finest voxels have it. Clamping there too (before) left such faces solid
+//! up to the node boundary, half a voxel too far out and unlit: the `default` scene's sponge,
+//! turned 25°, met them at its deep zoom (results/menger-investigation.md §3). Past the
+//! volume's box the apron is the clamped field's, as the oracle clamps it. So a brick is the
+//! level's pattern plus a mask of removed neighbours, one instance per (level, mask): the
+//! distinct masks of levels 0–4 number 1, 20, 192, 312 and 312, of 1, 20, 400, 8000 and
+//! 160 000 nodes (counted by enumeration; levels 3 and 4 both have 312).
 
 use serde::{Deserialize, Serialize};
 
@@ -80,22 +89,73 @@ impl Menger {
         material(self.colour, (self.sigma as f64 * self.fill(level)) as f32)
     }
 
-    /// The shared brick of level `level` (of every level when scale-free).
-    pub fn shared_brick(&self, level: u32, brick: &mut [Voxel]) {
+    /// The node's removed neighbours: bit [`neighbour_bit`]`(o)` is set where the cell
+    /// `key.coord + o` of `key`'s level, `o ∈ {−1, 0, 1}³`, clamped to the volume (as the
+    /// oracle clamps its field), lies outside the sponge. Its apron voxels are zero in the
+    /// node's brick.
+    pub fn apron_mask(&self, key: NodeKey) -> u32 {
+        let last = pow_u64(3, key.level) - 1;
+        let mut mask = 0;
+        for o in NEIGHBOURS {
+            let c = [0, 1, 2].map(|a| key.coord[a].saturating_add_signed(o[a] as i64).min(last));
+            if !in_sponge(c, key.level) {
+                mask |= 1 << neighbour_bit(o);
+            }
+        }
+        mask
+    }
+
+    /// The brick of level `level` (of every level when scale-free) with apron mask `mask`
+    /// ([`Menger::apron_mask`]): the pattern's voxel at the clamped index, zero in the
+    /// apron towards a removed neighbour.
+    pub fn brick(&self, level: u32, mask: u32, brick: &mut [Voxel]) {
         let m = self.m() as i64;
         let side = m + 2 * APRON as i64;
         let solid = self.solid(level);
+        let offset = |c: i64| {
+            if c < APRON as i64 {
+                -1
+            } else if c >= APRON as i64 + m {
+                1
+            } else {
+                0
+            }
+        };
         let mut i = 0;
         for z in 0..side {
             for y in 0..side {
                 for x in 0..side {
+                    let removed = mask >> neighbour_bit([x, y, z].map(offset)) & 1 != 0;
                     let v = [x, y, z].map(|c| (c - APRON as i64).clamp(0, m - 1) as u64);
-                    brick[i] = if in_sponge(v, self.brick_levels) { solid } else { [0.0; 4] };
+                    brick[i] = if !removed && in_sponge(v, self.brick_levels) { solid } else { [0.0; 4] };
                     i += 1;
                 }
             }
         }
     }
+}
+
+/// The 26 neighbour offsets of a node.
+const NEIGHBOURS: [[i8; 3]; 26] = {
+    let mut o = [[0i8; 3]; 26];
+    let mut i = 0;
+    let mut b = 0;
+    while b < 27 {
+        if b != 13 {
+            o[i] = [(b % 3) as i8 - 1, (b / 3 % 3) as i8 - 1, (b / 9) as i8 - 1];
+            i += 1;
+        }
+        b += 1;
+    }
+    o
+};
+
+/// The bit of neighbour offset `o ∈ {−1, 0, 1}³` in an apron mask: `(o.x + 1) + 3·(o.y + 1)
+/// + 9·(o.z + 1)`; bit 13, the node itself, is never set. `shaders/produce_menger.wgsl`'s
+/// `menger_voxel` computes the same index.
+pub fn neighbour_bit<T: Into<i64> + Copy>(o: [T; 3]) -> u32 {
+    let [x, y, z] = o.map(|c| (c.into() + 1) as u32);
+    x + 3 * y + 9 * z
 }
 
 impl BrickProducer for Menger {
@@ -115,12 +175,14 @@ impl BrickProducer for Menger {
         if !in_sponge(key.coord, key.level) {
             return Produced { content: NodeContent::Empty, terminal: true };
         }
-        self.shared_brick(key.level, brick);
+        self.brick(key.level, self.apron_mask(key), brick);
         Produced { content: NodeContent::Brick, terminal: key.level >= self.max_level }
     }
 
+    /// One instance per level and apron mask (per mask alone when scale-free).
     fn brick_instance(&self, key: NodeKey) -> Option<u64> {
-        Some(if self.scale_free { 0 } else { key.level as u64 })
+        let level = if self.scale_free { 0 } else { key.level as u64 };
+        Some(level | (self.apron_mask(key) as u64) << 32)
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {

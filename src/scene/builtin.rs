@@ -63,14 +63,15 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
             s.camera = camera([0.4, 0.9, 2.6]);
             // Pools sized for this view at the default 256²: the cloud's rays use 8977 bricks
             // of M = 8 there (measured on the cloud alone, streaming to convergence), so 12288
-            // slots (96 MiB); the sponge is one instanced brick of M = 27 per level and a few tiles, so
-            // 64 slots (12 MiB) instead of the default 2048 (400 MiB).
+            // slots (96 MiB); the sponge's instanced bricks of M = 27 are one per level and apron
+            // mask (`Menger::apron_mask`), 1 + 20 + 192 + 312 = 525 for its 4 levels, so 528 slots
+            // (101 MiB; no view can fill them) instead of the default 2048 (400 MiB).
             s.volumes = vec![
                 VolumeDesc {
                     producer: ProducerDesc::Menger(Menger { max_level: 3, ..Menger::default() }),
                     translation: [-0.6, 0.0, 0.0],
                     rotation_degrees: [0.0, 25.0, 0.0],
-                    pool: Some(TreeLimits { node_tiles: 1024, brick_slots: 64 }),
+                    pool: Some(TreeLimits { node_tiles: 1024, brick_slots: 528 }),
                     ..VolumeDesc::default()
                 },
                 VolumeDesc {
