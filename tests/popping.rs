@@ -8,7 +8,12 @@
 //!
 //! Measured (CPU twin, 64²), the gradient blended over the lower half of the mip fraction
 //! (`GRADIENT_BLEND` = 0.5): sphere 0.024, slab 0.017, cloud 0.027, brain 0.039, menger 0.042;
-//! blended over all of it: 0.041, 0.021, 0.022, 0.027, 0.034. Before the shading gradient was
+//! blended over all of it: 0.041, 0.021, 0.022, 0.027, 0.034. The empty children a descent
+//! reaches are marched where their parent's blur reaches them (`blur_spans` in
+//! `src/reference/raycast.rs`): before, menger measured 0.042 with one pixel jumping 0.116
+//! between neighbouring biases, the parent's blurred density cut away where λ crossed the
+//! child's level; now 0.037 and 0.055 (the largest change of any pixel, bounded too: sphere
+//! 0.034, slab 0.029, cloud 0.077, brain 0.077). Before the shading gradient was
 //! blended across the two mip levels and the surface weight made continuous in the mip level,
 //! brain 0.100 and menger 0.098: the finer brick's gradient alone gave the normal, and it
 //! jumped where the finer level changed.
@@ -44,6 +49,11 @@ fn px(a: &Image, b: &Image, i: usize) -> f32 {
 /// biases (linear colour), every scene.
 const POP_P99: f32 = 0.05;
 
+/// The bound on any pixel's largest change between neighbouring biases: a jump of a level's
+/// blurred density (0.116 on the sponge before empty children took their parent's blur)
+/// fails it.
+const POP_MAX: f32 = 0.08;
+
 #[test]
 fn lod_switches_do_not_pop() {
     let mut failures = Vec::new();
@@ -60,6 +70,9 @@ fn lod_switches_do_not_pop() {
         assert!(varying > n / 20, "{name}: only {varying} pixels change with the LOD: the sweep does not cross a level");
         if !(p99 <= POP_P99) {
             failures.push(format!("{name}: p99 {p99:.4} > {POP_P99}"));
+        }
+        if !(max <= POP_MAX) {
+            failures.push(format!("{name}: max {max:.4} > {POP_MAX}"));
         }
     }
     assert!(failures.is_empty(), "popping: {failures:?}");

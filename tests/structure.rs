@@ -10,7 +10,7 @@ use gigavoxels::production::{BrickProducer, NodeContent};
 use gigavoxels::structure::addressing::{cells_per_axis, child_index, child_offset, digit, max_level_for};
 use gigavoxels::structure::node::{MAX_POINTER, NODE_CONSTANT_BIT, NODE_TERMINAL_BIT};
 use gigavoxels::structure::voxel::{decode_constant, encode_constant, material};
-use gigavoxels::structure::{APRON, BrickPool, GpuNode, NodeKey, NodePool, VoxelKind};
+use gigavoxels::structure::{APRON, BrickPool, GpuNode, NodeKey, NodePool, VolumeInfo, VoxelKind};
 
 #[test]
 fn node_encoding_round_trips_every_field() {
@@ -290,4 +290,44 @@ fn menger_coarse_levels_are_the_box_filter_of_the_finer() {
     }
     let finest = brick(NodeKey { level: 2, coord: [0, 0, 0] }).unwrap();
     assert_eq!(at(&finest, [0, 0, 0]), material(g.colour, g.sigma), "the finest level is the sponge itself");
+}
+
+/// The mip blend over empty children (`gigavoxels::structure::blur`): an empty child is
+/// marked as its parent's brick blurs into it, read from the parent's voxels over it and
+/// the ring of one more around them. The sponge's removed cubes (the box filter of nothing
+/// over them, solid cubes next to them) are all [`BLUR_RIM`]; the sphere's empty nodes away
+/// from its surface stay plain empty (its field keeps a margin), those the blur reaches are
+/// marked, and a parent brick not on the CPU marks every empty child [`BLUR_ALL`].
+#[test]
+fn empty_children_say_how_far_their_parents_blur_reaches() {
+    use gigavoxels::structure::blur::empty_child;
+    use gigavoxels::structure::node::{BLUR_ALL, BLUR_RIM};
+    let sponge = Menger { max_level: 2, ..Menger::default() };
+    let t = common::tree(&sponge, &gigavoxels::structure::UpToLevel(2));
+    let mut removed = Vec::new();
+    for index in 0..t.nodes.nodes().len() as u32 {
+        let (node, key) = (t.nodes.get(index), t.keys[index as usize]);
+        if key.level > 0 && node.is_constant() {
+            removed.push(node.constant_rgba8());
+        }
+    }
+    assert_eq!(removed.len(), 7 + 20 * 7, "the sponge's removed cubes at levels 1 and 2");
+    assert!(removed.iter().all(|&b| b == BLUR_RIM), "every removed cube is blurred at its rim: {removed:?}");
+
+    let sphere = Shape::default();
+    let t = common::tree(&sphere, &gigavoxels::structure::UpToLevel(3));
+    let mut count = [0usize; 3];
+    for index in 0..t.nodes.nodes().len() as u32 {
+        let (node, key) = (t.nodes.get(index), t.keys[index as usize]);
+        if key.level > 0 && node.is_constant() && node.child_tile() == 0 && decode_constant(node.constant_rgba8(), VoxelKind::Material, 1.0) == [0.0; 4] {
+            count[node.constant_rgba8().min(2) as usize] += 1;
+        }
+    }
+    println!("sphere's empty nodes at levels 1–3: {} plain, {} rim, {} all", count[0], count[1], count[2]);
+    assert!(count[0] > 0 && count[1] + count[2] > 0, "sphere: some empty nodes plain and some blurred: {count:?}");
+
+    let info = sphere.info();
+    assert_eq!(empty_child(&info, None, [0, 0, 0]).constant_rgba8(), BLUR_ALL, "a brick made on the GPU");
+    let scalar = VolumeInfo { kind: VoxelKind::Scalar, ..info };
+    assert_eq!(empty_child(&scalar, None, [0, 0, 0]), GpuNode::EMPTY, "scalar volumes keep plain empty nodes");
 }

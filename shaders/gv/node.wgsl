@@ -5,6 +5,9 @@
 const NODE_POINTER_MASK: u32 = #{NODE_POINTER_MASK}u;
 const NODE_TERMINAL_BIT: u32 = #{NODE_TERMINAL_BIT}u;
 const NODE_CONSTANT_BIT: u32 = #{NODE_CONSTANT_BIT}u;
+// node.rs BLUR_RIM, BLUR_ALL: constants of empty material nodes their parent's brick blurs into.
+const BLUR_RIM: u32 = #{BLUR_RIM}u;
+const BLUR_ALL: u32 = #{BLUR_ALL}u;
 
 const VOXEL_KIND_MATERIAL: u32 = 0u;
 const VOXEL_KIND_SCALAR: u32 = 1u;

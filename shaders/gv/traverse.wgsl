@@ -8,7 +8,7 @@
 // child digits from the root (coordinates of deep nodes do not fit u32).
 #define_import_path gv::traverse
 
-#import gv::node::{node_child_tile, node_is_terminal, node_is_constant, node_brick_pointer, decode_constant, VOXEL_KIND_MATERIAL}
+#import gv::node::{node_child_tile, node_is_terminal, node_is_constant, node_brick_pointer, decode_constant, VOXEL_KIND_MATERIAL, BLUR_RIM, BLUR_ALL}
 #import gv::addressing::child_index
 #import gv::brick::{BrickPacking, atlas_uvw, slot_texel}
 #import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
@@ -243,7 +243,13 @@ fn sample_scaled(vol: GpuVolume, e: QueueEntry, dir: vec3<f32>, t: f32) -> vec4<
     return v;
 }
 
-fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, dir: vec3<f32>, t: f32, lambda: f32, mip: bool) -> MipSample {
+// raycast.rs `sample_mip`; `fade` > 0: the level of an empty child of q0's node being
+// marched (`fades_into_parent`): q0 weighted 1 − (λ − its level), nothing from λ ≥ fade on.
+fn sample_mip(vol: GpuVolume, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, dir: vec3<f32>, t: f32, lambda: f32, mip: bool, fade: u32) -> MipSample {
+    if fade > 0u && lambda >= f32(q0.level) {
+        let keep = 1.0 - min(lambda - f32(q0.level), 1.0);
+        return MipSample(sample_scaled(vol, q0, dir, t) * keep, q0, q0, 1.0);
+    }
     if !mip || lambda >= f32(q0.level) {
         return MipSample(sample_scaled(vol, q0, dir, t), q0, q0, 1.0);
     }
@@ -326,8 +332,26 @@ fn integrate_constant(vol: GpuVolume, v: vec4<f32>, len: f32, acc: ptr<function,
     (*acc).transmittance *= 1.0 - alpha;
 }
 
-// Ray-marches [t0, t1] in a brick node; returns where it stopped.
-fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, voxel: f32, t0: f32, t1: f32, sh: Shade, acc: ptr<function, Accum>, stats: ptr<function, RayStats>) -> f32 {
+// raycast.rs `fades_into_parent`: an empty node its parent's brick blurs into (constant
+// BLUR_RIM or BLUR_ALL, src/structure/blur.rs) is marched where a quadrilinear sample still
+// weighs that brick (q0 one level up, λ at the node's exit under its level).
+fn fades_into_parent(vol: GpuVolume, blur: u32, q0: QueueEntry, level: u32, exit_footprint: f32) -> bool {
+    return params.mip_filtering != 0u && vol.kind == VOXEL_KIND_MATERIAL && (blur == BLUR_RIM || blur == BLUR_ALL) && q0.valid
+        && q0.level + 1u == level && mip_level(vol.n, vol.m, exit_footprint) < f32(level);
+}
+
+// raycast.rs `blur_spans`: all of [t, t1] for BLUR_ALL; for BLUR_RIM the parts outside
+// [t_in, t_out], the ray in the child's box shrunk by half a parent voxel.
+fn blur_spans(blur: u32, t: f32, t1: f32, t_in: f32, t_out: f32) -> array<vec2<f32>, 2> {
+    if blur == BLUR_RIM && t_in < t_out {
+        return array(vec2(t, min(max(t_in, t), t1)), vec2(max(min(t_out, t1), t), t1));
+    }
+    return array(vec2(t, t1), vec2(t1, t1));
+}
+
+// Ray-marches [t0, t1] in a brick node, or in an empty child fading into its parent's
+// brick (`fade` its level; 0 otherwise); returns where it stopped.
+fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2: QueueEntry, fade: u32, voxel: f32, t0: f32, t1: f32, sh: Shade, acc: ptr<function, Accum>, stats: ptr<function, RayStats>) -> f32 {
     let mip = params.mip_filtering != 0u;
     let shading = params.shading != 0u;
     var t = t0;
@@ -341,7 +365,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
         var c: vec3<f32>;
         var alpha: f32;
         if vol.kind == VOXEL_KIND_MATERIAL {
-            let ms = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
+            let ms = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip, fade);
             (*stats).samples += 1u;
             let sigma = ms.v.w;
             if sigma <= 0.0 {
@@ -358,7 +382,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             c = shade(shading, albedo, g, ms.entry.scale, terms.x, terms.y, vol.normal_from_local, sh.light, sh.view) * alpha;
         } else if params.preintegration == 0u {
             // Post-classification: the midpoint's value over the whole step.
-            let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip);
+            let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip, 0u);
             (*stats).samples += 1u;
             let seg = segment(vol.tf_offset, mm.v.x, mm.v.x, dt);
             var g = vec3(0.0);
@@ -370,11 +394,11 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             alpha = seg.w;
         } else {
             if !have_front {
-                s_front = sample_mip(vol, q0, q1, q2, ray.dir, t, mip_level(vol.n, vol.m, ray.slope * max(t, ray.t_near)), mip).v.x;
+                s_front = sample_mip(vol, q0, q1, q2, ray.dir, t, mip_level(vol.n, vol.m, ray.slope * max(t, ray.t_near)), mip, 0u).v.x;
                 (*stats).samples += 1u;
                 have_front = true;
             }
-            let mb = sample_mip(vol, q0, q1, q2, ray.dir, t_sample, mip_level(vol.n, vol.m, ray.slope * max(t_sample, ray.t_near)), mip);
+            let mb = sample_mip(vol, q0, q1, q2, ray.dir, t_sample, mip_level(vol.n, vol.m, ray.slope * max(t_sample, ray.t_near)), mip, 0u);
             (*stats).samples += 1u;
             let seg = segment(vol.tf_offset, s_front, mb.v.x, dt);
             s_front = mb.v.x;
@@ -585,9 +609,26 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
             if vol.scale_free != 0u {
                 v *= scale;
             }
-            integrate_constant(vol, v, t1 - t, acc);
+            if fades_into_parent(vol, node.y, q0, level, ray.slope * max(t1, ray.t_near)) {
+                // Steps of the parent's voxel, where its blur reaches (raycast.rs `blur_spans`).
+                let h = 0.5 * f32(n) / m;
+                let near_face = select(vec3<i32>(0), vec3<i32>(1), neg);
+                let t_in_axis = (vec3<f32>(near_face - delta) + select(vec3(h), vec3(-h), neg) - ol.offset) / scale * inv;
+                let t_out_axis = (vec3<f32>(far_face - delta) + select(vec3(-h), vec3(h), neg) - ol.offset) / scale * inv;
+                var spans = blur_spans(node.y, t, t1, max(max(t_in_axis.x, t_in_axis.y), t_in_axis.z), min(min(t_out_axis.x, t_out_axis.y), t_out_axis.z));
+                for (var k = 0; k < 2; k++) {
+                    if spans[k].x < spans[k].y {
+                        let stop = march_brick(vol, ray, q0, q1, q2, level, size * f32(n) / m, spans[k].x, spans[k].y, sh, acc, stats);
+                        if stop < spans[k].y {
+                            return stop;
+                        }
+                    }
+                }
+            } else {
+                integrate_constant(vol, v, t1 - t, acc);
+            }
         } else if q0.valid {
-            let stop = march_brick(vol, ray, q0, q1, q2, size / m, t, t1, sh, acc, stats);
+            let stop = march_brick(vol, ray, q0, q1, q2, 0u, size / m, t, t1, sh, acc, stats);
             if stop < t1 {
                 return stop;
             }

@@ -36,6 +36,7 @@ use super::lru::Lru;
 use super::retry::Retries;
 use crate::production::{BrickProducer, NodeContent, Produced, VolumeInfo};
 use crate::structure::addressing::child_offset;
+use crate::structure::blur;
 use crate::structure::node::GpuNode;
 use crate::structure::voxel::encode_constant;
 use crate::structure::{NodeKey, TreeError, TreeLimits, VolumeTree, Voxel};
@@ -154,7 +155,7 @@ impl VolumeCache {
         cache.tiles.alloc_at(0, 0);
         let mut brick = vec![[0f32; 4]; info.brick_len()];
         let root = producer.produce(NodeKey::ROOT, &mut brick);
-        let node = cache.make_node(0, NodeKey::ROOT, root, &brick, producer).ok_or(TreeError::BrickPoolFull { capacity: bricks_cap })?;
+        let node = cache.make_node(0, NodeKey::ROOT, root, &brick, None, producer).ok_or(TreeError::BrickPoolFull { capacity: bricks_cap })?;
         let tree = std::sync::Arc::make_mut(&mut cache.tree);
         tree.nodes.set(0, node);
         tree.keys[0] = NodeKey::ROOT;
@@ -398,10 +399,11 @@ impl VolumeCache {
         // Bricks of the children; each may evict the owner tile of an old brick.
         let mut nodes = Vec::with_capacity(tl as usize);
         let mut bricks = 0;
+        let parent_slot = self.tree.nodes.get(parent).brick_slot().filter(|&s| !self.gpu_slots[s as usize]);
         for (c, (p, brick)) in produced.children.iter().enumerate() {
             let key = produced.parent_key.child(self.tree.info.n, child_offset(self.tree.info.n, c as u32));
             let index = tile * tl + c as u32;
-            let node = match self.make_node(index, key, *p, brick, producer) {
+            let node = match self.make_node(index, key, *p, brick, parent_slot, producer) {
                 Some(n) => n,
                 None => {
                     let protect: Vec<u32> = ancestors.iter().copied().chain([tile]).collect();
@@ -412,7 +414,7 @@ impl VolumeCache {
                     match victim {
                         Some(s) => {
                             evicted += self.evict_tile(self.brick_owner[s as usize] / tl);
-                            match self.make_node(index, key, *p, brick, producer) {
+                            match self.make_node(index, key, *p, brick, parent_slot, producer) {
                                 Some(n) => n,
                                 None => return self.abort_insert(tile, &nodes),
                             }
@@ -464,11 +466,13 @@ impl VolumeCache {
     }
 
     /// The node for a produced child, with its brick written into a slot; `None` if the
-    /// brick pool has no free slot.
-    fn make_node(&mut self, index: u32, key: NodeKey, p: Produced, brick: &[Voxel], producer: &dyn BrickProducer) -> Option<GpuNode> {
+    /// brick pool has no free slot. `parent_slot`: the parent's brick slot where its voxels
+    /// are on the CPU, for an empty child's blur ([`crate::structure::blur`]).
+    fn make_node(&mut self, index: u32, key: NodeKey, p: Produced, brick: &[Voxel], parent_slot: Option<u32>, producer: &dyn BrickProducer) -> Option<GpuNode> {
         let info = self.tree.info;
         Some(match p.content {
-            NodeContent::Empty => GpuNode::EMPTY,
+            NodeContent::Empty if key.level == 0 => GpuNode::EMPTY,
+            NodeContent::Empty => blur::empty_child(&info, parent_slot.map(|s| self.tree.bricks.slot(s)), key.coord.map(|c| (c % info.n as u64) as u32)),
             NodeContent::Constant(v) => GpuNode::constant(encode_constant(v, info.kind, info.sigma_scale), true),
             NodeContent::Brick => {
                 let instance = producer.brick_instance(key);

@@ -11,6 +11,7 @@ use std::collections::HashMap;
 
 use super::BrickProducer;
 use crate::structure::addressing::{NodeKey, child_offset};
+use crate::structure::blur;
 use crate::structure::node::{GpuNode, MAX_POINTER};
 use crate::structure::voxel::encode_constant;
 use crate::structure::{BrickPool, NodeContent, NodePool, Produced, RefinePolicy, TreeError, TreeLimits, VolumeTree, Voxel};
@@ -30,7 +31,7 @@ impl VolumeTree {
         };
         let mut level_nodes = vec![(0u32, NodeKey::ROOT)];
         let results = produce_all(producer, &[NodeKey::ROOT]);
-        tree.store(0, NodeKey::ROOT, &results[0], producer)?;
+        tree.store(0, NodeKey::ROOT, None, &results[0], producer)?;
         while !level_nodes.is_empty() {
             // Children of every refinable brick node of this level.
             let mut parents = Vec::new();
@@ -56,7 +57,7 @@ impl VolumeTree {
                 for c in 0..tree.nodes.tile_len() {
                     let k = p * tree.nodes.tile_len() as usize + c as usize;
                     let index = tile * tree.nodes.tile_len() + c;
-                    tree.store(index, child_keys[k], &produced[k], producer)?;
+                    tree.store(index, child_keys[k], Some(parent_index), &produced[k], producer)?;
                     next.push((index, child_keys[k]));
                 }
             }
@@ -65,10 +66,25 @@ impl VolumeTree {
         Ok(tree)
     }
 
-    fn store(&mut self, index: u32, key: NodeKey, (produced, brick): &(Produced, Vec<Voxel>), producer: &dyn BrickProducer) -> Result<(), TreeError> {
+    /// Stores a produced node at `index`; `parent`: the index of its parent (`None` for the
+    /// root), whose brick an empty child's blur is read from ([`crate::structure::blur`]).
+    fn store(
+        &mut self,
+        index: u32,
+        key: NodeKey,
+        parent: Option<u32>,
+        (produced, brick): &(Produced, Vec<Voxel>),
+        producer: &dyn BrickProducer,
+    ) -> Result<(), TreeError> {
         self.keys[index as usize] = key;
         let node = match produced.content {
-            NodeContent::Empty => GpuNode::EMPTY,
+            NodeContent::Empty => match parent {
+                None => GpuNode::EMPTY,
+                Some(p) => {
+                    let slot = self.nodes.get(p).brick_slot();
+                    blur::empty_child(&self.info, slot.map(|s| self.bricks.slot(s)), key.coord.map(|c| (c % self.info.n as u64) as u32))
+                }
+            },
             NodeContent::Constant(v) => GpuNode::constant(encode_constant(v, self.info.kind, self.info.sigma_scale), true),
             NodeContent::Brick => {
                 let instance = producer.brick_instance(key);

@@ -32,6 +32,7 @@ use super::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS, OriginLevel, chil
 use super::shading::{ShadeParams, finest_inv, shade, surface_terms};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
+use crate::structure::node::{BLUR_ALL, BLUR_RIM};
 use crate::structure::voxel::decode_constant;
 use crate::structure::{NodeKey, VolumeTree, Voxel, VoxelKind};
 
@@ -294,9 +295,35 @@ pub fn raycast_volume(
         if node.is_constant() {
             let v = decode_constant(node.constant_rgba8(), mat.kind, tree.info.sigma_scale);
             let v = if tree.info.scale_free { v.map(|c| c * scale) } else { v };
-            integrate_constant(mat, v, t1 - t, acc);
+            if let Some(blur) =
+                fades_into_parent(mat, node.constant_rgba8(), &queue, key.level, mip_filtering, tree.info.n, tree.info.m, ray.slope * t1.max(ray.t_near))
+            {
+                // Steps of the parent's voxel: the density marched is the parent's, only
+                // where its blur reaches ([`blur_spans`]).
+                let parent_voxel = size * tree.info.n as f32 / m;
+                let h = 0.5 * tree.info.n as f32 / m;
+                let planes = |face: [i32; 3], inward: f32| {
+                    Vec3::from_array(std::array::from_fn(|a| {
+                        let e = if neg[a] { -inward } else { inward };
+                        ((face[a] - delta[a]) as f32 + e - offset[a]) / scale * inv[a]
+                    }))
+                };
+                let t_in = planes(neg.map(i32::from), h).max_element();
+                let t_out = planes(neg.map(|n| i32::from(!n)), -h).min_element();
+                for [a, b] in blur_spans(blur, t, t1, t_in, t_out) {
+                    if a < b {
+                        let stop =
+                            march_brick(tree, mat, ray, &queue, key.level, parent_voxel, a, b, settings_step, mip_filtering, opacity_threshold, acc, stats);
+                        if stop < b {
+                            return stop;
+                        }
+                    }
+                }
+            } else {
+                integrate_constant(mat, v, t1 - t, acc);
+            }
         } else if queue[0].is_some() {
-            let stop = march_brick(tree, mat, ray, &queue, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
+            let stop = march_brick(tree, mat, ray, &queue, 0, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
             if stop < t1 {
                 return stop; // early termination inside the brick
             }
@@ -373,15 +400,59 @@ impl MipPick {
     }
 }
 
+/// An empty node of a material volume that its parent's brick blurs into
+/// ([`crate::structure::blur`]: its constant is [`BLUR_RIM`] or [`BLUR_ALL`]) is marched, not
+/// skipped, where a quadrilinear sample still weighs that brick: the descent stops at the
+/// first level whose voxel is under the footprint, `ceil(λ)`, while the blend takes
+/// `floor(λ)` and `floor(λ) + 1`. Skipping it cut the parent's trilinear blur away, a jump of
+/// the whole blurred density where λ crossed the child's level (`tests/popping.rs`,
+/// `results/menger-investigation.md` §4). So when the queue's finest entry is the parent's
+/// and `λ` at the node's exit (its smallest) is under the node's level, the node is marched
+/// with [`sample_mip`]'s `fade` = its level: the parent's sample weighted `1 − w`, 0 where
+/// `λ` reaches the level. Returns the node's blur constant then. WGSL twin:
+/// `fades_into_parent`.
+#[allow(clippy::too_many_arguments)]
+fn fades_into_parent(
+    mat: &VolumeMaterial,
+    blur: u32,
+    queue: &[Option<QueueEntry>; MIP_QUEUE],
+    level: u32,
+    mip: bool,
+    n: u32,
+    m: u32,
+    exit_footprint: f32,
+) -> Option<u32> {
+    let blurred = blur == BLUR_RIM || blur == BLUR_ALL;
+    (mip && mat.kind == VoxelKind::Material && blurred && queue[0].is_some_and(|e| e.level + 1 == level) && mip_level(n, m, exit_footprint) < level as f32)
+        .then_some(blur)
+}
+
+/// The parts of an empty child's `[t, t1]` that its parent's trilinear blur reaches: all of
+/// it for [`BLUR_ALL`]. For [`BLUR_RIM`] the parent's voxels over the child are zero, and a
+/// trilinear sample reads voxel centres within one voxel, so the blur of the ring's voxels,
+/// whose centres lie half a parent voxel outside the child's faces, reaches half a parent
+/// voxel in. `[t_in, t_out]` is the ray in the child's box shrunk by that on every side: the
+/// spans are `[t, t1]` before and after it (the whole of `[t, t1]` when the ray misses it).
+/// WGSL twin: `blur_spans`.
+fn blur_spans(blur: u32, t: f32, t1: f32, t_in: f32, t_out: f32) -> [[f32; 2]; 2] {
+    if blur == BLUR_RIM && t_in < t_out { [[t, t_in.max(t).min(t1)], [t_out.min(t1).max(t), t1]] } else { [[t, t1], [t1, t1]] }
+}
+
 /// Quadrilinear sample at `p`: the two queue levels around `λ`, or the finest one.
-/// Returns the voxel and the entries blended, for the gradient.
-fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: Vec3, t: f32, lambda: f32, mip: bool) -> (Voxel, MipPick) {
+/// Returns the voxel and the entries blended, for the gradient. `fade` > 0 is the level of
+/// an empty child of the finest entry's node being marched ([`fades_into_parent`]): the
+/// finest entry weighted `1 − (λ − its level)`, nothing from `λ ≥ fade` on.
+fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: Vec3, t: f32, lambda: f32, mip: bool, fade: u32) -> (Voxel, MipPick) {
     let finest = queue[0].unwrap();
     // Scale-free volumes: a level-L voxel's σ (and premultiplied colour) is per node size.
     let at = |e: &QueueEntry| {
         let v = sample_entry(tree, e, dir, t, Vec3::ZERO);
         if tree.info.scale_free { v.map(|c| c * e.scale) } else { v }
     };
+    if fade > 0 && lambda >= finest.level as f32 {
+        let keep = 1.0 - (lambda - finest.level as f32).min(1.0);
+        return (at(&finest).map(|c| c * keep), MipPick::one(finest));
+    }
     if !mip || lambda >= finest.level as f32 {
         return (at(&finest), MipPick::one(finest));
     }
@@ -399,14 +470,16 @@ fn sample_mip(tree: &VolumeTree, queue: &[Option<QueueEntry>; MIP_QUEUE], dir: V
     (std::array::from_fn(|c| a[c] + (b[c] - a[c]) * w), MipPick { entry: fine, coarse, w })
 }
 
-/// Ray-marches `[t0, t1]` in a brick node; returns where it stopped (`t1` unless the ray
-/// terminated early).
+/// Ray-marches `[t0, t1]` in a brick node, or in an empty child fading into its parent's
+/// brick (`fade` its level, [`fades_into_parent`]; 0 otherwise); returns where it stopped
+/// (`t1` unless the ray terminated early).
 #[allow(clippy::too_many_arguments)]
 fn march_brick(
     tree: &VolumeTree,
     mat: &VolumeMaterial,
     ray: &LocalRay,
     queue: &[Option<QueueEntry>; MIP_QUEUE],
+    fade: u32,
     voxel: f32,
     t0: f32,
     t1: f32,
@@ -428,7 +501,7 @@ fn march_brick(
         let (tm, t_sample) = (t + 0.5 * dt, t + dt);
         let (c, alpha) = match mat.kind {
             VoxelKind::Material => {
-                let (v, e) = sample_mip(tree, queue, ray.dir, tm, mip_level(n, m, ray.slope * tm.max(ray.t_near)), mip);
+                let (v, e) = sample_mip(tree, queue, ray.dir, tm, mip_level(n, m, ray.slope * tm.max(ray.t_near)), mip, fade);
                 stats.samples += 1;
                 let sigma = v[3];
                 if sigma <= 0.0 {
@@ -443,7 +516,7 @@ fn march_brick(
             }
             VoxelKind::Scalar => {
                 let Some(tf) = mat.transfer else { return t1 };
-                let scalar = |tt: f32| sample_mip(tree, queue, ray.dir, tt, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip);
+                let scalar = |tt: f32| sample_mip(tree, queue, ray.dir, tt, mip_level(n, m, ray.slope * tt.max(ray.t_near)), mip, 0);
                 if !mat.preintegrated {
                     // Post-classification: the midpoint's value over the whole step.
                     let (vm, e) = scalar(tm);

@@ -7,7 +7,7 @@ use crate::reference::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS};
 use crate::reference::raycast::{GRADIENT_BLEND, MAX_BRICK_STEPS, MAX_DESCENT, MIN_DIR, ON_PLANE_ULPS};
 use crate::structure::APRON;
 use crate::structure::brick_pool::FETCH_MARGIN;
-use crate::structure::node::{NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
+use crate::structure::node::{BLUR_ALL, BLUR_RIM, NODE_CONSTANT_BIT, NODE_POINTER_MASK, NODE_TERMINAL_BIT};
 
 /// Visits recorded per ray by the contract kernel.
 pub const CONTRACT_MAX_VISITS: u32 = 256;
@@ -27,6 +27,8 @@ pub fn shader_defs() -> Vec<(&'static str, u32)> {
         ("NODE_POINTER_MASK", NODE_POINTER_MASK),
         ("NODE_TERMINAL_BIT", NODE_TERMINAL_BIT),
         ("NODE_CONSTANT_BIT", NODE_CONSTANT_BIT),
+        ("BLUR_RIM", BLUR_RIM),
+        ("BLUR_ALL", BLUR_ALL),
         ("APRON", APRON),
         ("FETCH_MARGIN_BITS", FETCH_MARGIN.to_bits()),
         ("MIN_DIR_BITS", MIN_DIR.to_bits()),

@@ -19,6 +19,7 @@
 //! * [`addressing`]: child offsets, digits of integer coordinates, voxel lattice of a level.
 //! * [`node_pool`]: tiles of `N^3` sibling nodes.
 //! * [`brick_pool`]: slots of `(M + 2·APRON)^3` voxels, their atlas placement, trilinear sampling.
+//! * [`blur`]: which empty children their parent's brick blurs into (the mip blend over them).
 //! * [`voxel`]: what a voxel holds (extinction-weighted colour, or a scalar for a transfer function).
 //! * [`f16`]: the atlas's binary16 rounding, shared by the GPU packer and the CPU twin.
 //! * [`content`]: what a volume is ([`VolumeInfo`]) and what a node holds ([`NodeContent`]).
@@ -26,6 +27,7 @@
 //!   builds one from a producer.
 
 pub mod addressing;
+pub mod blur;
 pub mod brick_pool;
 pub mod content;
 pub mod f16;

@@ -23,6 +23,15 @@ pub const NODE_TERMINAL_BIT: u32 = 1 << 30;
 pub const NODE_CONSTANT_BIT: u32 = 1 << 31;
 /// Largest tile or brick pointer the encoding can hold.
 pub const MAX_POINTER: u32 = NODE_POINTER_MASK;
+/// The RGBA8 constant of an empty node of a material volume into which its parent's brick
+/// blurs only within one parent voxel of its faces (the parent's voxels over it are zero,
+/// some of the ring around them are not). R = 1/255 with A = 0 decodes to exactly the zero
+/// voxel, so every reader sees an empty node; the traversal marches the parent's blur there
+/// (`fades_into_parent` in `src/reference/raycast.rs`).
+pub const BLUR_RIM: u32 = 1;
+/// As [`BLUR_RIM`], where some of the parent's voxels over the node are non-zero, or its
+/// brick is not on the CPU (made on the GPU): the parent's blur is marched through it all.
+pub const BLUR_ALL: u32 = 2;
 
 /// One node as the GPU sees it (`vec2<u32>` in WGSL).
 #[repr(C)]
@@ -37,6 +46,12 @@ pub struct GpuNode {
 impl GpuNode {
     /// An empty, terminal node: constant zero, nothing below.
     pub const EMPTY: GpuNode = GpuNode { child: NODE_CONSTANT_BIT | NODE_TERMINAL_BIT, data: 0 };
+
+    /// An empty, terminal node of a material volume that its parent's brick blurs into
+    /// ([`BLUR_RIM`] or [`BLUR_ALL`]).
+    pub const fn empty_in_blur(blur: u32) -> Self {
+        GpuNode { child: NODE_CONSTANT_BIT | NODE_TERMINAL_BIT, data: blur }
+    }
 
     /// A node holding a constant RGBA8 value.
     pub fn constant(rgba8: u32, terminal: bool) -> Self {
