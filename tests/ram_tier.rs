@@ -43,6 +43,31 @@ impl BrickProducer for Counting {
     }
 }
 
+/// The budget binds the memory the tier keeps alive, not only what it reports: after every
+/// insertion of 40 tiles into a tier with room for three, at most three of them are still
+/// alive anywhere (each is held by the tier alone once inserted). Before the insertion ran
+/// the evictions it causes, moka's batched maintenance kept up to every tile inserted since
+/// its last run alive, while its reported size, which runs them first, stayed within budget.
+#[test]
+fn tier_keeps_no_more_tiles_alive_than_its_budget() {
+    let desc = cloud(16);
+    let volumes = stream_scene(&desc, Path::new(".")).unwrap();
+    let producer = volumes[0].producer.clone();
+    let root = NodeKey { level: 0, coord: [0, 0, 0] };
+    let one = gigavoxels::cache::ram_tier::tile_bytes(&produce_children(producer.as_ref(), 0, root).children);
+    let tier = RamTier::new(3 * one + one / 2);
+    let mut alive: Vec<std::sync::Weak<[(Produced, Arc<Vec<Voxel>>)]>> = Vec::new();
+    let mut worst = 0;
+    for i in 0..40u64 {
+        let tile = produce_children(producer.as_ref(), 0, root).children;
+        alive.push(Arc::downgrade(&tile));
+        tier.insert(7, NodeKey { level: 6, coord: [i, 0, 0] }, tile);
+        worst = worst.max(alive.iter().filter(|w| w.strong_count() > 0).count());
+    }
+    println!("at most {worst} of 40 tiles alive in a tier with room for 3");
+    assert!(worst <= 3, "{worst} tiles kept alive by a tier with room for 3");
+}
+
 fn cloud(size: u32) -> SceneDesc {
     let mut d = builtin::scene("cloud").unwrap();
     d.settings.width = size;

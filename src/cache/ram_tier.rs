@@ -123,12 +123,20 @@ impl RamTier {
         got
     }
 
-    /// Keeps a tile; a tile larger than the whole budget is not kept.
+    /// Keeps a tile; a tile larger than the whole budget is not kept. The evictions it
+    /// causes run at once: moka batches them otherwise, and the tiles waiting for them stay
+    /// alive (40 of 40 in `tests/ram_tier.rs`'s tier with room for 3). With the Menger
+    /// sponge's tiles of up to 20 distinct bricks (7.8 MB) the CPU soak's default scene held
+    /// about 60 MB over the tier's 16 MB that way (resident memory 47 → 165 MiB; 50 → 98 MiB
+    /// with the evictions run here). Two rounds of maintenance: the first applies the
+    /// insertion, the second drops what it evicted (one round left 5 of the 40 alive).
     pub fn insert(&self, volume: u64, parent: NodeKey, children: TileChildren) {
         if let Some(c) = &self.0.cache
             && tile_bytes(&children) <= self.0.budget
         {
             c.insert((volume, parent), children);
+            c.run_pending_tasks();
+            c.run_pending_tasks();
         }
     }
 
