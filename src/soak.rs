@@ -34,9 +34,14 @@ use crate::scene::load::{build_scene, stream_scene};
 use crate::scene::{SceneDesc, builtin};
 use crate::structure::TreeLimits;
 
-/// The tiny pools of the soak: the scenes' still views at the soak's size fit (they need
-/// at most ~70 bricks at 32²), the path's close-ups do not, so the LRU keeps evicting.
-pub const SOAK_POOL: TreeLimits = TreeLimits { node_tiles: 256, brick_slots: 128 };
+/// The tiny pools of the soak: the scenes' still views at the soak's size fit, the path's
+/// close-ups do not, so the LRU keeps evicting. The views needed at most ~70 bricks at 32²
+/// until the Menger sponge's bricks became one per level and apron mask
+/// (`Menger::apron_mask`): the `menger_zoom` end view now takes 139 (preloaded, 32²), and
+/// streamed it ended at LOD scale 4 with 128 slots and 2.8 with 160, so 192. The path
+/// evicts less: over the CPU soak's 120 frames sphere 14 tiles, slab 0, cloud 21, brain 5,
+/// bunny 23 (with 128: 24, 16, 28, 16, 32; the sponges' instanced bricks never left).
+pub const SOAK_POOL: TreeLimits = TreeLimits { node_tiles: 256, brick_slots: 192 };
 /// The converged end picture against a preload of the same view (the streaming tests' bound).
 pub const END_FLIP: f64 = 0.01;
 /// Frames before the start of the memory measurement.
@@ -102,8 +107,9 @@ pub struct SceneSoak {
     /// built, pools allocated) and at the end, bytes.
     pub rss_start: u64,
     pub rss_end: u64,
-    /// Bytes of the CPU mirror of the pools when full (f32 bricks of every slot): resident
-    /// memory may grow by this much after the warm-up, as slots are first written.
+    /// Bytes of the CPU mirror of the pools when full (f32 bricks of every slot), and on the
+    /// GPU soak the atlas's too (host memory on a software adapter): resident memory may
+    /// grow by this much after the warm-up, as slots are first written.
     pub pool_bytes: u64,
     /// The RAM tier's budget ([`SOAK_RAM_TIER`]): it fills up too, by design.
     pub ram_tier_bytes: u64,
@@ -350,7 +356,11 @@ pub fn soak_gpu(name: &str, frames: u32, size: u32) -> Result<SceneSoak, SoakErr
         report.max_resident_bricks = report.max_resident_bricks.max(st.resident_bricks);
         report.max_lod_scale = report.max_lod_scale.max(st.lod_scale);
     }
-    report.pool_bytes = session.pool_use().iter().map(|p| p.bytes_allocated * 2).sum();
+    // The pools' GPU bytes (f16 bricks) once for the atlas, which a software adapter keeps in
+    // host memory, and twice for the CPU mirror's f32 bricks. Counted twice in all, the
+    // sponge's pool, now filled by its instanced bricks (one per level and apron mask), grew
+    // the `menger` soak by 126 MiB against 71.6 + 16 + 32 allowed (llvmpipe, Mesa 25.0.7).
+    report.pool_bytes = session.pool_use().iter().map(|p| p.bytes_allocated * 3).sum();
     session.set_view(&desc.camera, &desc.settings, FeedbackMode::UsageStamps);
     let conv = session.converge(END_FRAMES).map_err(|e| fail(frames, e.to_string()))?;
     session.check_caches().map_err(|e| fail(frames + conv.frames, e))?;

@@ -349,7 +349,9 @@ fn exact_mode_gives_the_preloaded_image() {
 /// `StreamingConfig::gpu_producers`: the noise cloud's bricks are written into the atlas by
 /// the compute shader instead of being filled on the CPU and uploaded. The kernel's bricks
 /// are the CPU's bits, so the streamed picture is the same picture, pixel for pixel, while
-/// the bytes sent per frame drop to the nodes and the 48-byte jobs. Both runs are
+/// the bytes sent per frame drop to the nodes and the 48-byte jobs: at least 90 % of the
+/// voxel bytes of the kernel volumes' bricks are saved (the default scene's sponge has no
+/// kernel: its bricks are sent in both runs). Both runs are
 /// `deterministic`: otherwise the frame a tile lands in, and so its atlas slot, follows the
 /// producer threads' timing, and the slot alone moved one pixel of the default scene.
 #[test]
@@ -388,6 +390,20 @@ fn gpu_producers_keep_the_picture(names: &[&str]) {
         );
         assert!(cpu.converged_at.is_some() && gpu.converged_at.is_some(), "{name}: both must converge");
         assert_eq!(differing, 0, "{name}: GPU-produced bricks changed the picture");
-        assert!(bytes(&gpu) * 2 < bytes(&cpu), "{name}: the GPU producer should cut the upload bytes");
+        // The voxels of the bricks a kernel made (counted where the CPU run left them
+        // resident) are not sent; the rest (nodes, jobs, a CPU-produced volume's bricks:
+        // the default scene's sponge, 5.1 MB of its 6.8) is the same in both runs.
+        let kernel_bytes: u64 = cpu
+            .working_sets
+            .iter()
+            .filter(|v| v.producer.gpu_kernel().is_some())
+            .map(|v| {
+                let slots: std::collections::HashSet<u32> = v.tree.nodes.nodes().iter().filter_map(|n| n.brick_slot()).collect();
+                slots.len() as u64 * (v.tree.info.brick_side() as u64).pow(3) * 8
+            })
+            .sum();
+        let saved = bytes(&cpu).saturating_sub(bytes(&gpu));
+        println!("{name}: {saved} B saved, the kernel volumes' resident bricks hold {kernel_bytes} B");
+        assert!(kernel_bytes > 0 && saved * 10 >= kernel_bytes * 9, "{name}: the GPU producer saved {saved} B of the {kernel_bytes} B its bricks hold");
     }
 }

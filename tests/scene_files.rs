@@ -30,8 +30,9 @@ fn toml_scenes_parse_too() {
     let desc = parse_scene(text, Path::new("s.toml")).unwrap();
     let scene = build_scene(desc, Path::new(".")).unwrap();
     assert_eq!(scene.volumes.len(), 1);
-    // One shared brick per level of the sponge: the root's and level 1's.
-    assert_eq!(scene.volumes[0].tree.bricks.slots(), 2);
+    // One instanced brick per level and apron mask (`Menger::apron_mask`): the root's, and
+    // level 1's 20 nodes, each next to a different set of removed cubes.
+    assert_eq!(scene.volumes[0].tree.bricks.slots(), 21);
 }
 
 #[test]
