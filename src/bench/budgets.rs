@@ -13,13 +13,13 @@ pub struct BudgetFailure(pub String);
 /// *area* reference: 0.15 at every view (issue 14). Measured on llvmpipe, the largest view
 /// of each scene: sphere 0.061 (deep zoom), slab 0.029 (inside), cloud 0.037 (LOD
 /// transition), brain 0.021 (inside). The two Menger scenes do not meet it yet: default
-/// 0.315 and menger 0.288 at the inside view (0.347 and 0.321 before the shading gradient's
+/// 0.312 and menger 0.290 at the inside view (0.347 and 0.321 before the shading gradient's
 /// blend was narrowed to half the mip fraction, 0.41 and 0.37 before their coarse levels
 /// were filtered and lit by the surface weight). What keeps them there is measured in
 /// `results/menger-investigation.md`: smallest cubes of one voxel, the oracle's gradient at
-/// a hard step, clamp-to-edge aprons next to removed nodes, empty children skipped under a
-/// coarser sample, and unlit unresolved faces. Their gate is 0.35 (it was 0.45, then 0.40),
-/// a regression gate, not the goal.
+/// a hard step, and unlit unresolved faces (the clamped aprons next to removed nodes and
+/// the empty children skipped under a coarser sample are fixed: default deep zoom 0.298 →
+/// 0.224). Their gate is 0.35 (it was 0.45, then 0.40), a regression gate, not the goal.
 pub fn quick_budget(scene: &str) -> f64 {
     match scene {
         "default" | "menger" => 0.35,
