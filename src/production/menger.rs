@@ -35,7 +35,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{BrickProducer, NodeContent, Produced, VolumeInfo};
-use crate::structure::addressing::{digit, pow_u64};
+use crate::structure::addressing::pow_u64;
 use crate::structure::voxel::material;
 use crate::structure::{APRON, NodeKey, Voxel, VoxelKind};
 
@@ -64,7 +64,28 @@ impl Default for Menger {
 
 /// True when cell `c` of level `level` (N = 3) survives every removal step.
 pub fn in_sponge(c: [u64; 3], level: u32) -> bool {
-    (1..=level).all(|l| c.iter().filter(|&&x| digit(3, x, level, l) == 1).count() < 2)
+    survives(c, None, level)
+}
+
+/// [`in_sponge`], base-3 digits from the least significant up (the WGSL kernel's order). With
+/// `known`, a cell of the same level in the sponge: once `c` and `known` agree above some
+/// digit, the rest are `known`'s and survive. A neighbour differs from its node only up to
+/// its carry, so [`Menger::apron_mask`] reads a digit or two of each of its 26 instead of
+/// all `level` (it runs in `brick_instance`, which the cache asks for every child of every
+/// pending tile each frame: 7.5 µs a node at level 33 with every digit read, 0.5 µs so, at
+/// any level).
+fn survives(mut c: [u64; 3], mut known: Option<[u64; 3]>, level: u32) -> bool {
+    for _ in 0..level {
+        if known == Some(c) {
+            return true;
+        }
+        if c.iter().filter(|&&x| x % 3 == 1).count() >= 2 {
+            return false;
+        }
+        c = c.map(|x| x / 3);
+        known = known.map(|k| k.map(|x| x / 3));
+    }
+    true
 }
 
 impl Menger {
@@ -92,14 +113,16 @@ impl Menger {
     /// The node's removed neighbours: bit [`neighbour_bit`]`(o)` is set where the cell
     /// `key.coord + o` of `key`'s level, `o ∈ {−1, 0, 1}³`, clamped to the volume (as the
     /// oracle clamps its field), lies outside the sponge. Its apron voxels are zero in the
-    /// node's brick.
+    /// node's brick. `key` is a node in the sponge (for another the mask means nothing).
     pub fn apron_mask(&self, key: NodeKey) -> u32 {
         let last = pow_u64(3, key.level) - 1;
         let mut mask = 0;
-        for o in NEIGHBOURS {
-            let c = [0, 1, 2].map(|a| key.coord[a].saturating_add_signed(o[a] as i64).min(last));
-            if !in_sponge(c, key.level) {
-                mask |= 1 << neighbour_bit(o);
+        // Bit b is the offset whose `neighbour_bit` is b; 13 is the node itself.
+        for b in (0..27).filter(|&b| b != 13) {
+            let o = [b % 3, b / 3 % 3, b / 9].map(|d| d as i64 - 1);
+            let c = [0, 1, 2].map(|a| key.coord[a].saturating_add_signed(o[a]).min(last));
+            if !survives(c, Some(key.coord), key.level) {
+                mask |= 1 << b;
             }
         }
         mask
@@ -135,26 +158,11 @@ impl Menger {
     }
 }
 
-/// The 26 neighbour offsets of a node.
-const NEIGHBOURS: [[i8; 3]; 26] = {
-    let mut o = [[0i8; 3]; 26];
-    let mut i = 0;
-    let mut b = 0;
-    while b < 27 {
-        if b != 13 {
-            o[i] = [(b % 3) as i8 - 1, (b / 3 % 3) as i8 - 1, (b / 9) as i8 - 1];
-            i += 1;
-        }
-        b += 1;
-    }
-    o
-};
-
 /// The bit of neighbour offset `o ∈ {−1, 0, 1}³` in an apron mask: `(o.x + 1) + 3·(o.y + 1)
 /// + 9·(o.z + 1)`; bit 13, the node itself, is never set. `shaders/produce_menger.wgsl`'s
 /// `menger_voxel` computes the same index.
-pub fn neighbour_bit<T: Into<i64> + Copy>(o: [T; 3]) -> u32 {
-    let [x, y, z] = o.map(|c| (c.into() + 1) as u32);
+pub fn neighbour_bit(o: [i64; 3]) -> u32 {
+    let [x, y, z] = o.map(|c| (c + 1) as u32);
     x + 3 * y + 9 * z
 }
 
