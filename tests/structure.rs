@@ -327,7 +327,7 @@ fn empty_children_say_how_far_their_parents_blur_reaches() {
     assert!(count[0] > 0 && count[1] + count[2] > 0, "sphere: some empty nodes plain and some blurred: {count:?}");
 
     let info = sphere.info();
-    assert_eq!(empty_child(&info, None, [0, 0, 0]).constant_rgba8(), BLUR_ALL, "a brick made on the GPU");
+    assert_eq!(empty_child(&info, None, NodeKey { level: 1, coord: [0, 0, 0] }).constant_rgba8(), BLUR_ALL, "a brick made on the GPU");
     let scalar = VolumeInfo { kind: VoxelKind::Scalar, ..info };
-    assert_eq!(empty_child(&scalar, None, [0, 0, 0]), GpuNode::EMPTY, "scalar volumes keep plain empty nodes");
+    assert_eq!(empty_child(&scalar, None, NodeKey { level: 1, coord: [0, 0, 0] }), GpuNode::EMPTY, "scalar volumes keep plain empty nodes");
 }

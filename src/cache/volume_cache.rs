@@ -471,8 +471,7 @@ impl VolumeCache {
     fn make_node(&mut self, index: u32, key: NodeKey, p: Produced, brick: &[Voxel], parent_slot: Option<u32>, producer: &dyn BrickProducer) -> Option<GpuNode> {
         let info = self.tree.info;
         Some(match p.content {
-            NodeContent::Empty if key.level == 0 => GpuNode::EMPTY,
-            NodeContent::Empty => blur::empty_child(&info, parent_slot.map(|s| self.tree.bricks.slot(s)), key.coord.map(|c| (c % info.n as u64) as u32)),
+            NodeContent::Empty => blur::empty_child(&info, parent_slot.map(|s| self.tree.bricks.slot(s)), key),
             NodeContent::Constant(v) => GpuNode::constant(encode_constant(v, info.kind, info.sigma_scale), true),
             NodeContent::Brick => {
                 let instance = producer.brick_instance(key);

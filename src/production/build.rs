@@ -78,13 +78,10 @@ impl VolumeTree {
     ) -> Result<(), TreeError> {
         self.keys[index as usize] = key;
         let node = match produced.content {
-            NodeContent::Empty => match parent {
-                None => GpuNode::EMPTY,
-                Some(p) => {
-                    let slot = self.nodes.get(p).brick_slot();
-                    blur::empty_child(&self.info, slot.map(|s| self.bricks.slot(s)), key.coord.map(|c| (c % self.info.n as u64) as u32))
-                }
-            },
+            NodeContent::Empty => {
+                let slot = parent.and_then(|p| self.nodes.get(p).brick_slot());
+                blur::empty_child(&self.info, slot.map(|s| self.bricks.slot(s)), key)
+            }
             NodeContent::Constant(v) => GpuNode::constant(encode_constant(v, self.info.kind, self.info.sigma_scale), true),
             NodeContent::Brick => {
                 let instance = producer.brick_instance(key);

@@ -295,9 +295,8 @@ pub fn raycast_volume(
         if node.is_constant() {
             let v = decode_constant(node.constant_rgba8(), mat.kind, tree.info.sigma_scale);
             let v = if tree.info.scale_free { v.map(|c| c * scale) } else { v };
-            if let Some(blur) =
-                fades_into_parent(mat, node.constant_rgba8(), &queue, key.level, mip_filtering, tree.info.n, tree.info.m, ray.slope * t1.max(ray.t_near))
-            {
+            let blur = node.constant_rgba8();
+            if fades_into_parent(mat, blur, &queue, key.level, mip_filtering, tree.info.n, tree.info.m, ray.slope * t1.max(ray.t_near)) {
                 // Steps of the parent's voxel: the density marched is the parent's, only
                 // where its blur reaches ([`blur_spans`]).
                 let parent_voxel = size * tree.info.n as f32 / m;
@@ -409,8 +408,7 @@ impl MipPick {
 /// `results/menger-investigation.md` §4). So when the queue's finest entry is the parent's
 /// and `λ` at the node's exit (its smallest) is under the node's level, the node is marched
 /// with [`sample_mip`]'s `fade` = its level: the parent's sample weighted `1 − w`, 0 where
-/// `λ` reaches the level. Returns the node's blur constant then. WGSL twin:
-/// `fades_into_parent`.
+/// `λ` reaches the level. WGSL twin: `fades_into_parent`.
 #[allow(clippy::too_many_arguments)]
 fn fades_into_parent(
     mat: &VolumeMaterial,
@@ -421,10 +419,9 @@ fn fades_into_parent(
     n: u32,
     m: u32,
     exit_footprint: f32,
-) -> Option<u32> {
+) -> bool {
     let blurred = blur == BLUR_RIM || blur == BLUR_ALL;
-    (mip && mat.kind == VoxelKind::Material && blurred && queue[0].is_some_and(|e| e.level + 1 == level) && mip_level(n, m, exit_footprint) < level as f32)
-        .then_some(blur)
+    mip && mat.kind == VoxelKind::Material && blurred && queue[0].is_some_and(|e| e.level + 1 == level) && mip_level(n, m, exit_footprint) < level as f32
 }
 
 /// The parts of an empty child's `[t, t1]` that its parent's trilinear blur reaches: all of

@@ -20,26 +20,27 @@
 //! parent voxels over them are zero: the box filter of nothing). Otherwise [`BLUR_ALL`].
 
 use super::node::{BLUR_ALL, BLUR_RIM};
-use super::{APRON, GpuNode, VolumeInfo, Voxel, VoxelKind};
+use super::{APRON, GpuNode, NodeKey, VolumeInfo, Voxel, VoxelKind};
 
-/// The node of an empty child at offset `child` (`0..N` per axis) of a parent whose brick
-/// is `parent` (stored voxels, apron included; `None` where it is not on the CPU, a brick
-/// made on the GPU). Scalar volumes, whose constants decode the R channel, keep plain
-/// [`GpuNode::EMPTY`]: their classification is the transfer function's, not a density's.
-pub fn empty_child(info: &VolumeInfo, parent: Option<&[Voxel]>, child: [u32; 3]) -> GpuNode {
-    if info.kind != VoxelKind::Material {
+/// The node of the empty node `key` whose parent's brick is `parent` (stored voxels, apron
+/// included; `None` where it is not on the CPU, a brick made on the GPU). The root, and
+/// every empty node of a scalar volume (whose constants decode the R channel, and whose
+/// classification is the transfer function's, not a density's), is plain [`GpuNode::EMPTY`].
+pub fn empty_child(info: &VolumeInfo, parent: Option<&[Voxel]>, key: NodeKey) -> GpuNode {
+    if info.kind != VoxelKind::Material || key.level == 0 {
         return GpuNode::EMPTY;
     }
-    let Some(brick) = parent else { return GpuNode::empty_in_blur(BLUR_ALL) };
+    let Some(brick) = parent else { return GpuNode::constant(BLUR_ALL, true) };
     let (n, m, side) = (info.n, info.m, info.brick_side());
+    let child = key.coord.map(|c| (c % n as u64) as u32);
     // Interior voxels over the child: [⌊o·M/N⌋, ⌈(o+1)·M/N⌉); stored index + APRON.
     let over = child.map(|o| (o * m / n + APRON, ((o + 1) * m).div_ceil(n) + APRON));
     let voxel = |x: u32, y: u32, z: u32| brick[(x + side * (y + side * z)) as usize][3] > 0.0;
     let any = |lo: [u32; 3], hi: [u32; 3]| (lo[2]..hi[2]).any(|z| (lo[1]..hi[1]).any(|y| (lo[0]..hi[0]).any(|x| voxel(x, y, z))));
     if any(over.map(|r| r.0), over.map(|r| r.1)) {
-        GpuNode::empty_in_blur(BLUR_ALL)
+        GpuNode::constant(BLUR_ALL, true)
     } else if any(over.map(|r| r.0 - 1), over.map(|r| (r.1 + 1).min(side))) {
-        GpuNode::empty_in_blur(BLUR_RIM)
+        GpuNode::constant(BLUR_RIM, true)
     } else {
         GpuNode::EMPTY
     }

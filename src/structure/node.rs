@@ -47,12 +47,6 @@ impl GpuNode {
     /// An empty, terminal node: constant zero, nothing below.
     pub const EMPTY: GpuNode = GpuNode { child: NODE_CONSTANT_BIT | NODE_TERMINAL_BIT, data: 0 };
 
-    /// An empty, terminal node of a material volume that its parent's brick blurs into
-    /// ([`BLUR_RIM`] or [`BLUR_ALL`]).
-    pub const fn empty_in_blur(blur: u32) -> Self {
-        GpuNode { child: NODE_CONSTANT_BIT | NODE_TERMINAL_BIT, data: blur }
-    }
-
     /// A node holding a constant RGBA8 value.
     pub fn constant(rgba8: u32, terminal: bool) -> Self {
         GpuNode { child: NODE_CONSTANT_BIT | if terminal { NODE_TERMINAL_BIT } else { 0 }, data: rgba8 }
