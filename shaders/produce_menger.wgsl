@@ -1,9 +1,10 @@
 // GPU brick producer of the Menger sponge (src/production/menger.rs): its brick of one
 // level (`Menger::brick`, the level's pattern) written to each job's slot with the job's
 // apron mask. Integer-only: stored voxel `local` is solid iff its clamped index
-// v = clamp(local − apron, 0, m − 1) keeps, at each of the brick's `levels` base-3 digits,
-// fewer than two digits equal to 1 (`in_sponge(v, brick_levels)`) and the mask's bit of the
-// neighbour its apron lies towards (`neighbour_bit`) is clear; the solid value is the
+// v = clamp(local − apron, 0, m − 1), divided by the pattern's cell, keeps at each of the
+// pattern's base-3 digits fewer than two digits equal to 1
+// (`in_sponge(v / cell, pattern_levels(level))`) and the mask's bit of the neighbour its
+// apron lies towards (`neighbour_bit`) is clear; the solid value is the
 // host's `Menger::solid(level)`, so the bricks equal the CPU's bit for bit. Compiled
 // after produce_common.wgsl (`f16_rounded`, `thread_voxel`).
 //
@@ -13,12 +14,14 @@
 //   2, 3: produce_common.wgsl's `voxels` (produce_menger_buffer) and `atlas` (produce_menger_atlas)
 // Dispatch: workgroups (ceil(side/4), ceil(side/4), jobs·ceil(side/4)), workgroup size 4³.
 
-// 32 bytes, Rust `GpuMengerParams`.
+// 48 bytes, Rust `GpuMengerParams`.
 struct MengerParams {
     // Menger::solid(level): a solid voxel of the batch's level.           offset 0
     solid: vec4<f32>,
     // x: m = 3^levels, y: side = m + 2·apron, z: levels, w: jobs.         offset 16
     dims: vec4<u32>,
+    // x: Menger::pattern_levels(level), y: its cell in voxels, z, w: 0.   offset 32
+    pattern: vec4<u32>,
 }
 
 // 16 bytes, Rust `GpuMengerJob`.
@@ -53,7 +56,7 @@ fn menger_voxel(local: vec3<u32>, mask: u32) -> vec4<f32> {
     // menger.rs `neighbour_bit`: per axis 0 below the interior, 1 in it, 2 above it.
     let o = select(select(vec3<u32>(1u), vec3<u32>(2u), local > vec3<u32>(m)), vec3<u32>(0u), local == vec3<u32>(0u));
     let removed = ((mask >> (o.x + 3u * o.y + 9u * o.z)) & 1u) != 0u;
-    if (!removed && in_sponge(v, params.dims.z)) {
+    if (!removed && in_sponge(v / vec3<u32>(params.pattern.y), params.pattern.x)) {
         return params.solid;
     }
     return vec4<f32>(0.0);

@@ -320,6 +320,7 @@ fn h13_nan_materials_are_refused_once_and_the_other_volume_draws() {
         ("noise sigma NaN", ProducerDesc::Noise(NoiseCloud { sigma: f32::NAN, max_level: 2, ..NoiseCloud::default() })),
         ("noise amplitude NaN", ProducerDesc::Noise(NoiseCloud { amplitude: f32::NAN, max_level: 2, ..NoiseCloud::default() })),
         ("menger sigma infinite", ProducerDesc::Menger(Menger { sigma: f32::INFINITY, max_level: 1, brick_levels: 1, ..Menger::default() })),
+        ("menger cube_voxels not a power of 3", ProducerDesc::Menger(Menger { cube_voxels: 2, max_level: 1, brick_levels: 1, ..Menger::default() })),
         ("hypertexture sigma NaN", hyper(HypertextureMaterial { sigma: f32::NAN, ..HypertextureMaterial::default() })),
         ("hypertexture colour NaN", hyper(HypertextureMaterial { core_colour: [f32::NAN; 3], ..HypertextureMaterial::default() })),
     ];

@@ -356,8 +356,8 @@ fn probe_driver_contraction() {
 // shipped (FMA fence, `sqrt_rn`), with the driver's plain `sqrt` and with the fence removed
 // (both reported), and the atlas entry against the engine's f16 packing; WGSL `sqrt` and
 // `sqrt_rn` against Rust's; the layouts; the helpers repeated from produce_noise.wgsl. And
-// the Menger kernel (`shaders/produce_menger.wgsl`) for five sponges that differ in M (3 to
-// 81) or material, many jobs each (its bricks do not depend on the node).
+// the Menger kernel (`shaders/produce_menger.wgsl`) for seven sponges that differ in M (3 to
+// 81), cube size or material, many jobs each (its bricks do not depend on the node).
 
 use gigavoxels::production::gpu_hypertexture::{self as ght, GpuHypertextureParams};
 use gigavoxels::production::gpu_menger;
@@ -741,8 +741,9 @@ struct MengerRun {
 /// `jobs` copies of `menger`'s brick of `level`, one per distinct non-empty node of that
 /// level, at distinct slots: every job's f32 buffer output and f16 atlas slot against the
 /// CPU's `produce` of its node. Panics unless the GPU brick is the sponge itself: of the m³
-/// voxels inside the apron exactly 20^k solid (each `material(colour, σ·(20/27)^(max_level −
-/// level))`, the box filter of the finest cells, non-zero) and the rest empty.
+/// voxels inside the apron exactly 20^p·c³ solid (p pattern levels of cells c voxels wide;
+/// each `material(colour, σ·(20/27)^(depth − level − k))`, the box filter of the finest
+/// cells, non-zero) and the rest empty.
 fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level: u32, jobs: usize) -> MengerRun {
     let info = menger.info();
     let (side, m) = (info.brick_side(), menger.m() as usize);
@@ -772,9 +773,15 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level:
             }
         }
     }
-    // The sponge, independently of the CPU twin: 20 of every 27 sub-cubes kept, k times, each
-    // solid voxel holding the solid fraction of its finest cells, 20/27 per level below it.
-    let fill = (20.0f64 / 27.0).powi((menger.max_level - level) as i32);
+    // The sponge, independently of the CPU twin: its smallest cubes are cells of level
+    // `depth` (`cube_voxels` finest voxels wide); 20 of every 27 sub-cubes kept at each of
+    // the brick's levels above that depth (cells of `cell` voxels below it), each solid voxel
+    // holding the solid fraction of its finest cells, 20/27 per sponge level below it.
+    let sub = (0..).find(|&s| 3u32.pow(s) == menger.cube_voxels).expect("cube_voxels is a power of 3");
+    let depth = menger.max_level + menger.brick_levels - sub;
+    let pattern = (depth - level).min(menger.brick_levels);
+    let cell = 3usize.pow(menger.brick_levels - pattern);
+    let fill = (20.0f64 / 27.0).powi(depth.saturating_sub(level + menger.brick_levels) as i32);
     let solid = gigavoxels::structure::voxel::material(menger.colour, (menger.sigma as f64 * fill) as f32);
     assert!(solid.iter().all(|&c| c > 0.0), "M = {m}: a solid voxel must be non-zero: {solid:?}");
     let s = side as usize;
@@ -789,7 +796,7 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level:
             panic!("M = {m}: voxel {i} is {v:?}, neither solid {solid:?} nor empty");
         }
     }
-    let kept = 20usize.pow(menger.brick_levels);
+    let kept = 20usize.pow(pattern) * cell.pow(3);
     assert_eq!((full, empty), (kept, m.pow(3) - kept), "M = {m}: solid and empty voxels inside the apron");
     let mut distinct = masks.clone();
     distinct.sort_unstable();
@@ -798,22 +805,26 @@ fn menger_run(gpu: &Gpu, p: &[wgpu::ComputePipeline; 2], menger: &Menger, level:
     MengerRun { f32s, f16s, brick, masks: distinct.len() }
 }
 
-/// The Menger kernel reads the sponge's configuration — M = 3^brick_levels and the level's
-/// solid voxel `Menger::solid(level)` — and each job's slot and apron mask (the node's
-/// removed neighbours, `Menger::apron_mask`; the key itself is not an input). So: five
-/// configurations that differ in M (3, 9, 27, 81: the paper's) or, at equal M, in material
-/// or level, each dispatched for many jobs at distinct slots (8192 at M = 3, several
-/// workgroup rows) against the CPU brick of a distinct node; the nodes of every
-/// configuration with more than one must have at least two distinct masks, each GPU brick
-/// must be the filtered sponge inside its apron (non-empty, [`menger_run`]), and the five
-/// bricks of job 0 must differ from one another.
+/// The Menger kernel reads the sponge's configuration — M = 3^brick_levels, the level's
+/// solid voxel `Menger::solid(level)` and its pattern (`Menger::pattern_levels`: fewer levels
+/// of wider cells where the smallest cubes span `cube_voxels` > 1) — and each job's slot and
+/// apron mask (the node's removed neighbours, `Menger::apron_mask`; the key itself is not an
+/// input). So: seven configurations that differ in M (3, 9, 27, 81: the paper's), in cube
+/// size, or, at equal M, in material or level, each dispatched for many jobs at distinct
+/// slots (8192 at M = 3, several workgroup rows) against the CPU brick of a distinct node;
+/// the nodes of every configuration above level 0 must have at least two distinct masks,
+/// each GPU brick must be the filtered sponge inside its apron (non-empty, [`menger_run`]),
+/// and the bricks of job 0 must differ from one another.
 #[test]
 fn gpu_menger_equals_cpu_twin() {
     let gpu = Gpu::new();
     let p = [gpu.pipeline(gpu_menger::SHADER, "produce_menger_buffer"), gpu.pipeline(gpu_menger::SHADER, "produce_menger_atlas")];
     let configs = [
-        (Menger { brick_levels: 1, max_level: 4, ..Menger::default() }, 4, 8192),
+        (Menger { brick_levels: 1, max_level: 4, cube_voxels: 1, ..Menger::default() }, 4, 8192),
         (Menger { brick_levels: 2, max_level: 3, ..Menger::default() }, 2, 400),
+        // The finest level, its smallest cubes 3 and 9 voxels wide (2 and 1 pattern levels).
+        (Menger { brick_levels: 3, max_level: 2, ..Menger::default() }, 2, 64),
+        (Menger { brick_levels: 3, max_level: 3, cube_voxels: 9, colour: [0.3, 0.8, 0.5], ..Menger::default() }, 3, 64),
         (Menger { brick_levels: 2, max_level: 3, colour: [0.2, 0.45, 0.9], sigma: 37.5, ..Menger::default() }, 3, 400),
         (Menger { brick_levels: 3, max_level: 2, colour: [0.6, 0.3, 0.1], sigma: 900.0, ..Menger::default() }, 2, 64),
         (Menger { brick_levels: 4, max_level: 1, colour: [0.9, 0.9, 0.85], sigma: 1200.0, ..Menger::default() }, 1, 6),

@@ -12,11 +12,20 @@ use gigavoxels::structure::{APRON, NodeKey, UpToLevel};
 
 #[test]
 fn axis_view_shows_light_exactly_through_the_carpet_holes() {
+    // Smallest cubes of one voxel (4 carpet levels) and of three (the default: 3 levels of
+    // 3-voxel cells). Both have the same holes ≥ 3 voxels wide; the finer carpet's extra
+    // 1-voxel holes have no interior cell.
+    for (cube_voxels, levels) in [(1u64, 4u32), (3, 3)] {
+        axis_view(cube_voxels, levels);
+    }
+}
+
+fn axis_view(cube: u64, levels: u32) {
     // Depth 1 with M = 27: 81 voxels per axis. Holes of carpet levels 1..=3 are ≥ 3 voxels
     // wide, so a parallel ray through a hole's centre is ≥ 1 voxel from every solid voxel
     // centre: trilinear weights on solid voxels are exactly 0, so T must be exactly 1.
     // Columns through solid carpet cells cross ≥ 1 solid voxel (τ ≥ 600/81·½ ≈ 3.7): T < 0.05.
-    let sponge = Menger { max_level: 1, ..Menger::default() };
+    let sponge = Menger { max_level: 1, cube_voxels: cube as u32, ..Menger::default() };
     let t = tree(&sponge, &UpToLevel(1));
     let r = 81u64;
     let (mut holes, mut solid) = (0, 0);
@@ -24,9 +33,9 @@ fn axis_view_shows_light_exactly_through_the_carpet_holes() {
         for i in 0..r {
             for j in 0..r {
                 // Carpet cell (i, j) at resolution 81: a hole iff some level has both digits 1.
-                let in_carpet = in_sponge([i, j, 0], 4);
+                let in_carpet = in_sponge([i / cube, j / cube, 0], levels);
                 // A hole cell whose 8 neighbours are holes too: ≥ 1 voxel from any solid voxel.
-                let hole = |a: i64, b: i64| a < 0 || b < 0 || a >= r as i64 || b >= r as i64 || !in_sponge([a as u64, b as u64, 0], 4);
+                let hole = |a: i64, b: i64| a < 0 || b < 0 || a >= r as i64 || b >= r as i64 || !in_sponge([a as u64 / cube, b as u64 / cube, 0], levels);
                 let deep_hole = (-1..=1).all(|da| (-1..=1).all(|db| hole(i as i64 + da, j as i64 + db)));
                 let (u, v) = ((i as f32 + 0.5) / r as f32, (j as f32 + 0.5) / r as f32);
                 let mut o = Vec3::splat(-0.5);
@@ -51,9 +60,11 @@ fn axis_view_shows_light_exactly_through_the_carpet_holes() {
             }
         }
     }
-    // The carpet of 4 levels keeps 8^4 = 4096 of 81² cells. Interior hole cells: the 27-wide
-    // hole has 25², each of the 8 9-wide ones 7², each of the 64 3-wide ones 1².
-    assert_eq!((solid, holes), (3 * 4096, 3 * (25 * 25 + 8 * 49 + 64)));
+    // The carpet keeps 8^levels of its cells, each cube² of the 81² voxel columns. Interior
+    // hole cells: the 27-wide hole has 25², each of the 8 9-wide ones 7², each of the 64
+    // 3-wide ones 1².
+    let kept = 8u64.pow(levels) * cube * cube;
+    assert_eq!((solid, holes), (3 * kept, 3 * (25 * 25 + 8 * 49 + 64)), "cubes of {cube} voxels");
 }
 
 /// Every apron voxel of every brick at level 2 (M = 9, so 27 nodes a side) is the voxel the

@@ -13,7 +13,11 @@
 //! `src/reference/raycast.rs`): before, menger measured 0.042 with one pixel jumping 0.116
 //! between neighbouring biases, the parent's blurred density cut away where λ crossed the
 //! child's level; now 0.037 and 0.055 (the largest change of any pixel, bounded too: sphere
-//! 0.034, slab 0.029, cloud 0.077, brain 0.077). Before the shading gradient was
+//! 0.034, slab 0.029, cloud 0.077, brain 0.077). With the sponge's smallest cubes 3 voxels
+//! wide (`Menger::cube_voxels`) its two levels differ more: 0.0502 at the scene's old step
+//! ½, where a ray that ends in one sample takes its colour from wherever the step, which
+//! scales with the footprint, puts that sample on a lit rim; at the `menger` scene's step ¼,
+//! 0.046 and 0.071. Before the shading gradient was
 //! blended across the two mip levels and the surface weight made continuous in the mip level,
 //! brain 0.100 and menger 0.098: the finer brick's gradient alone gave the normal, and it
 //! jumped where the finer level changed.

@@ -249,7 +249,14 @@ fn menger_shares_one_brick_per_apron_and_removes_seven_of_27() {
 /// the root and a level-1 node; and the finest level holds the full `σ`.
 #[test]
 fn menger_coarse_levels_are_the_box_filter_of_the_finer() {
-    let g = Menger { max_level: 2, brick_levels: 2, ..Menger::default() };
+    // Smallest cubes of one finest voxel and of three (the default: the finest brick's
+    // last pattern level is 3 voxels wide, and level 1's voxels are then the sponge's cells).
+    for cube_voxels in [1, 3] {
+        menger_box_filter(Menger { max_level: 2, brick_levels: 2, cube_voxels, ..Menger::default() });
+    }
+}
+
+fn menger_box_filter(g: Menger) {
     let info = g.info();
     let (m, side) = (g.m() as usize, info.brick_side() as usize);
     let brick = |key: NodeKey| {
@@ -286,7 +293,7 @@ fn menger_coarse_levels_are_the_box_filter_of_the_finer() {
                 }
             }
         }
-        assert!(worst <= 1e-6, "{parent:?}: a coarse voxel differs from the mean of its 27 finer ones by {worst} σ");
+        assert!(worst <= 1e-6, "cube_voxels {}, {parent:?}: a coarse voxel differs from the mean of its 27 finer ones by {worst} σ", g.cube_voxels);
     }
     let finest = brick(NodeKey { level: 2, coord: [0, 0, 0] }).unwrap();
     assert_eq!(at(&finest, [0, 0, 0]), material(g.colour, g.sigma), "the finest level is the sponge itself");

@@ -4,7 +4,7 @@
 //! | knob | values | where |
 //! |---|---|---|
 //! | `lod_bias` (cone scale) | 0.5, 2, 4 (scene: 1) | every scene |
-//! | `step` (footprints) | 0.25, 1, 2 (scene: 0.5) | every scene |
+//! | `step` (footprints) | 0.25, 1, 2 (scene: 0.5); 0.5, 1, 2 (`menger`: 0.25) | every scene |
 //! | `opacity_threshold` τ | 0.9, 0.95, 1 (scene: 0.99) | every scene |
 //! | `mip_filtering` | off | every scene |
 //! | `preintegration` | off | scenes with a scalar (transfer-function) volume |
@@ -119,7 +119,8 @@ pub fn sweep(desc: &SceneDesc) -> Vec<SweepPoint> {
     for v in [0.5f32, 2.0, 4.0] {
         points.push(setting(desc, "lod_bias", format!("{v}"), |d| d.settings.lod_bias = v));
     }
-    for v in [0.25f32, 1.0, 2.0] {
+    // Three of these, the scene's own step left out (most scenes step ½, `menger` ¼).
+    for v in [0.25f32, 0.5, 1.0, 2.0].into_iter().filter(|&v| v != desc.settings.step).take(3) {
         points.push(setting(desc, "step", format!("{v}"), |d| d.settings.step = v));
     }
     for v in [0.9f32, 0.95, 1.0] {

@@ -20,17 +20,19 @@ pub const SHADER: &str = concat!(include_str!("../../shaders/produce_common.wgsl
 /// u32 (and a 3D texture holds 2048 at most anyway).
 pub const MAX_BRICK_LEVELS: u32 = 19;
 
-/// WGSL `MengerParams` (uniform, binding 0), 32 bytes:
+/// WGSL `MengerParams` (uniform, binding 0), 48 bytes:
 ///
-/// | offset | WGSL               | Rust       | meaning |
-/// |-------:|--------------------|------------|---------|
-/// |      0 | `solid: vec4<f32>` | `[f32; 4]` | `Menger::solid(level)`: a solid voxel of the batch's level |
-/// |     16 | `dims: vec4<u32>`  | `[u32; 4]` | m = 3^brick_levels, side = m + 2·APRON, brick_levels, jobs |
+/// | offset | WGSL                 | Rust       | meaning |
+/// |-------:|----------------------|------------|---------|
+/// |      0 | `solid: vec4<f32>`   | `[f32; 4]` | `Menger::solid(level)`: a solid voxel of the batch's level |
+/// |     16 | `dims: vec4<u32>`    | `[u32; 4]` | m = 3^brick_levels, side = m + 2·APRON, brick_levels, jobs |
+/// |     32 | `pattern: vec4<u32>` | `[u32; 4]` | `Menger::pattern_levels(level)`, its cell 3^(brick_levels − pattern_levels) voxels, 0, 0 |
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct GpuMengerParams {
     pub solid: [f32; 4],
     pub dims: [u32; 4],
+    pub pattern: [u32; 4],
 }
 
 /// WGSL `MengerJob` (element of `array<MengerJob>`, storage binding 1), 16 bytes:
@@ -53,7 +55,9 @@ pub fn params(menger: &Menger, level: u32, jobs: u32) -> Option<GpuMengerParams>
         return None;
     }
     let m = menger.m();
-    Some(GpuMengerParams { solid: menger.solid(level), dims: [m, m + 2 * APRON, menger.brick_levels, jobs] })
+    let levels = menger.pattern_levels(level);
+    let pattern = [levels, 3u32.pow(menger.brick_levels - levels), 0, 0];
+    Some(GpuMengerParams { solid: menger.solid(level), dims: [m, m + 2 * APRON, menger.brick_levels, jobs], pattern })
 }
 
 /// The job of the brick at atlas texel `slot` of the node whose apron mask is `mask`.
@@ -68,15 +72,20 @@ mod tests {
 
     #[test]
     fn layouts_match_wgsl() {
-        assert_eq!(size_of::<GpuMengerParams>(), 32);
+        assert_eq!(size_of::<GpuMengerParams>(), 48);
         assert_eq!(offset_of!(GpuMengerParams, solid), 0);
         assert_eq!(offset_of!(GpuMengerParams, dims), 16);
+        assert_eq!(offset_of!(GpuMengerParams, pattern), 32);
         assert_eq!(size_of::<GpuMengerJob>(), 16);
         assert_eq!(offset_of!(GpuMengerJob, slot), 0);
         assert_eq!(offset_of!(GpuMengerJob, mask), 12);
         let p = params(&Menger::default(), 2, 5).unwrap();
         assert_eq!(p.dims, [27, 29, 3, 5]);
+        assert_eq!(p.pattern, [3, 1, 0, 0]);
         assert_eq!(p.solid, Menger::default().solid(2));
+        // The finest level of cubes of 3 voxels: two pattern levels of 3-voxel cells.
+        assert_eq!(params(&Menger::default(), 6, 1).unwrap().pattern, [2, 3, 0, 0]);
+        assert_eq!(params(&Menger { cube_voxels: 9, ..Menger::default() }, 5, 1).unwrap().pattern, [2, 3, 0, 0]);
         assert!(params(&Menger { brick_levels: 20, ..Menger::default() }, 0, 1).is_none());
     }
 }

@@ -7,15 +7,23 @@
 //! [`BrickProducer::brick_instance`] returns the same id for the nodes of a level whose
 //! removed neighbours are the same, and the pool stores it once.
 //!
+//! **The finest level resolves the sponge's smallest cubes.** The sponge is finite: its
+//! smallest cubes are the cells of level `D = max_level + k − s`, each `cube_voxels = 3^s`
+//! finest voxels per axis (default 3). With `s = 0` (the classic rendering) a smallest cube
+//! is one voxel, and trilinear reconstruction turns it into a one-voxel blob. At 96² the
+//! CPU twin's area FLIP on the `menger` scene went 0.146 → 0.059 at the overview and
+//! 0.289 → 0.161 inside with `s = 1` (`results/menger-investigation.md` §1). A brick of
+//! level `L` then holds `min(k, D − L)` levels of the pattern, each cell of the last one
+//! `3^(k − min(k, D − L))` voxels wide ([`Menger::pattern_levels`]).
+//!
 //! **Coarse levels are the box filter of the finest** (paper §4–5.2: a level is the mip of
-//! the one below). The sponge is finite: its finest cells are those of level
-//! `D = max_level + k`. A level-`L` brick voxel (a cell of level `L + k`) is either outside
-//! the sponge at its own resolution (empty) or in it, and then, by self-similarity, exactly
-//! `(20/27)^(D − L − k) = (20/27)^(max_level − L)` of its finest cells are solid: its
-//! filtered extinction is `σ` times that fraction ([`Menger::fill`]). So every level's brick
-//! is the same pattern with one density, and instancing survives (but see the apron below). Truncating instead (every
-//! in-sponge voxel at full `σ`, the classic rendering) made the far sponge too opaque: at
-//! level 0 of a depth-3 tree it carries 2.5× the mass of the finest data.
+//! the one below). A level-`L` brick voxel (a cell of level `L + k`) is either outside the
+//! sponge at its own resolution (empty) or in it, and then, by self-similarity, exactly
+//! `(20/27)^max(0, D − L − k)` of its finest cells are solid: its filtered extinction is `σ`
+//! times that fraction ([`Menger::fill`]). So every level's brick is the same pattern with
+//! one density, and instancing survives (but see the apron below). Truncating instead (every in-sponge voxel at full
+//! `σ`) made the far sponge too opaque: at level 0 of a depth-3 tree it carries 2.5× the mass
+//! of the finest data.
 //! The scale-free sponge of the deep zoom has no finest field to filter (its `σ` is per node
 //! size, the same at every level by definition): it keeps one truncated brick.
 //!
@@ -49,6 +57,9 @@ pub struct Menger {
     pub max_level: u32,
     /// Extinction of solid voxels per unit length. Default 600.
     pub sigma: f32,
+    /// Voxels per axis of the sponge's smallest cube at the finest level: 1, 3, 9, … up to
+    /// `M` (a power of 3). Default 3.
+    pub cube_voxels: u32,
     /// Colour. Default (0.85, 0.8, 0.7).
     pub colour: [f32; 3],
     /// `sigma` per unit of a node's size instead of local length: every level looks alike
@@ -58,7 +69,7 @@ pub struct Menger {
 
 impl Default for Menger {
     fn default() -> Self {
-        Menger { brick_levels: 3, max_level: 6, sigma: 600.0, colour: [0.85, 0.8, 0.7], scale_free: false }
+        Menger { brick_levels: 3, max_level: 6, sigma: 600.0, cube_voxels: 3, colour: [0.85, 0.8, 0.7], scale_free: false }
     }
 }
 
@@ -89,9 +100,30 @@ fn survives(mut c: [u64; 3], mut known: Option<[u64; 3]>, level: u32) -> bool {
 }
 
 impl Menger {
-    /// Finite, non-negative material (testing.md H13).
+    /// Finite, non-negative material (testing.md H13); `cube_voxels` a power of 3 within `M`.
     pub fn validate(&self) -> Result<(), String> {
+        let c = self.cube_voxels;
+        if c == 0 || 3u32.pow(c.ilog(3)) != c || c.ilog(3) > self.brick_levels {
+            return Err(format!("menger: cube_voxels {c} must be a power of 3 from 1 to the brick size {}", self.m()));
+        }
         super::check_material(self.sigma, self.colour)
+    }
+
+    /// `log3(cube_voxels)`: levels of the finest brick below the sponge's smallest cubes (0
+    /// when scale-free: that sponge has no smallest cube).
+    pub fn sub_levels(&self) -> u32 {
+        if self.scale_free || self.cube_voxels == 0 { 0 } else { self.cube_voxels.ilog(3).min(self.brick_levels) }
+    }
+
+    /// Depth of the sponge: its smallest cubes are cells of this level, `max_level + brick_levels − sub_levels`.
+    pub fn depth(&self) -> u32 {
+        self.max_level + self.brick_levels - self.sub_levels()
+    }
+
+    /// Levels of the pattern a level-`level` brick holds: `brick_levels`, less where the
+    /// sponge ends inside the brick (within `sub_levels` of the finest level).
+    pub fn pattern_levels(&self, level: u32) -> u32 {
+        self.depth().saturating_sub(level).min(self.brick_levels)
     }
 
     /// Brick size, `3^brick_levels`.
@@ -100,9 +132,10 @@ impl Menger {
     }
 
     /// The fraction of a level-`level` voxel's finest cells that are solid when the voxel is
-    /// in the sponge at its own resolution: `(20/27)^(max_level − level)`; 1 when scale-free.
+    /// in the sponge at its own resolution: `(20/27)^max(0, depth − level − brick_levels)`;
+    /// 1 when scale-free.
     pub fn fill(&self, level: u32) -> f64 {
-        if self.scale_free { 1.0 } else { (20.0f64 / 27.0).powi(self.max_level.saturating_sub(level) as i32) }
+        if self.scale_free { 1.0 } else { (20.0f64 / 27.0).powi(self.depth().saturating_sub(level + self.brick_levels) as i32) }
     }
 
     /// A solid voxel of the level-`level` brick: `material(colour, σ · fill(level))`.
@@ -144,13 +177,15 @@ impl Menger {
                 0
             }
         };
+        let levels = self.pattern_levels(level);
+        let cell = pow_u64(3, self.brick_levels - levels);
         let mut i = 0;
         for z in 0..side {
             for y in 0..side {
                 for x in 0..side {
                     let removed = mask >> neighbour_bit([x, y, z].map(offset)) & 1 != 0;
                     let v = [x, y, z].map(|c| (c - APRON as i64).clamp(0, m - 1) as u64);
-                    brick[i] = if !removed && in_sponge(v, self.brick_levels) { solid } else { [0.0; 4] };
+                    brick[i] = if !removed && in_sponge(v.map(|c| c / cell), levels) { solid } else { [0.0; 4] };
                     i += 1;
                 }
             }
@@ -194,7 +229,7 @@ impl BrickProducer for Menger {
     }
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
-        let level = self.max_level + self.brick_levels;
+        let level = self.depth();
         let r = pow_u64(3, level);
         let c = p.map(|x| ((x * r as f64).floor().max(0.0) as u64).min(r - 1));
         if in_sponge(c, level) {
@@ -206,6 +241,6 @@ impl BrickProducer for Menger {
     }
 
     fn name(&self) -> String {
-        format!("menger sponge (n=3, m={}, depth {})", self.m(), self.max_level)
+        format!("menger sponge (n=3, m={}, depth {}, cubes of {} voxels)", self.m(), self.max_level, self.cube_voxels)
     }
 }

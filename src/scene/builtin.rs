@@ -93,6 +93,11 @@ pub fn scene(name: &str) -> Option<SceneDesc> {
         }
         "menger" => {
             s.camera = camera([1.3, 1.0, 1.9]);
+            // Steps of ¼ footprint: the sponge's opaque faces (smallest cubes of 3 voxels) end
+            // many rays in one sample at ½, and that sample's place on a lit rim moves with
+            // the LOD (tests/popping.rs: p99 0.0502 at ½, 0.046 at ¼; samples per ray at the
+            // overview 1.7 → 2.7, quick bench, llvmpipe).
+            s.settings.step = 0.25;
             s.volumes = one(ProducerDesc::Menger(Menger { max_level: 3, ..Menger::default() }));
         }
         "menger_zoom" => return Some(menger_zoom(0.0)),
