@@ -107,9 +107,15 @@ fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
     use gigavoxels::bench::metrics::ImageError;
     use gigavoxels::bench::{Row, SceneResult, TWIN_MARGIN, check_budgets, matched_floor, quick_budget};
     for name in gigavoxels::bench::SCENES {
-        assert!(quick_budget(name) <= 0.4 && matched_floor(name) > 10.0, "{name}");
+        assert!(matched_floor(name) > 10.0, "{name}");
+        for view in VIEW_NAMES {
+            assert!(quick_budget(name, view) <= 0.3, "{name}/{view}");
+            // Issue 14: 0.15 against the area reference; only the Menger scenes' three
+            // unresolved-face views are not there yet.
+            let hard = matches!((*name, *view), ("default", "inside" | "lod_transition") | ("menger", "inside"));
+            assert!(hard || quick_budget(name, view) == 0.15, "{name}/{view}");
+        }
     }
-    assert_eq!(quick_budget("sphere"), 0.15, "issue 14: 0.15 against the area reference");
     let row = |renderer: &str, flip: f64, psnr: f64| Row {
         scene: "sphere".into(),
         renderer: renderer.into(),

@@ -66,3 +66,36 @@ fn h6_cameras_inside_the_volume() {
         }
     }
 }
+
+/// The truth lights a hard face as its finest voxels do. A Menger sponge of 81³ voxels
+/// (`max_level` 1, cubes of 3 voxels, σ·ℓ = 0.82 as in the `menger` scene), seen from inside
+/// its central tunnel, straight at the wall `x = 1/3` through the middle of one smallest cube
+/// of it: every ray crosses the same flat face, inside the volume (its outer faces have no
+/// gradient in any renderer: the field is clamped at the box). The analytic field is a hard
+/// step there, the finest voxels a one-voxel trilinear ramp; the shading model lights only
+/// where the gradient is non-zero, so both must see the step over the same width
+/// (`reference::oracle`: the analytic gradient of the field box-filtered over one voxel).
+/// Measured 1.03 % apart at 4 steps a voxel (0.35 % at 16: the march's discretisation of
+/// the hard step); with the plain ±ℓ/2 difference the analytic face was 17.1 % brighter.
+#[test]
+fn the_truth_lights_a_hard_face_as_its_finest_voxels_do() {
+    use gigavoxels::production::menger::Menger;
+    use gigavoxels::reference::oracle::{OracleField, render_oracle_field};
+    use gigavoxels::scene::{ProducerDesc, SceneDesc, VolumeDesc};
+    let sponge = Menger { max_level: 1, cube_voxels: 3, sigma: 600.0 / 9.0, ..Menger::default() };
+    // World = local − ½. The smallest cube at the wall's corner (y, z) = (1/3, 2/3), local.
+    let (y, z) = (1.0 / 3.0 + 1.0 / 54.0 - 0.5, 2.0 / 3.0 + 1.0 / 54.0 - 0.5);
+    let mut desc = SceneDesc::default();
+    desc.volumes = vec![VolumeDesc { producer: ProducerDesc::Menger(sponge), ..VolumeDesc::default() }];
+    desc.camera = Camera { position: [0.0, y, z], look_at: [-1.0, y, z], fov_y_degrees: 4.0, ..Camera::default() };
+    (desc.settings.width, desc.settings.height) = (8, 8);
+    let scene = build_scene(desc, std::path::Path::new(".")).unwrap();
+    let lum = |field| {
+        let img = render_oracle_field(&scene.volumes, &scene.desc.camera, &scene.desc.settings, OVERSAMPLE, field).unwrap();
+        img.pixels.iter().map(|p| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64).sum::<f64>() / img.pixels.len() as f64
+    };
+    let (analytic, lattice) = (lum(OracleField::Analytic), lum(OracleField::FinestLattice));
+    let rel = (analytic / lattice - 1.0).abs();
+    println!("face luminance: analytic {analytic:.5}, finest voxels {lattice:.5}, {:.2} % apart", 100.0 * rel);
+    assert!(rel <= 0.02, "the analytic face and its finest voxels are lit {:.2} % apart", 100.0 * rel);
+}

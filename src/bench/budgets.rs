@@ -9,37 +9,39 @@ use super::SceneResult;
 #[derive(Clone, Debug)]
 pub struct BudgetFailure(pub String);
 
-/// The CI error budgets of the quick mode's converged views at 96², FLIP mean against the
-/// *area* reference: 0.15 at every view (issue 14). Measured on llvmpipe, the largest view
-/// of each scene: sphere 0.061 (deep zoom), slab 0.029 (inside), cloud 0.037 (LOD
-/// transition), brain 0.021 (inside). The two Menger scenes do not meet it yet: default
-/// 0.312 and menger 0.290 at the inside view (0.347 and 0.321 before the shading gradient's
-/// blend was narrowed to half the mip fraction, 0.41 and 0.37 before their coarse levels
-/// were filtered and lit by the surface weight). What keeps them there is measured in
-/// `results/menger-investigation.md`: smallest cubes of one voxel, the oracle's gradient at
-/// a hard step, and unlit unresolved faces (the clamped aprons next to removed nodes and
-/// the empty children skipped under a coarser sample are fixed: default deep zoom 0.298 →
-/// 0.224). Their gate is 0.35 (it was 0.45, then 0.40), a regression gate, not the goal.
-pub fn quick_budget(scene: &str) -> f64 {
-    match scene {
-        "default" | "menger" => 0.35,
+/// The CI error budget of a quick-mode view at 96², FLIP mean against the *area*
+/// reference: 0.15 at every view of every scene (issue 14) except the three views where the
+/// Menger scenes still miss it. Measured on llvmpipe (Mesa 25.0.7), the largest view of each
+/// scene: sphere 0.061 (deep zoom), slab 0.029 (inside), cloud 0.037 (LOD transition), brain
+/// 0.021 (inside); `menger` 0.092 (grazing) and `default` 0.098 (deep zoom) outside the
+/// three. Those three are gated at 0.30, a regression gate and not the goal: `default`
+/// inside 0.239 and LOD transition 0.290, `menger` inside 0.213. What holds them there is
+/// the coarse levels' unresolved faces, scattered as unshaded albedo where the truth has
+/// lit faces (`results/menger-investigation.md` §5). Before the sponge's smallest cubes
+/// became 3 voxels and the truth's gradient the filter of its hard steps, every view of both
+/// scenes was gated at 0.35 (default inside 0.312, menger inside 0.290; it was 0.45, then
+/// 0.40).
+pub fn quick_budget(scene: &str, view: &str) -> f64 {
+    match (scene, view) {
+        ("default", "inside" | "lod_transition") | ("menger", "inside") => 0.30,
         _ => 0.15,
     }
 }
 
 /// The quick mode's floor on every converged view's PSNR against the *matched* reference
 /// (the engine's own error), dB: 1.5 dB under the smallest view measured at 96² on
-/// llvmpipe (sphere 34.4, slab 50.2, cloud 35.4, brain 38.0, menger 16.3, default 15.5; the
+/// llvmpipe (sphere 34.4, slab 50.2, cloud 35.4, brain 38.0, menger 20.7, default 18.9; the
 /// Menger scenes' filtered coarse levels are far from the point-sampled finest data at a
-/// distance, which is what the area reference is for).
+/// distance, which is what the area reference is for; with smallest cubes of one voxel
+/// they measured 16.3 and 15.5).
 pub fn matched_floor(scene: &str) -> f64 {
     match scene {
         "sphere" => 32.9,
         "slab" => 48.7,
         "cloud" => 33.9,
         "brain" => 36.5,
-        "menger" => 14.8,
-        "default" => 14.0,
+        "menger" => 19.2,
+        "default" => 17.4,
         _ => 0.0,
     }
 }
@@ -63,7 +65,7 @@ pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
             if !r.converged {
                 out.push(BudgetFailure(format!("{}/{}: did not converge", r.scene, r.view)));
             }
-            let budget = quick_budget(&r.scene);
+            let budget = quick_budget(&r.scene, &r.view);
             if !(r.error.flip_mean <= budget) {
                 out.push(BudgetFailure(format!(
                     "{}/{}: FLIP mean {:.4} against the area reference exceeds the budget {budget}",

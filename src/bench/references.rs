@@ -23,7 +23,7 @@ use crate::reference::oracle::{OracleField, render_oracle_field};
 use crate::scene::SceneDesc;
 
 /// Bump when the oracle's output for the same inputs changes (a producer or shading fix).
-pub const REFERENCE_VERSION: u32 = 2;
+pub const REFERENCE_VERSION: u32 = 3;
 
 const MAGIC: &[u8; 8] = b"GVREF001";
 

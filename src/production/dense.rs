@@ -130,6 +130,10 @@ impl BrickProducer for Dense {
         self.inner.sample_f64(p)
     }
 
+    fn hard_steps(&self) -> bool {
+        self.inner.hard_steps()
+    }
+
     fn name(&self) -> String {
         format!("dense {}^3 (level {}) of {}", self.side, self.level, self.inner.name())
     }

@@ -214,6 +214,10 @@ impl BrickProducer for Menger {
         }
     }
 
+    fn hard_steps(&self) -> bool {
+        true
+    }
+
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         if !in_sponge(key.coord, key.level) {
             return Produced { content: NodeContent::Empty, terminal: true };

@@ -4,7 +4,21 @@
 //! (`1 / (oversample · voxels per axis at the finest level)`), samples the producer's
 //! field ([`BrickProducer::sample_f64`]) at each step's midpoint in f64, and composites
 //! with `α = 1 − e^{−σ·dt}` without early termination. Shading uses the same model as the
-//! mirror with a central-difference gradient of the field (half a finest voxel).
+//! mirror with a central-difference gradient of the field (half a finest voxel `ℓ`).
+//!
+//! **The gradient of a step is taken at the data's scale.** Where the analytic field has
+//! steps sharper than a voxel ([`crate::production::BrickProducer::hard_steps`]: the Menger
+//! sponge; the shapes' steps are band-limited to one voxel already) its gradient is that of
+//! the field box-filtered over one finest voxel: `(mean over (p, p + ℓ) − mean over
+//! (p − ℓ, p)) / ℓ` per axis, by the trapezoid rule on [`GRADIENT_TAPS`] intervals. The shading
+//! model lights a sample in proportion to its surface weight, and only where the gradient is
+//! non-zero; a plain difference at `±ℓ/2` saw a hard step over one voxel, lighting `σ·ℓ/2`
+//! of optical depth, while the finest voxels (trilinear: a one-voxel ramp, seen over two)
+//! light `σ·ℓ`. So the truth's lit share depended on the difference's width, not on the
+//! geometry: at 64² the Menger sponge's finest voxels scored 0.12–0.25 FLIP against it at
+//! the overview, inside and LOD-transition views, 0.08–0.14 filtered
+//! (`results/menger-investigation.md` §2). Filtered, a voxel-aligned step's gradient is the
+//! lattice's (to the taps' quadrature); a smooth field's is the plain difference's to `O(ℓ²)`.
 //!
 //! The field is the producer's analytic one ([`OracleField::Analytic`], the *area*
 //! reference's truth) or its finest voxels reconstructed trilinearly as the bricks hold them
@@ -21,6 +35,9 @@ use super::render::{RenderError, for_each_pixel, volume_hits};
 use super::settings::RenderSettings;
 use super::shading::{ShadeParams, shade};
 use crate::structure::VoxelKind;
+
+/// Trapezoid intervals a side of a hard-stepped analytic field's filtered gradient.
+pub const GRADIENT_TAPS: u32 = 4;
 
 /// Which field the oracle integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -59,10 +76,29 @@ fn oracle_volume_in(
         None => v.producer.sample_f64(p.to_array()),
     };
     let channel = if info.kind == VoxelKind::Material { 3 } else { 0 };
+    let filtered = lattice.is_none() && v.producer.hard_steps();
     let grad = |p: DVec3| {
-        let h = 0.5 * voxel;
         let s = |q: DVec3| field(q)[channel];
-        DVec3::new(s(p + DVec3::X * h) - s(p - DVec3::X * h), s(p + DVec3::Y * h) - s(p - DVec3::Y * h), s(p + DVec3::Z * h) - s(p - DVec3::Z * h)) / (2.0 * h)
+        if filtered {
+            // (mean over (p, p + ℓ) − mean over (p − ℓ, p)) / ℓ per axis, the means by the
+            // trapezoid rule on GRADIENT_TAPS intervals (the taps at p cancel): the central
+            // difference of the field box-filtered over one finest voxel. The last taps sit
+            // at ±ℓ, so a step is seen exactly where the trilinear lattice's is, within ℓ.
+            let k = GRADIENT_TAPS as f64;
+            let axis = |e: DVec3| {
+                let tap = |i: u32| {
+                    let u = i as f64 / k * voxel;
+                    let w = if i == GRADIENT_TAPS { 0.5 } else { 1.0 };
+                    w * (s(p + e * u) - s(p - e * u))
+                };
+                (1..=GRADIENT_TAPS).map(tap).sum::<f64>() / (k * voxel)
+            };
+            DVec3::new(axis(DVec3::X), axis(DVec3::Y), axis(DVec3::Z))
+        } else {
+            let h = 0.5 * voxel;
+            DVec3::new(s(p + DVec3::X * h) - s(p - DVec3::X * h), s(p + DVec3::Y * h) - s(p - DVec3::Y * h), s(p + DVec3::Z * h) - s(p - DVec3::Z * h))
+                / (2.0 * h)
+        }
     };
     for i in 0..steps {
         let p = origin + dir * (t0 + (i as f64 + 0.5) * dt);
