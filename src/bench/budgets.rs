@@ -13,7 +13,7 @@ pub struct BudgetFailure(pub String);
 /// reference: 0.15 at every view of every scene (issue 14) except the three views where the
 /// Menger scenes still miss it. Measured on llvmpipe (Mesa 25.0.7), the largest view of each
 /// scene: sphere 0.061 (deep zoom), slab 0.029 (inside), cloud 0.037 (LOD transition), brain
-/// 0.021 (inside); `menger` 0.092 (grazing) and `default` 0.098 (deep zoom) outside the
+/// 0.021 (inside); `menger` 0.119 (LOD transition) and `default` 0.098 (deep zoom) outside the
 /// three. Those three are gated at 0.30, a regression gate and not the goal: `default`
 /// inside 0.239 and LOD transition 0.290, `menger` inside 0.213. What holds them there is
 /// the coarse levels' unresolved faces, scattered as unshaded albedo where the truth has
