@@ -85,9 +85,11 @@ fn the_truth_lights_a_hard_face_as_its_finest_voxels_do() {
     let sponge = Menger { max_level: 1, cube_voxels: 3, sigma: 600.0 / 9.0, ..Menger::default() };
     // World = local − ½. The smallest cube at the wall's corner (y, z) = (1/3, 2/3), local.
     let (y, z) = (1.0 / 3.0 + 1.0 / 54.0 - 0.5, 2.0 / 3.0 + 1.0 / 54.0 - 0.5);
-    let mut desc = SceneDesc::default();
-    desc.volumes = vec![VolumeDesc { producer: ProducerDesc::Menger(sponge), ..VolumeDesc::default() }];
-    desc.camera = Camera { position: [0.0, y, z], look_at: [-1.0, y, z], fov_y_degrees: 4.0, ..Camera::default() };
+    let mut desc = SceneDesc {
+        volumes: vec![VolumeDesc { producer: ProducerDesc::Menger(sponge), ..VolumeDesc::default() }],
+        camera: Camera { position: [0.0, y, z], look_at: [-1.0, y, z], fov_y_degrees: 4.0, ..Camera::default() },
+        ..SceneDesc::default()
+    };
     (desc.settings.width, desc.settings.height) = (8, 8);
     let scene = build_scene(desc, std::path::Path::new(".")).unwrap();
     let lum = |field| {

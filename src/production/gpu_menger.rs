@@ -26,7 +26,7 @@ pub const MAX_BRICK_LEVELS: u32 = 19;
 /// |-------:|----------------------|------------|---------|
 /// |      0 | `solid: vec4<f32>`   | `[f32; 4]` | `Menger::solid(level)`: a solid voxel of the batch's level |
 /// |     16 | `dims: vec4<u32>`    | `[u32; 4]` | m = 3^brick_levels, side = m + 2·APRON, brick_levels, jobs |
-/// |     32 | `pattern: vec4<u32>` | `[u32; 4]` | `Menger::pattern_levels(level)`, its cell 3^(brick_levels − pattern_levels) voxels, 0, 0 |
+/// |     32 | `pattern: vec4<u32>` | `[u32; 4]` | `Menger::pattern_levels(level)`, `Menger::pattern_cell(level)`, 0, 0 |
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct GpuMengerParams {
@@ -55,8 +55,7 @@ pub fn params(menger: &Menger, level: u32, jobs: u32) -> Option<GpuMengerParams>
         return None;
     }
     let m = menger.m();
-    let levels = menger.pattern_levels(level);
-    let pattern = [levels, 3u32.pow(menger.brick_levels - levels), 0, 0];
+    let pattern = [menger.pattern_levels(level), menger.pattern_cell(level), 0, 0];
     Some(GpuMengerParams { solid: menger.solid(level), dims: [m, m + 2 * APRON, menger.brick_levels, jobs], pattern })
 }
 

@@ -126,6 +126,12 @@ impl Menger {
         self.depth().saturating_sub(level).min(self.brick_levels)
     }
 
+    /// Voxels per axis of a cell of the last pattern level of a level-`level` brick:
+    /// `3^(brick_levels − pattern_levels(level))` (1 above the sponge's last `sub_levels`).
+    pub fn pattern_cell(&self, level: u32) -> u32 {
+        3u32.pow(self.brick_levels - self.pattern_levels(level))
+    }
+
     /// Brick size, `3^brick_levels`.
     pub fn m(&self) -> u32 {
         3u32.pow(self.brick_levels)
@@ -177,8 +183,7 @@ impl Menger {
                 0
             }
         };
-        let levels = self.pattern_levels(level);
-        let cell = pow_u64(3, self.brick_levels - levels);
+        let (levels, cell) = (self.pattern_levels(level), self.pattern_cell(level) as u64);
         let mut i = 0;
         for z in 0..side {
             for y in 0..side {

@@ -293,10 +293,8 @@ pub fn raycast_volume(
 
         // 2. Integrate [t, t1] in this node.
         if node.is_constant() {
-            let v = decode_constant(node.constant_rgba8(), mat.kind, tree.info.sigma_scale);
-            let v = if tree.info.scale_free { v.map(|c| c * scale) } else { v };
-            let blur = node.constant_rgba8();
-            if fades_into_parent(mat, blur, &queue, key.level, mip_filtering, tree.info.n, tree.info.m, ray.slope * t1.max(ray.t_near)) {
+            let rgba = node.constant_rgba8();
+            if fades_into_parent(mat, rgba, &queue, key.level, mip_filtering, tree.info.n, tree.info.m, ray.slope * t1.max(ray.t_near)) {
                 // Steps of the parent's voxel: the density marched is the parent's, only
                 // where its blur reaches ([`blur_spans`]).
                 let parent_voxel = size * tree.info.n as f32 / m;
@@ -309,7 +307,7 @@ pub fn raycast_volume(
                 };
                 let t_in = planes(neg.map(i32::from), h).max_element();
                 let t_out = planes(neg.map(|n| i32::from(!n)), -h).min_element();
-                for [a, b] in blur_spans(blur, t, t1, t_in, t_out) {
+                for [a, b] in blur_spans(rgba, t, t1, t_in, t_out) {
                     if a < b {
                         let stop =
                             march_brick(tree, mat, ray, &queue, key.level, parent_voxel, a, b, settings_step, mip_filtering, opacity_threshold, acc, stats);
@@ -319,6 +317,8 @@ pub fn raycast_volume(
                     }
                 }
             } else {
+                let v = decode_constant(rgba, mat.kind, tree.info.sigma_scale);
+                let v = if tree.info.scale_free { v.map(|c| c * scale) } else { v };
                 integrate_constant(mat, v, t1 - t, acc);
             }
         } else if queue[0].is_some() {
