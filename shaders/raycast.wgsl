@@ -87,7 +87,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     }
     var acc = Accum(vec3(0.0), 1.0);
     var stats = RayStats(0u, 0u, 0u, 0u, 0u, 0u);
-    let sh = Shade(normalize(params.light_dir), -pr.dir);
+    let sh = Shade(normalize(params.light_dir), -pr.dir, vec3(1.0, 0.0, 0.0));
 #ifdef GV_EXACT
     let pix = u32(frag.y - view.viewport.y) * u32(view.viewport.z) + u32(frag.x - view.viewport.x);
     let er = exact_rays[pix];

@@ -110,9 +110,9 @@ fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
         assert!(matched_floor(name) > 10.0, "{name}");
         for view in VIEW_NAMES {
             assert!(quick_budget(name, view) <= 0.3, "{name}/{view}");
-            // Issue 14: 0.15 against the area reference; only the Menger scenes' three
-            // unresolved-face views are not there yet.
-            let hard = matches!((*name, *view), ("default", "inside" | "lod_transition") | ("menger", "inside"));
+            // Issue 14: 0.15 against the area reference; only the default scene's LOD
+            // transition, where rays run down the sponge's holes, is not there yet.
+            let hard = matches!((*name, *view), ("default", "lod_transition"));
             assert!(hard || quick_budget(name, view) == 0.15, "{name}/{view}");
         }
     }

@@ -10,7 +10,7 @@ use bevy::math::{DVec3, Mat3, Vec3};
 use common::{Rng, tree};
 use gigavoxels::production::{BrickProducer, NodeContent, Produced, VolumeInfo, fill_brick, voxel_centre};
 use gigavoxels::reference::raycast::{Accum, LocalRay, RayStats, VolumeMaterial, brick_gradient, raycast_volume, unit_box_interval};
-use gigavoxels::reference::shading::{ShadeParams, shade};
+use gigavoxels::reference::shading::{Faces, ShadeParams, shade};
 use gigavoxels::structure::voxel::material;
 use gigavoxels::structure::{NodeKey, VolumeTree, Voxel, VoxelKind};
 
@@ -39,7 +39,16 @@ impl SphereField {
 
 impl BrickProducer for SphereField {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: self.m, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: self.sigma0, scale_free: false, surface_steps: false }
+        VolumeInfo {
+            n: 2,
+            m: self.m,
+            max_level: self.max_level,
+            kind: VoxelKind::Material,
+            sigma_scale: self.sigma0,
+            scale_free: false,
+            surface_steps: false,
+            binary: false,
+        }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let info = self.info();
@@ -157,7 +166,8 @@ fn h12_gradients_at_brick_borders_follow_the_sphere_normal() {
     assert!(worst <= 2.0, "H12: gradient {worst}° off the sphere normal at a brick border ({key:?})");
 
     // The centre: a corner of 8 bricks at every level; ∇σ = 0 there.
-    let shading = ShadeParams { enabled: true, light: Vec3::new(0.4, 0.8, 0.5).normalize(), view: Vec3::Z, normal_from_local: Mat3::IDENTITY };
+    let shading =
+        ShadeParams { enabled: true, light: Vec3::new(0.4, 0.8, 0.5).normalize(), view: Vec3::Z, normal_from_local: Mat3::IDENTITY, faces: Faces::NONE };
     let mut centre_bricks = 0;
     for (i, key) in tree.keys.iter().enumerate() {
         let Some(slot) = tree.nodes.get(i as u32).brick_slot() else { continue };
@@ -172,7 +182,7 @@ fn h12_gradients_at_brick_borders_follow_the_sphere_normal() {
         centre_bricks += 1;
         let g = brick_gradient(&tree, slot, u.as_vec3(), 3);
         // Material, at the finest level (surface weight 1 wherever the gradient counts).
-        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, 1.0, 1.0, || g);
+        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, 1.0, 1.0, 1.0, || g);
         assert!(g.is_finite() && lit.is_finite(), "{key:?}: gradient {g:?}, lit {lit:?}");
         assert!(g.length() <= 1e-5 * field.sigma0, "{key:?}: gradient {g:?} at the centre");
     }
@@ -356,7 +366,7 @@ impl ShellBox {
 
 impl BrickProducer for ShellBox {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: 1.0, scale_free: true, surface_steps: false }
+        VolumeInfo { n: 2, m: 2, max_level: self.level, kind: VoxelKind::Material, sigma_scale: 1.0, scale_free: true, surface_steps: false, binary: false }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let span = 1u64 << (self.level - key.level);
@@ -715,7 +725,16 @@ impl MipChecker {
 
 impl BrickProducer for MipChecker {
     fn info(&self) -> VolumeInfo {
-        VolumeInfo { n: 2, m: 8, max_level: self.max_level, kind: VoxelKind::Material, sigma_scale: 2000.0, scale_free: false, surface_steps: false }
+        VolumeInfo {
+            n: 2,
+            m: 8,
+            max_level: self.max_level,
+            kind: VoxelKind::Material,
+            sigma_scale: 2000.0,
+            scale_free: false,
+            surface_steps: false,
+            binary: false,
+        }
     }
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {
         let info = self.info();

@@ -72,6 +72,7 @@ fn rust_gpu_structs_match_their_wgsl_twins() {
             ("max_level", offset_of!(GpuVolume, max_level)),
             ("lod_scale", offset_of!(GpuVolume, lod_scale)),
             ("finest_inv", offset_of!(GpuVolume, finest_inv)),
+            ("lit_depth", offset_of!(GpuVolume, lit_depth)),
         ],
         size_of::<GpuVolume>(),
     );

@@ -21,6 +21,11 @@ struct GpuVolume {
     lod_scale: f32,
     // N^-max_level, 0 when scale-free (src/reference/shading.rs finest_inv).
     finest_inv: f32,
+    // σ_m·ℓ of a binary volume's finest voxel, 0 otherwise (shading.rs lit_depth).
+    lit_depth: f32,
+    pad_a: u32,
+    pad_b: u32,
+    pad_c: u32,
 }
 
 struct GpuRayParams {

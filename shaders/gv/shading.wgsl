@@ -11,16 +11,20 @@ const MIN_GRADIENT2: f32 = 1e-20;
 // `gradient` is per unit of its brick's node, `scale` (N^L) times the per-length one.
 // `depth` turns |gradient| into the one-voxel ramp's optical depth b (`surface_depth`),
 // `rel` is finest voxel / level voxel (`surface_rel`), negative for a scalar sample (s = 1).
-fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, depth: f32, rel: f32, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
+// `fill` is σ/σ_m of a binary volume; `faces` its unresolved faces for this ray
+// (`unresolved_faces`: diffuse, specular, opacity; opacity 0 off).
+fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, depth: f32, rel: f32, fill: f32, faces: vec3<f32>, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
     if !enabled {
         return albedo;
     }
+    let u0 = unresolved_share(faces.z, fill, rel);
     let g = normal_from_local * gradient;
     let g2 = dot(g, g);
     if !(g2 * (scale * scale) > MIN_GRADIENT2) {
-        return albedo;
+        return albedo * ((1.0 - u0) + u0 * faces.x) + vec3(u0 * SPECULAR * faces.y);
     }
     let s = surface_weight(length(gradient) * depth, rel);
+    let u = u0 * (1.0 - s);
     let nrm = -g * inverseSqrt(g2);
     let diffuse = max(dot(nrm, light), 0.0);
     let hv = light + view;
@@ -29,7 +33,55 @@ fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, dept
     if diffuse > 0.0 && hl > 0.0 {
         spec = pow(max(dot(nrm, hv * inverseSqrt(hl)), 0.0), SHININESS);
     }
-    return albedo * ((1.0 - s) + s * (AMBIENT + DIFFUSE * diffuse)) + vec3(s * SPECULAR * spec);
+    return albedo * ((1.0 - s - u) + s * (AMBIENT + DIFFUSE * diffuse) + u * faces.x) + vec3(s * SPECULAR * spec + u * SPECULAR * faces.y);
+}
+
+// shading.rs `Faces::new`: the lattice's axis faces that face the eye, weighted by projected
+// area: (mean ambient + diffuse·n·l, mean specular, 1 − e^{−lit_depth/c̄}); (1, 0, 0) when
+// lit_depth is 0.
+fn unresolved_faces(normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>, lit_depth: f32) -> vec3<f32> {
+    if !(lit_depth > 0.0) {
+        return vec3(1.0, 0.0, 0.0);
+    }
+    let hv = light + view;
+    let hl = dot(hv, hv);
+    var half = vec3(0.0);
+    if hl > 0.0 {
+        half = hv * inverseSqrt(hl);
+    }
+    var area = 0.0;
+    var incidence = 0.0;
+    var diffuse = 0.0;
+    var specular = 0.0;
+    for (var i = 0; i < 3; i++) {
+        let axis = normal_from_local[i];
+        let len = length(axis);
+        if !(len > 0.0) {
+            continue;
+        }
+        let c = dot(axis, view) / len;
+        let n = select(axis / len, -axis / len, c < 0.0);
+        let w = abs(c);
+        let d = max(dot(n, light), 0.0);
+        area += w;
+        incidence += w * w;
+        diffuse += w * (AMBIENT + DIFFUSE * d);
+        if d > 0.0 {
+            specular += w * pow(max(dot(n, half), 0.0), SHININESS);
+        }
+    }
+    if !(incidence > 0.0) {
+        return vec3(1.0, 0.0, 0.0);
+    }
+    return vec3(diffuse / area, specular / area, one_minus_exp(lit_depth * area / incidence));
+}
+
+// shading.rs `unresolved_share`: min(1, (1 − φ)/φ)·opacity on a coarse level (0 ≤ rel < 1).
+fn unresolved_share(opacity: f32, fill: f32, rel: f32) -> f32 {
+    if opacity > 0.0 && rel >= 0.0 && rel < 1.0 && fill > 0.0 {
+        return clamp((1.0 - fill) / fill, 0.0, 1.0) * opacity;
+    }
+    return 0.0;
 }
 
 // 1 − e^{−x}, by its series below 1e-3.

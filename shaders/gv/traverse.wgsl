@@ -12,7 +12,7 @@
 #import gv::addressing::child_index
 #import gv::brick::{BrickPacking, atlas_uvw, slot_texel}
 #import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
-#import gv::shading::{shade, surface_terms}
+#import gv::shading::{shade, surface_rel, surface_terms, unresolved_faces}
 #import gv::transfer::segment
 #ifdef GV_FEEDBACK
 #import gv::marks::{MARK_BLOCK, mark_layout, mark_virtual}
@@ -308,9 +308,14 @@ fn gradient(vol: GpuVolume, ms: MipSample, dir: vec3<f32>, t: f32, ch: u32) -> v
 struct Shade {
     light: vec3<f32>,
     view: vec3<f32>,
+    // A binary volume's unresolved faces for this ray (shading.wgsl `unresolved_faces`),
+    // set per volume by raycast_volume; (1, 0, 0) off.
+    faces: vec3<f32>,
 }
 
-fn integrate_constant(vol: GpuVolume, v: vec4<f32>, len: f32, acc: ptr<function, Accum>) {
+// raycast.rs `integrate_constant`: one colour over the segment, the unresolved faces' light
+// included on a binary volume's coarse level (`rel` < 1).
+fn integrate_constant(vol: GpuVolume, v: vec4<f32>, len: f32, rel: f32, sh: Shade, acc: ptr<function, Accum>) {
     if len <= 0.0 {
         return;
     }
@@ -322,7 +327,7 @@ fn integrate_constant(vol: GpuVolume, v: vec4<f32>, len: f32, acc: ptr<function,
             return;
         }
         alpha = 1.0 - exp(-sigma * len);
-        c = v.xyz / sigma * alpha;
+        c = shade(params.shading != 0u, v.xyz / sigma, vec3(0.0), 1.0, 0.0, rel, sigma / vol.sigma_scale, sh.faces, vol.normal_from_local, sh.light, sh.view) * alpha;
     } else {
         let s = segment(vol.tf_offset, v.x, v.x, len);
         c = s.xyz;
@@ -379,7 +384,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
                 g = gradient(vol, ms, ray.dir, tm, 3u);
             }
             let terms = surface_terms(vol.finest_inv, ms.entry.scale, vol.n, vol.m, vol.scale_free != 0u, ms.w);
-            c = shade(shading, albedo, g, ms.entry.scale, terms.x, terms.y, vol.normal_from_local, sh.light, sh.view) * alpha;
+            c = shade(shading, albedo, g, ms.entry.scale, terms.x, terms.y, sigma / vol.sigma_scale, sh.faces, vol.normal_from_local, sh.light, sh.view) * alpha;
         } else if params.preintegration == 0u {
             // Post-classification: the midpoint's value over the whole step.
             let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip, 0u);
@@ -390,7 +395,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading && any(seg != vec4(0.0)) {
                 g = gradient(vol, mm, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, 0.0, -1.0, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, 0.0, -1.0, 0.0, sh.faces, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         } else {
             if !have_front {
@@ -406,7 +411,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading && any(seg != vec4(0.0)) {
                 g = gradient(vol, mb, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, 0.0, -1.0, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, 0.0, -1.0, 0.0, sh.faces, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         }
         (*acc).colour += (*acc).transmittance * c;
@@ -462,8 +467,12 @@ fn child_delta(delta: vec3<i32>, n: u32, step: vec3<i32>, o: vec3<u32>) -> vec3<
 }
 
 // Integrates volume `vi` along `ray` into `acc`; returns the parameter where it stopped.
-fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<function, Accum>, stats: ptr<function, RayStats>) -> f32 {
+fn raycast_volume(vi: u32, ray: LocalRay, sh_ray: Shade, ray_id: u32, acc: ptr<function, Accum>, stats: ptr<function, RayStats>) -> f32 {
     let vol = volumes[vi];
+    var sh = sh_ray;
+    if params.shading != 0u {
+        sh.faces = unresolved_faces(vol.normal_from_local, sh.light, sh.view, vol.lit_depth);
+    }
     let n = vol.n;
     let nf = f32(n);
     let m = f32(vol.m);
@@ -625,7 +634,7 @@ fn raycast_volume(vi: u32, ray: LocalRay, sh: Shade, ray_id: u32, acc: ptr<funct
                     }
                 }
             } else {
-                integrate_constant(vol, v, t1 - t, acc);
+                integrate_constant(vol, v, t1 - t, surface_rel(vol.finest_inv, scale), sh, acc);
             }
         } else if q0.valid {
             let stop = march_brick(vol, ray, q0, q1, q2, 0u, size / m, t, t1, sh, acc, stats);

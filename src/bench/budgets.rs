@@ -10,38 +10,39 @@ use super::SceneResult;
 pub struct BudgetFailure(pub String);
 
 /// The CI error budget of a quick-mode view at 96², FLIP mean against the *area*
-/// reference: 0.15 at every view of every scene (issue 14) except the three views where the
-/// Menger scenes still miss it. Measured on llvmpipe (Mesa 25.0.7), the largest view of each
-/// scene: sphere 0.061 (deep zoom), slab 0.029 (inside), cloud 0.037 (LOD transition), brain
-/// 0.021 (inside); `menger` 0.119 (LOD transition) and `default` 0.098 (deep zoom) outside the
-/// three. Those three are gated at 0.30, a regression gate and not the goal: `default`
-/// inside 0.239 and LOD transition 0.290, `menger` inside 0.213. What holds them there is
-/// the coarse levels' unresolved faces, scattered as unshaded albedo where the truth has
-/// lit faces (`results/menger-investigation.md` §5). Before the sponge's smallest cubes
-/// became 3 voxels and the truth's gradient the filter of its hard steps, every view of both
-/// scenes was gated at 0.35 (default inside 0.312, menger inside 0.290; it was 0.45, then
-/// 0.40).
+/// reference: 0.15 at every view of every scene (issue 14) but one. Measured on llvmpipe
+/// (Mesa 25.0.7), the largest view of each scene: sphere 0.061 (deep zoom), slab 0.029
+/// (inside), cloud 0.037 (LOD transition), brain 0.021 (inside), `menger` 0.100 (LOD
+/// transition), `default` 0.143 (inside). The `default` scene's LOD-transition view is gated
+/// at 0.30, a regression gate and not the goal: it measures 0.240. There the rays run down
+/// the sponge's holes parallel to their walls, and a coarse level's ramp, half a voxel
+/// into each hole, absorbs them where the finest walls let them pass
+/// (`results/menger-investigation.md`, stop 28). Before the coarse levels lit their
+/// unresolved faces (stop 28) the two inside views were gated at 0.30 too (`default` 0.239,
+/// `menger` 0.213); before the sponge's smallest cubes became 3 voxels and the truth's
+/// gradient the filter of its hard steps, every view of both scenes was gated at 0.35 (it
+/// was 0.45, then 0.40).
 pub fn quick_budget(scene: &str, view: &str) -> f64 {
     match (scene, view) {
-        ("default", "inside" | "lod_transition") | ("menger", "inside") => 0.30,
+        ("default", "lod_transition") => 0.30,
         _ => 0.15,
     }
 }
 
 /// The quick mode's floor on every converged view's PSNR against the *matched* reference
 /// (the engine's own error), dB: 1.5 dB under the smallest view measured at 96² on
-/// llvmpipe (sphere 34.4, slab 50.2, cloud 35.4, brain 38.0, menger 20.7, default 18.9; the
+/// llvmpipe (sphere 34.4, slab 50.2, cloud 35.4, brain 38.0, menger 22.8, default 20.4; the
 /// Menger scenes' filtered coarse levels are far from the point-sampled finest data at a
 /// distance, which is what the area reference is for; with smallest cubes of one voxel
-/// they measured 16.3 and 15.5).
+/// they measured 16.3 and 15.5, with their unresolved faces unlit 20.7 and 18.9).
 pub fn matched_floor(scene: &str) -> f64 {
     match scene {
         "sphere" => 32.9,
         "slab" => 48.7,
         "cloud" => 33.9,
         "brain" => 36.5,
-        "menger" => 19.2,
-        "default" => 17.4,
+        "menger" => 21.3,
+        "default" => 18.9,
         _ => 0.0,
     }
 }

@@ -113,6 +113,7 @@ impl BrickProducer for Dense {
             sigma_scale: inner.sigma_scale,
             scale_free: inner.scale_free,
             surface_steps: inner.surface_steps,
+            binary: inner.binary,
         }
     }
 
@@ -128,10 +129,6 @@ impl BrickProducer for Dense {
 
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4] {
         self.inner.sample_f64(p)
-    }
-
-    fn hard_steps(&self) -> bool {
-        self.inner.hard_steps()
     }
 
     fn name(&self) -> String {

@@ -177,8 +177,16 @@ impl ExplicitVolume {
             coarse.push(next);
         }
         coarse.reverse();
-        let info =
-            VolumeInfo { n, m, max_level: copy_levels + tile_levels, kind: VoxelKind::Scalar, sigma_scale: 1.0, scale_free: false, surface_steps: false };
+        let info = VolumeInfo {
+            n,
+            m,
+            max_level: copy_levels + tile_levels,
+            kind: VoxelKind::Scalar,
+            sigma_scale: 1.0,
+            scale_free: false,
+            surface_steps: false,
+            binary: false,
+        };
         Ok(ExplicitVolume { info, dims, spacing: grid.spacing, tiling, tile_levels, copy_levels, mip, lo, hi, coarse, copy_min, copy_max })
     }
 

@@ -294,6 +294,7 @@ impl BrickProducer for Hypertexture {
             sigma_scale: self.material.sigma,
             scale_free: false,
             surface_steps: false,
+            binary: false,
         }
     }
 

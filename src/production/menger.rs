@@ -216,11 +216,8 @@ impl BrickProducer for Menger {
             sigma_scale: self.sigma,
             scale_free: self.scale_free,
             surface_steps: true,
+            binary: true,
         }
-    }
-
-    fn hard_steps(&self) -> bool {
-        true
     }
 
     fn produce(&self, key: NodeKey, brick: &mut [Voxel]) -> Produced {

@@ -79,14 +79,6 @@ pub trait BrickProducer: Send + Sync {
     /// in f64, for the oracle. Same channel meaning as the bricks.
     fn sample_f64(&self, p: [f64; 3]) -> [f64; 4];
 
-    /// True when [`BrickProducer::sample_f64`] has steps sharper than a finest voxel (the
-    /// Menger sponge's cubes), not band-limited to one as the shapes' are: the oracle then
-    /// takes its shading gradient of the field box-filtered over one finest voxel
-    /// (`reference::oracle`), the scale its voxels resolve.
-    fn hard_steps(&self) -> bool {
-        false
-    }
-
     /// Bytes read from storage since the producer was made (a store's chunks); 0 for
     /// producers that compute their data or hold it in memory.
     fn bytes_read(&self) -> u64 {

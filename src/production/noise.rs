@@ -150,6 +150,7 @@ impl BrickProducer for NoiseCloud {
             sigma_scale: self.sigma,
             scale_free: false,
             surface_steps: false,
+            binary: false,
         }
     }
 

@@ -156,6 +156,7 @@ impl BrickProducer for Shape {
             sigma_scale: self.sigma,
             scale_free: false,
             surface_steps: true,
+            binary: false,
         }
     }
 

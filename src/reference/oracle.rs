@@ -7,7 +7,7 @@
 //! mirror with a central-difference gradient of the field (half a finest voxel `ℓ`).
 //!
 //! **The gradient of a step is taken at the data's scale.** Where the analytic field has
-//! steps sharper than a voxel ([`crate::production::BrickProducer::hard_steps`]: the Menger
+//! steps sharper than a voxel ([`crate::structure::VolumeInfo::binary`]: the Menger
 //! sponge; the shapes' steps are band-limited to one voxel already) its gradient is that of
 //! the field box-filtered over one finest voxel: `(mean over (p, p + ℓ) − mean over
 //! (p − ℓ, p)) / ℓ` per axis, by the trapezoid rule on [`GRADIENT_TAPS`] intervals. The shading
@@ -33,7 +33,7 @@ use super::lattice::FinestLattice;
 use super::raycast::{Accum, RayStats};
 use super::render::{RenderError, for_each_pixel, volume_hits};
 use super::settings::RenderSettings;
-use super::shading::{ShadeParams, shade};
+use super::shading::{Faces, ShadeParams, shade};
 use crate::structure::VoxelKind;
 
 /// Trapezoid intervals a side of a hard-stepped analytic field's filtered gradient.
@@ -76,7 +76,7 @@ fn oracle_volume_in(
         None => v.producer.sample_f64(p.to_array()),
     };
     let channel = if info.kind == VoxelKind::Material { 3 } else { 0 };
-    let filtered = lattice.is_none() && v.producer.hard_steps();
+    let filtered = lattice.is_none() && info.binary;
     let grad = |p: DVec3| {
         let s = |q: DVec3| field(q)[channel];
         if filtered {
@@ -125,7 +125,7 @@ fn oracle_volume_in(
         // The finest field: its voxel is ℓ, so a material sample's surface weight is 1
         // wherever it has a gradient (scalar: 1 by definition).
         let rel = if info.kind == VoxelKind::Material { 1.0 } else { -1.0 };
-        let lit = shade(shade_p, albedo.as_vec3(), 1.0, (voxel * voxel) as f32, rel, || grad(p).as_vec3()).as_dvec3();
+        let lit = shade(shade_p, albedo.as_vec3(), 1.0, (voxel * voxel) as f32, rel, 1.0, || grad(p).as_vec3()).as_dvec3();
         acc.0 += acc.1 * alpha * lit;
         acc.1 *= 1.0 - alpha;
     }
@@ -157,7 +157,7 @@ pub fn render_oracle_field(
         let mut stats = RayStats::default();
         for hit in volume_hits(volumes, ray, 1.0) {
             let v = &volumes[hit.volume];
-            let sp = ShadeParams { enabled: settings.shading, light, view: -ray.dir, normal_from_local: v.normal_from_local() };
+            let sp = ShadeParams { enabled: settings.shading, light, view: -ray.dir, normal_from_local: v.normal_from_local(), faces: Faces::NONE };
             let r = &hit.ray;
             stats.samples +=
                 oracle_volume_in(v, lattices.get(hit.volume), r.origin, r.dir.as_dvec3(), r.t_start as f64, r.t_end as f64, oversample, &sp, &mut acc);

@@ -29,7 +29,7 @@
 use bevy::math::{DVec3, Vec3};
 
 use super::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS, OriginLevel, child_delta, origin_table};
-use super::shading::{ShadeParams, finest_inv, shade, surface_terms};
+use super::shading::{ShadeParams, finest_inv, shade, surface_rel, surface_terms};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
 use crate::structure::node::{BLUR_ALL, BLUR_RIM};
@@ -319,7 +319,7 @@ pub fn raycast_volume(
             } else {
                 let v = decode_constant(rgba, mat.kind, tree.info.sigma_scale);
                 let v = if tree.info.scale_free { v.map(|c| c * scale) } else { v };
-                integrate_constant(mat, v, t1 - t, acc);
+                integrate_constant(mat, v, t1 - t, surface_rel(finest_inv(&tree.info), scale), tree.info.sigma_scale, acc);
             }
         } else if queue[0].is_some() {
             let stop = march_brick(tree, mat, ray, &queue, 0, size / m, t, t1, settings_step, mip_filtering, opacity_threshold, acc, stats);
@@ -347,8 +347,10 @@ fn ulp(x: f32) -> f32 {
 }
 
 /// A constant node in closed form. Its gradient is zero, so [`shade`] gives its albedo
-/// unshaded (surface weight 0), as it does for a brick's homogeneous interior.
-fn integrate_constant(mat: &VolumeMaterial, v: Voxel, len: f32, acc: &mut Accum) {
+/// unshaded (surface weight 0), as it does for a brick's homogeneous interior, but for the
+/// unresolved faces of a binary volume's coarse level (`rel < 1`): one colour over the
+/// whole segment, as the fill and the ray's faces are.
+fn integrate_constant(mat: &VolumeMaterial, v: Voxel, len: f32, rel: f32, sigma_scale: f32, acc: &mut Accum) {
     if len <= 0.0 {
         return;
     }
@@ -359,7 +361,8 @@ fn integrate_constant(mat: &VolumeMaterial, v: Voxel, len: f32, acc: &mut Accum)
                 return;
             }
             let alpha = 1.0 - (-sigma * len).exp();
-            (Vec3::new(v[0], v[1], v[2]) / sigma * alpha, alpha)
+            let albedo = shade(&mat.shade, Vec3::new(v[0], v[1], v[2]) / sigma, 1.0, 0.0, rel, sigma / sigma_scale, || Vec3::ZERO);
+            (albedo * alpha, alpha)
         }
         VoxelKind::Scalar => match mat.transfer {
             Some(tf) => {
@@ -508,7 +511,7 @@ fn march_brick(
                 let alpha = 1.0 - (-sigma * dt).exp();
                 let albedo = Vec3::new(v[0], v[1], v[2]) / sigma;
                 let (depth, rel) = surface_terms(finest, e.entry.scale, n, m, tree.info.scale_free, e.w);
-                let lit = shade(&mat.shade, albedo, e.entry.scale, depth, rel, || gradient(tree, &e, ray.dir, tm, 3));
+                let lit = shade(&mat.shade, albedo, e.entry.scale, depth, rel, sigma / tree.info.sigma_scale, || gradient(tree, &e, ray.dir, tm, 3));
                 (lit * alpha, alpha)
             }
             VoxelKind::Scalar => {
@@ -522,7 +525,7 @@ fn march_brick(
                     let lit = if transparent(c, alpha) {
                         Vec3::ONE
                     } else {
-                        shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0))
+                        shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, 0.0, || gradient(tree, &e, ray.dir, tm, 0))
                     };
                     acc.colour += acc.transmittance * Vec3::from(c) * lit;
                     acc.transmittance *= 1.0 - alpha;
@@ -543,7 +546,7 @@ fn march_brick(
                 let lit = if transparent(c, alpha) {
                     Vec3::ONE
                 } else {
-                    shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, || gradient(tree, &e, ray.dir, tm, 0))
+                    shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, 0.0, || gradient(tree, &e, ray.dir, tm, 0))
                 };
                 (Vec3::from(c) * lit, alpha)
             }

@@ -14,7 +14,7 @@ use super::image::Image;
 use super::instance::VolumeInstance;
 use super::raycast::{Accum, LocalRay, RayStats, VolumeMaterial, raycast_volume, unit_box_interval};
 use super::settings::{RenderSettings, SettingsError};
-use super::shading::ShadeParams;
+use super::shading::{Faces, ShadeParams, lit_depth};
 
 /// Per-frame counters of a render (CPU or GPU), written to the stats JSON.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -101,14 +101,16 @@ pub fn trace_volume(
     stats: &mut RayStats,
     visit: impl FnMut(super::raycast::Visit) -> bool,
 ) -> f32 {
+    let light = Vec3::from(settings.light_dir).normalize_or_zero();
     let mat = VolumeMaterial {
         kind: v.tree.info.kind,
         transfer: v.transfer.as_ref().map(|t| &t.1),
         shade: ShadeParams {
             enabled: settings.shading,
-            light: Vec3::from(settings.light_dir).normalize_or_zero(),
+            light,
             view: view_dir,
             normal_from_local: v.normal_from_local(),
+            faces: if settings.shading { Faces::new(light, view_dir, v.normal_from_local(), lit_depth(&v.tree.info)) } else { Faces::NONE },
         },
         preintegrated: settings.preintegration,
     };

@@ -30,10 +30,35 @@
 //! 0.085 against the oracle instead of 0.023). Scalar volumes have no extinction to measure
 //! a ramp in (a transfer function classifies them): their samples are lit fully (`s = 1`). Where `|∇σ|` is tiny the sample is unlit (the guard also keeps the
 //! normalisation finite, testing.md H12).
+//!
+//! **Unresolved faces** ([`VolumeInfo::binary`]: the Menger sponge). A coarse level of a
+//! binary medium (solid `σ_m` or empty at the finest level) holds its voxel's solid *fill*
+//! `φ = σ/σ_m`. Where `φ < 1` the voxel holds faces its level cannot resolve, which the
+//! gradient does not show (a homogeneous run of pattern cells, a constant node) or shows
+//! only as one blurred ramp. The finest voxels light each of those faces over its first
+//! voxel. So the share of a sample that [`surface_weight`] leaves unlit, `1 − s`, is lit as
+//! those faces by the share
+//!
+//! `u = min(1, (1 − φ)/φ) · (1 − e^{−σ_m·ℓ/c̄})`
+//!
+//! - `(1 − φ)/φ`: along a ray a binary medium alternates solid and empty chords whose mean
+//!   lengths are in the ratio `φ : 1 − φ`; with the holes as wide as the lit layer, that is
+//!   the lit share of the solid path. 0 in a solid interior (`φ = 1`, unlit as the finest
+//!   data's), all of it where the solid is the smaller part.
+//! - `1 − e^{−σ_m·ℓ/c̄}`: the opacity of one finest voxel at the faces' mean incidence.
+//! - The faces are the lattice's, axis-aligned ([`Faces`]): the three that face the eye,
+//!   weighted by their projected area `|n_i·v|`, lit by their mean `ambient + diffuse·n·l`
+//!   and specular, met at the mean incidence `c̄ = Σ|n_i·v|² / Σ|n_i·v|`.
+//!
+//! `u` is a closure with no fitted constant, and it is per sample: constant nodes and
+//! bricks, every level, the same. It depends on the level only through `rel < 1`, so the
+//! finest level is lit as before and as the oracles light it. Measured against two other
+//! closures (`1 − φ`; `u` = the layer's opacity wherever `φ < ¾`) in
+//! `results/menger-investigation.md` (stop 28).
 
 use bevy::math::{Mat3, Vec3};
 
-use crate::structure::VolumeInfo;
+use crate::structure::{VolumeInfo, VoxelKind};
 
 /// Lighting constants and the frame of one volume.
 #[derive(Clone, Copy, Debug)]
@@ -45,6 +70,66 @@ pub struct ShadeParams {
     pub view: Vec3,
     /// Inverse transpose of the local→world linear map.
     pub normal_from_local: Mat3,
+    /// The unresolved faces of a binary volume as this ray sees them ([`Faces::NONE`]:
+    /// every other volume).
+    pub faces: Faces,
+}
+
+/// The lattice's axis-aligned faces that face the eye, as one ray sees them: the terms of
+/// the unresolved faces' light (module docs). `opacity` 0 turns the model off.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Faces {
+    /// Mean `ambient + diffuse·n·l`, weighted by projected area.
+    pub diffuse: f32,
+    /// Mean `(n·h)^shininess` where `n·l > 0`, weighted alike.
+    pub specular: f32,
+    /// `1 − e^{−σ_m·ℓ/c̄}`: one finest voxel at the faces' mean incidence.
+    pub opacity: f32,
+}
+
+impl Faces {
+    pub const NONE: Faces = Faces { diffuse: 1.0, specular: 0.0, opacity: 0.0 };
+
+    /// The faces of a volume whose finest voxel has optical depth `lit_depth` ([`lit_depth`];
+    /// 0: [`Faces::NONE`]) under `light` and `view` (world, unit).
+    pub fn new(light: Vec3, view: Vec3, normal_from_local: Mat3, lit_depth: f32) -> Faces {
+        if !(lit_depth > 0.0) {
+            return Faces::NONE;
+        }
+        let half = (light + view).normalize_or_zero();
+        let (mut area, mut incidence, mut diffuse, mut specular) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        for axis in [normal_from_local.x_axis, normal_from_local.y_axis, normal_from_local.z_axis] {
+            let len = axis.length();
+            if !(len > 0.0) {
+                continue;
+            }
+            let c = axis.dot(view) / len;
+            // The face of this axis that faces the eye.
+            let n = if c < 0.0 { -axis / len } else { axis / len };
+            let w = c.abs();
+            let d = n.dot(light).max(0.0);
+            area += w;
+            incidence += w * w;
+            diffuse += w * (AMBIENT + DIFFUSE * d);
+            specular += w * if d > 0.0 { n.dot(half).max(0.0).powf(SHININESS) } else { 0.0 };
+        }
+        if !(incidence > 0.0) {
+            return Faces::NONE;
+        }
+        Faces { diffuse: diffuse / area, specular: specular / area, opacity: one_minus_exp(lit_depth * area / incidence) }
+    }
+}
+
+/// `σ_m·ℓ`, the optical depth of a finest voxel of a binary volume ([`VolumeInfo::binary`],
+/// not scale-free: σ per local length); 0 otherwise, which turns the unresolved faces off.
+pub fn lit_depth(info: &VolumeInfo) -> f32 {
+    if info.binary && !info.scale_free && info.kind == VoxelKind::Material { info.sigma_scale * finest_inv(info) / info.m as f32 } else { 0.0 }
+}
+
+/// The unresolved faces' share `u` of a sample of fill `fill` (`σ/σ_m`) at `rel` (`ℓ/w`):
+/// `min(1, (1 − φ)/φ)·opacity` on a coarse level (`0 ≤ rel < 1`), else 0.
+pub fn unresolved_share(opacity: f32, fill: f32, rel: f32) -> f32 {
+    if opacity > 0.0 && (0.0..1.0).contains(&rel) && fill > 0.0 { ((1.0 - fill) / fill).clamp(0.0, 1.0) * opacity } else { 0.0 }
 }
 
 /// Ambient, diffuse and specular weights; specular exponent.
@@ -61,23 +146,27 @@ pub const MIN_GRADIENT2: f32 = 1e-20;
 /// deep levels the per-length gradient's square would overflow f32 (an overflowing
 /// `g2·scale²` still compares as large). `depth` turns `|gradient|` into the ramp's optical
 /// depth `b` ([`surface_depth`]); `rel` is `ℓ/w` ([`surface_rel`]), negative for a scalar
-/// sample (`s = 1`).
-pub fn shade(p: &ShadeParams, albedo: Vec3, scale: f32, depth: f32, rel: f32, gradient: impl FnOnce() -> Vec3) -> Vec3 {
+/// sample (`s = 1`); `fill` is `σ/σ_m`, the solid's fill of a binary volume's voxel (read only
+/// where `p.faces` is on, [`unresolved_share`]).
+pub fn shade(p: &ShadeParams, albedo: Vec3, scale: f32, depth: f32, rel: f32, fill: f32, gradient: impl FnOnce() -> Vec3) -> Vec3 {
     if !p.enabled {
         return albedo;
     }
+    let f = p.faces;
+    let u = unresolved_share(f.opacity, fill, rel);
     let local = gradient();
     let g = p.normal_from_local * local;
     let g2 = g.length_squared();
     if !(g2 * (scale * scale) > MIN_GRADIENT2) {
-        return albedo;
+        return albedo * ((1.0 - u) + u * f.diffuse) + Vec3::splat(u * SPECULAR * f.specular);
     }
     let s = surface_weight(local.length() * depth, rel);
+    let u = u * (1.0 - s);
     let nrm = -g / g2.sqrt();
     let diffuse = nrm.dot(p.light).max(0.0);
     let half = (p.light + p.view).normalize_or_zero();
     let spec = if diffuse > 0.0 { nrm.dot(half).max(0.0).powf(SHININESS) } else { 0.0 };
-    albedo * ((1.0 - s) + s * (AMBIENT + DIFFUSE * diffuse)) + Vec3::splat(s * SPECULAR * spec)
+    albedo * ((1.0 - s - u) + s * (AMBIENT + DIFFUSE * diffuse) + u * f.diffuse) + Vec3::splat(s * SPECULAR * spec + u * SPECULAR * f.specular)
 }
 
 /// `1 − e^{−x}`, by its series below 10^-3 (where the subtraction would cancel).
@@ -128,4 +217,92 @@ pub fn surface_terms(finest_inv: f32, scale: f32, n: u32, m: u32, scale_free: bo
 pub fn surface_depth(scale: f32, m: u32, scale_free: bool) -> f32 {
     let m2 = (m * m) as f32;
     if scale_free { 1.0 / m2 } else { 1.0 / (m2 * scale) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(view: Vec3, faces: Faces) -> ShadeParams {
+        ShadeParams { enabled: true, light: Vec3::new(0.4, 0.8, 0.5).normalize(), view, normal_from_local: Mat3::IDENTITY, faces }
+    }
+
+    /// The faces' terms against an f64 evaluation of their definition: the three axis faces
+    /// that face the eye, weighted by `|n·v|`.
+    fn faces_f64(light: Vec3, view: Vec3, lit_depth: f64) -> (f64, f64, f64) {
+        let (l, v) = (light.as_dvec3(), view.as_dvec3());
+        let h = (l + v).normalize();
+        let (mut area, mut inc, mut dif, mut spec) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..3 {
+            let mut n = bevy::math::DVec3::ZERO;
+            n[i] = v[i].signum();
+            let w = v[i].abs();
+            let d = n.dot(l).max(0.0);
+            area += w;
+            inc += w * w;
+            dif += w * (AMBIENT as f64 + DIFFUSE as f64 * d);
+            spec += w * if d > 0.0 { n.dot(h).max(0.0).powf(SHININESS as f64) } else { 0.0 };
+        }
+        (dif / area, spec / area, 1.0 - (-lit_depth * area / inc).exp())
+    }
+
+    #[test]
+    fn faces_are_the_axis_faces_that_face_the_eye() {
+        let light = Vec3::new(0.4, 0.8, 0.5).normalize();
+        for view in [Vec3::Z, -Vec3::X, Vec3::new(1.0, 1.0, 1.0).normalize(), Vec3::new(-0.3, 0.9, -0.2).normalize()] {
+            let f = Faces::new(light, view, Mat3::IDENTITY, 0.82);
+            let (d, s, o) = faces_f64(light, view, 0.82);
+            assert!(
+                (f.diffuse as f64 - d).abs() < 1e-6 && (f.specular as f64 - s).abs() < 1e-5 && (f.opacity as f64 - o).abs() < 1e-6,
+                "{view}: {f:?} vs ({d}, {s}, {o})"
+            );
+        }
+        // Head-on, one face at incidence 1: one finest voxel's opacity.
+        let f = Faces::new(light, Vec3::Z, Mat3::IDENTITY, 0.82);
+        assert!((f.opacity - (1.0 - (-0.82f32).exp())).abs() < 1e-6);
+        assert_eq!(Faces::new(light, Vec3::Z, Mat3::IDENTITY, 0.0), Faces::NONE);
+    }
+
+    #[test]
+    fn unresolved_share_vanishes_in_a_solid_and_on_the_finest_level() {
+        let o = 0.6;
+        assert_eq!(unresolved_share(o, 1.0, 0.5), 0.0, "solid interior");
+        assert_eq!(unresolved_share(o, 0.5, 0.5), o, "half fill");
+        assert_eq!(unresolved_share(o, 0.2, 0.5), o, "solid the smaller part");
+        assert!((unresolved_share(o, 0.8, 0.5) - 0.25 * o).abs() < 1e-6, "(1 − φ)/φ");
+        assert_eq!(unresolved_share(o, 0.5, 1.0), 0.0, "finest level");
+        assert_eq!(unresolved_share(o, 0.5, -1.0), 0.0, "scalar sample");
+        assert_eq!(unresolved_share(0.0, 0.5, 0.5), 0.0, "not a binary volume");
+        assert_eq!(unresolved_share(o, 1.001, 0.5), 0.0, "fill rounded over 1");
+    }
+
+    /// Without faces (every volume but a binary one) the model is the surface weight's alone,
+    /// to the bit; with them, a homogeneous sample takes `u` of the faces' light, and a lit
+    /// ramp only `u·(1 − s)`.
+    #[test]
+    fn faces_light_only_what_the_surface_weight_leaves() {
+        let albedo = Vec3::new(0.85, 0.8, 0.7);
+        let view = Vec3::new(0.3, 0.4, 0.866).normalize();
+        let g = Vec3::new(0.0, -3.0, -1.0);
+        let plain = params(view, Faces::NONE);
+        let (b, rel) = (g.length() * 0.5, 0.25);
+        let s = surface_weight(b, rel);
+        let nrm = -g.normalize();
+        let d = nrm.dot(plain.light).max(0.0);
+        let spec = nrm.dot((plain.light + view).normalize()).max(0.0).powf(SHININESS);
+        let old = albedo * ((1.0 - s) + s * (AMBIENT + DIFFUSE * d)) + Vec3::splat(s * SPECULAR * spec);
+        assert_eq!(shade(&plain, albedo, 1.0, 0.5, rel, 0.5, || g), old);
+        assert_eq!(shade(&plain, albedo, 1.0, 0.5, rel, 0.5, || Vec3::ZERO), albedo);
+
+        let faces = Faces::new(plain.light, view, Mat3::IDENTITY, 0.82);
+        let lit = params(view, faces);
+        let u = unresolved_share(faces.opacity, 0.5, rel);
+        let flat = albedo * ((1.0 - u) + u * faces.diffuse) + Vec3::splat(u * SPECULAR * faces.specular);
+        assert!((shade(&lit, albedo, 1.0, 0.5, rel, 0.5, || Vec3::ZERO) - flat).abs().max_element() < 1e-6);
+        let u = u * (1.0 - s);
+        let ramp = old + albedo * u * (faces.diffuse - 1.0) + Vec3::splat(u * SPECULAR * faces.specular);
+        assert!((shade(&lit, albedo, 1.0, 0.5, rel, 0.5, || g) - ramp).abs().max_element() < 1e-6);
+        // The finest level is lit as the oracles light it.
+        assert_eq!(shade(&lit, albedo, 1.0, 0.5, 1.0, 0.5, || g), shade(&plain, albedo, 1.0, 0.5, 1.0, 0.5, || g));
+    }
 }

@@ -2,13 +2,14 @@
 //! shaders. `tests/wgsl.rs` checks every field offset against naga's layout of the WGSL.
 //!
 //! ```text
-//!  GpuVolume (176 B, storage)                       GpuRayParams (64 B, uniform)
+//!  GpuVolume (192 B, storage)                       GpuRayParams (64 B, uniform)
 //!    0  volume_from_world   mat4x4<f32>               0 light_dir vec3  12 step
 //!   64  normal_from_local   mat3x3<f32> (3×vec4)     16 lod_bias 20 opacity_threshold
 //!  112  n m kind node_offset                          24 max_iterations 28 shading
 //!  128  packing {per_x per_y origin_z side}           32 mip_filtering 36 volume_count
 //!  144  sigma_scale tf_offset tile_offset brick_offset              40 frame debug 48 preintegration
 //!  160  scale_free max_level lod_scale finest_inv
+//!  176  lit_depth (pad ×3)
 //! ```
 
 use bytemuck::{Pod, Zeroable};
@@ -45,6 +46,12 @@ pub struct GpuVolume {
     /// `N^-max_level`, 0 when scale-free: the surface weight's finest voxel
     /// ([`crate::reference::shading::finest_inv`]).
     pub finest_inv: f32,
+    /// `σ_m·ℓ` of a binary volume's finest voxel, 0 otherwise: the unresolved faces' layer
+    /// ([`crate::reference::shading::lit_depth`]).
+    pub lit_depth: f32,
+    pub pad_a: u32,
+    pub pad_b: u32,
+    pub pad_c: u32,
 }
 
 /// Where a volume's brick slots sit in the atlas (`shaders/gv/brick.wgsl`).

@@ -131,6 +131,7 @@ pub fn layout_volumes(volumes: &[LayoutVolume], limits: PoolLimits) -> Result<Po
             max_level: v.info.max_level,
             lod_scale: 1.0,
             finest_inv: crate::reference::shading::finest_inv(&v.info),
+            lit_depth: crate::reference::shading::lit_depth(&v.info),
             ..GpuVolume::default()
         });
         layout.nodes += v.tiles * v.info.n.pow(3);

@@ -303,8 +303,16 @@ impl StoreVolume {
                 summary[l as usize] = Some(halve_summary(below, [1 << (l + 1); 3], [1 << l; 3], c));
             }
         }
-        let info =
-            VolumeInfo { n: 2, m, max_level, kind: layout.kind, sigma_scale: layout.sigma_scale, scale_free: false, surface_steps: layout.surface_steps };
+        let info = VolumeInfo {
+            n: 2,
+            m,
+            max_level,
+            kind: layout.kind,
+            sigma_scale: layout.sigma_scale,
+            scale_free: false,
+            surface_steps: layout.surface_steps,
+            binary: false,
+        };
         Ok(StoreVolume { layout, info, coarse, first_store_level, summary, failures: AtomicU64::new(0), logged: Mutex::new(HashSet::new()) })
     }
 

@@ -47,6 +47,13 @@ pub struct VolumeInfo {
     /// resolved field (noise, scans): a coarse level's gradient there is the filter's, and
     /// shading lights only the share the finest voxel would ([`crate::reference::shading`]).
     pub surface_steps: bool,
+    /// Materials: the finest level is a binary medium, every voxel solid (`σ = sigma_scale`)
+    /// or empty (the Menger sponge's cubes). The field's steps are then sharper than a finest
+    /// voxel: the oracle takes its shading gradient of the field box-filtered over one
+    /// (`reference::oracle`). And a coarser level's `σ/sigma_scale` is the solid's fill of its
+    /// voxel, whose faces the level cannot resolve: shading lights them as the lattice's faces
+    /// ([`crate::reference::shading`], unresolved faces).
+    pub binary: bool,
 }
 
 impl VolumeInfo {

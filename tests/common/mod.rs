@@ -7,7 +7,7 @@ use bevy::math::{Affine3A, Vec3};
 use gigavoxels::production::BrickProducer;
 use gigavoxels::reference::instance::VolumeInstance;
 use gigavoxels::reference::raycast::{Accum, LocalRay, RayStats, Visit, VolumeMaterial, raycast_volume, unit_box_interval};
-use gigavoxels::reference::shading::ShadeParams;
+use gigavoxels::reference::shading::{Faces, ShadeParams};
 use gigavoxels::structure::{RefinePolicy, TreeLimits, VolumeTree, VoxelKind};
 
 /// splitmix64: a tiny deterministic generator for test inputs.
@@ -48,7 +48,7 @@ pub fn unlit() -> VolumeMaterial<'static> {
     VolumeMaterial {
         kind: VoxelKind::Material,
         transfer: None,
-        shade: ShadeParams { enabled: false, light: Vec3::Y, view: Vec3::Z, normal_from_local: bevy::math::Mat3::IDENTITY },
+        shade: ShadeParams { enabled: false, light: Vec3::Y, view: Vec3::Z, normal_from_local: bevy::math::Mat3::IDENTITY, faces: Faces::NONE },
         preintegrated: true,
     }
 }
