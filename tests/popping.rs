@@ -17,7 +17,8 @@
 //! wide (`Menger::cube_voxels`) its two levels differ more: 0.0502 at the scene's old step
 //! ½, where a ray that ends in one sample takes its colour from wherever the step, which
 //! scales with the footprint, puts that sample on a lit rim; at the `menger` scene's step ¼,
-//! 0.046 and 0.071. Before the shading gradient was
+//! 0.046 and 0.071; with the coarse levels' unresolved faces lit (`shading.rs`), 0.036 and
+//! 0.068. Before the shading gradient was
 //! blended across the two mip levels and the surface weight made continuous in the mip level,
 //! brain 0.100 and menger 0.098: the finer brick's gradient alone gave the normal, and it
 //! jumped where the finer level changed.
