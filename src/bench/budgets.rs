@@ -14,7 +14,8 @@ pub struct BudgetFailure(pub String);
 /// (Mesa 25.0.7), the largest view of each scene: sphere 0.061 (deep zoom), slab 0.029
 /// (inside), cloud 0.037 (LOD transition), brain 0.021 (inside), `menger` 0.100 (LOD
 /// transition), `default` 0.143 (inside). The `default` scene's LOD-transition view is gated
-/// at 0.30, a regression gate and not the goal: it measures 0.240. There the rays run down
+/// at 0.26, a regression gate and not the goal: it measures 0.240 (0.30 while it measured
+/// 0.290). There the rays run down
 /// the sponge's holes parallel to their walls, and a coarse level's ramp, half a voxel
 /// into each hole, absorbs them where the finest walls let them pass
 /// (`results/menger-investigation.md`, stop 28). Before the coarse levels lit their
@@ -24,7 +25,7 @@ pub struct BudgetFailure(pub String);
 /// was 0.45, then 0.40).
 pub fn quick_budget(scene: &str, view: &str) -> f64 {
     match (scene, view) {
-        ("default", "lod_transition") => 0.30,
+        ("default", "lod_transition") => 0.26,
         _ => 0.15,
     }
 }
