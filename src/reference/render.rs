@@ -102,6 +102,7 @@ pub fn trace_volume(
     visit: impl FnMut(super::raycast::Visit) -> bool,
 ) -> f32 {
     let light = Vec3::from(settings.light_dir).normalize_or_zero();
+    let normal_from_local = v.normal_from_local();
     let mat = VolumeMaterial {
         kind: v.tree.info.kind,
         transfer: v.transfer.as_ref().map(|t| &t.1),
@@ -109,8 +110,8 @@ pub fn trace_volume(
             enabled: settings.shading,
             light,
             view: view_dir,
-            normal_from_local: v.normal_from_local(),
-            faces: if settings.shading { Faces::new(light, view_dir, v.normal_from_local(), lit_depth(&v.tree.info)) } else { Faces::NONE },
+            normal_from_local,
+            faces: if settings.shading { Faces::new(light, view_dir, normal_from_local, lit_depth(&v.tree.info)) } else { Faces::NONE },
         },
         preintegrated: settings.preintegration,
     };
