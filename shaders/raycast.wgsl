@@ -5,6 +5,7 @@
 // src/reference/render.rs::trace_pixel (plus the depth clip, which the CPU scene lacks).
 
 #import gv::traverse::{raycast_volume, LocalRay, Accum, RayStats, Shade}
+#import gv::shading::NO_FACES
 #ifdef GV_NODE_LISTS
 #import gv::traverse::{begin_node_list, node_list}
 #endif
@@ -87,7 +88,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     }
     var acc = Accum(vec3(0.0), 1.0);
     var stats = RayStats(0u, 0u, 0u, 0u, 0u, 0u);
-    let sh = Shade(normalize(params.light_dir), -pr.dir, vec3(1.0, 0.0, 0.0));
+    let sh = Shade(normalize(params.light_dir), -pr.dir, NO_FACES);
 #ifdef GV_EXACT
     let pix = u32(frag.y - view.viewport.y) * u32(view.viewport.z) + u32(frag.x - view.viewport.x);
     let er = exact_rays[pix];

@@ -3,6 +3,7 @@
 // CPU twin: the same rays through src/reference/raycast.rs::raycast_volume.
 
 #import gv::traverse::{raycast_volume, LocalRay, Accum, RayStats, Shade}
+#import gv::shading::NO_FACES
 #import gv::bindings::{params, volumes}
 #import gv::view::{GpuViewParams, pixel_ray, volume_ray}
 
@@ -44,7 +45,7 @@ fn contract(@builtin(global_invocation_id) id: vec3<u32>) {
     let ray = LocalRay(r.table, r.dir, r.t_start, r.t_end, r.t_near, r.slope);
     var acc = Accum(vec3(0.0), 1.0);
     var stats = RayStats(0u, 0u, 0u, 0u, 0u, 0u);
-    let sh = Shade(normalize(params.light_dir), -r.dir, vec3(1.0, 0.0, 0.0));
+    let sh = Shade(normalize(params.light_dir), -r.dir, NO_FACES);
     let t = raycast_volume(r.volume, ray, sh, i, &acc, &stats);
     results[i] = GpuContractResult(acc.colour, acc.transmittance, stats.visited, stats.fetches, stats.samples, stats.cap_hits, t, 0u, 0u, 0u);
 }

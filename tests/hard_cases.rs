@@ -182,7 +182,7 @@ fn h12_gradients_at_brick_borders_follow_the_sphere_normal() {
         centre_bricks += 1;
         let g = brick_gradient(&tree, slot, u.as_vec3(), 3);
         // Material, at the finest level (surface weight 1 wherever the gradient counts).
-        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, 1.0, 1.0, 1.0, || g);
+        let lit = shade(&shading, Vec3::ONE, (1u64 << key.level) as f32, 1.0, 1.0, 0.0, 1.0, || g);
         assert!(g.is_finite() && lit.is_finite(), "{key:?}: gradient {g:?}, lit {lit:?}");
         assert!(g.length() <= 1e-5 * field.sigma0, "{key:?}: gradient {g:?} at the centre");
     }

@@ -18,7 +18,12 @@
 //! ½, where a ray that ends in one sample takes its colour from wherever the step, which
 //! scales with the footprint, puts that sample on a lit rim; at the `menger` scene's step ¼,
 //! 0.046 and 0.071; with the coarse levels' unresolved faces lit (`shading.rs`), 0.036 and
-//! 0.068. Before the shading gradient was
+//! 0.068; with the surface gate and the sponge's ramps crossed at the lattice faces' mean
+//! incidence (`shading.rs`, stop 29), sphere 0.014 and 0.019, slab 0.006 and 0.010, menger
+//! 0.040 and 0.058, cloud and brain unchanged. The gate took most of the slab's dependence on
+//! the LOD away: 199 of its 4096 pixels change by more than 0.01 over the octave (1000
+//! before), so the guard that the sweep shows the LOD at work counts changes over 0.001
+//! (1115 pixels; the other scenes 391–1616). Before the shading gradient was
 //! blended across the two mip levels and the surface weight made continuous in the mip level,
 //! brain 0.100 and menger 0.098: the finer brick's gradient alone gave the normal, and it
 //! jumped where the finer level changed.
@@ -59,6 +64,10 @@ const POP_P99: f32 = 0.05;
 /// fails it.
 const POP_MAX: f32 = 0.08;
 
+/// A pixel whose summed change over the octave exceeds this (linear colour) shows the LOD
+/// at work; the test asks it of one pixel in 20, or the sweep measured nothing.
+const VARYING: f32 = 0.001;
+
 #[test]
 fn lod_switches_do_not_pop() {
     let mut failures = Vec::new();
@@ -67,11 +76,13 @@ fn lod_switches_do_not_pop() {
         let n = p[0].pixels.len();
         let mut step_max: Vec<f32> = (0..n).map(|i| p.windows(2).map(|w| px(&w[0], &w[1], i)).fold(0.0, f32::max)).collect();
         let total: Vec<f32> = (0..n).map(|i| p.windows(2).map(|w| px(&w[0], &w[1], i)).sum()).collect();
-        let varying = total.iter().filter(|&&t| t > 0.01).count();
+        let varying = total.iter().filter(|&&t| t > VARYING).count();
         step_max.sort_by(f32::total_cmp);
         let p99 = step_max[(n - 1) * 99 / 100];
         let max = step_max[n - 1];
-        println!("{name}: largest change between neighbouring biases p99 {p99:.4}, max {max:.4} ({varying} of {n} pixels change by > 0.01 over the octave)");
+        println!(
+            "{name}: largest change between neighbouring biases p99 {p99:.4}, max {max:.4} ({varying} of {n} pixels change by > {VARYING} over the octave)"
+        );
         assert!(varying > n / 20, "{name}: only {varying} pixels change with the LOD: the sweep does not cross a level");
         if !(p99 <= POP_P99) {
             failures.push(format!("{name}: p99 {p99:.4} > {POP_P99}"));

@@ -7,13 +7,16 @@ const DIFFUSE: f32 = 0.75;
 const SPECULAR: f32 = 0.25;
 const SHININESS: f32 = 32.0;
 const MIN_GRADIENT2: f32 = 1e-20;
+// shading.rs `Faces::NONE`: no unresolved faces, ramps met head-on.
+const NO_FACES: vec4<f32> = vec4(1.0, 0.0, 0.0, 1.0);
 
 // `gradient` is per unit of its brick's node, `scale` (N^L) times the per-length one.
 // `depth` turns |gradient| into the one-voxel ramp's optical depth b (`surface_depth`),
 // `rel` is finest voxel / level voxel (`surface_rel`), negative for a scalar sample (s = 1).
-// `fill` is σ/σ_m of a binary volume; `faces` its unresolved faces for this ray
-// (`unresolved_faces`: diffuse, specular, opacity; opacity 0 off).
-fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, depth: f32, rel: f32, fill: f32, faces: vec3<f32>, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
+// `sigma_w` is the sample's optical depth over one voxel of its blend (`voxel_depth`, the
+// surface gate's); `fill` is σ/σ_m of a binary volume; `faces` its unresolved faces for this
+// ray (`unresolved_faces`: diffuse, specular, opacity, mean incidence c̄; opacity 0 off).
+fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, depth: f32, rel: f32, sigma_w: f32, fill: f32, faces: vec4<f32>, normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
     if !enabled {
         return albedo;
     }
@@ -23,7 +26,8 @@ fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, dept
     if !(g2 * (scale * scale) > MIN_GRADIENT2) {
         return albedo * ((1.0 - u0) + u0 * faces.x) + vec3(u0 * SPECULAR * faces.y);
     }
-    let s = surface_weight(length(gradient) * depth, rel);
+    let b = length(gradient) * depth;
+    let s = surface_weight(b / faces.w, rel) * surface_gate(b, sigma_w, rel);
     let u = u0 * (1.0 - s);
     let nrm = -g * inverseSqrt(g2);
     let diffuse = max(dot(nrm, light), 0.0);
@@ -37,11 +41,11 @@ fn shade(enabled: bool, albedo: vec3<f32>, gradient: vec3<f32>, scale: f32, dept
 }
 
 // shading.rs `Faces::new`: the lattice's axis faces that face the eye, weighted by projected
-// area: (mean ambient + diffuse·n·l, mean specular, 1 − e^{−lit_depth/c̄}); (1, 0, 0) when
-// lit_depth is 0.
-fn unresolved_faces(normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>, lit_depth: f32) -> vec3<f32> {
+// area: (mean ambient + diffuse·n·l, mean specular, 1 − e^{−lit_depth/c̄}, c̄); (1, 0, 0, 1)
+// when lit_depth is 0.
+fn unresolved_faces(normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3<f32>, lit_depth: f32) -> vec4<f32> {
     if !(lit_depth > 0.0) {
-        return vec3(1.0, 0.0, 0.0);
+        return NO_FACES;
     }
     let hv = light + view;
     let hl = dot(hv, hv);
@@ -71,9 +75,9 @@ fn unresolved_faces(normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3
         }
     }
     if !(incidence > 0.0) {
-        return vec3(1.0, 0.0, 0.0);
+        return NO_FACES;
     }
-    return vec3(diffuse / area, specular / area, one_minus_exp(lit_depth * area / incidence));
+    return vec4(diffuse / area, specular / area, one_minus_exp(lit_depth * area / incidence), incidence / area);
 }
 
 // shading.rs `unresolved_share`: min(1, (1 − φ)/φ)·opacity on a coarse level (0 ≤ rel < 1).
@@ -92,15 +96,46 @@ fn one_minus_exp(x: f32) -> f32 {
     return 1.0 - exp(-x);
 }
 
-// s = (1 − e^{−b·rel}) / (1 − e^{−b}); 1 when rel < 0 (scalar), rel where b underflows.
+// s = (1 − e^{−b·rel}) / (1 − e^{−G·b}), G = gated_share(rel); 1 when rel < 0 (scalar),
+// rel/G where b underflows.
 fn surface_weight(b: f32, rel: f32) -> f32 {
     if rel < 0.0 {
         return 1.0;
     }
+    let g = gated_share(rel);
     if !(b > 0.0) {
-        return rel;
+        return min(rel / g, 1.0);
     }
-    return min(one_minus_exp(b * rel) / one_minus_exp(b), 1.0);
+    return min(one_minus_exp(b * rel) / one_minus_exp(b * g), 1.0);
+}
+
+// shading.rs `gated_share`: G = ¾(½ + rel) up to rel = ½, (1 + rel)/2 above, 1 from rel = 1.
+fn gated_share(rel: f32) -> f32 {
+    if rel >= 1.0 {
+        return 1.0;
+    }
+    if rel <= 0.5 {
+        return 0.75 * (0.5 + max(rel, 0.0));
+    }
+    return 0.5 * (1.0 + rel);
+}
+
+// shading.rs `surface_gate`: min(1, ρ/ρ_ℓ) on a coarse level (0 ≤ rel < 1; 1 elsewhere and
+// where sigma_w is not positive), ρ = b/(σ·w), ρ_ℓ = (1 − rel)/min(1, ½ + rel).
+fn surface_gate(b: f32, sigma_w: f32, rel: f32) -> f32 {
+    if !(rel >= 0.0 && rel < 1.0) || !(sigma_w > 0.0) {
+        return 1.0;
+    }
+    let rho_l = (1.0 - rel) / min(0.5 + rel, 1.0);
+    return min(b / (sigma_w * rho_l), 1.0);
+}
+
+// shading.rs `voxel_depth`: σ·w with w = ℓ/rel, ℓ = finest_inv/m; 0 where rel ≤ 0.
+fn voxel_depth(sigma: f32, finest_inv: f32, m: u32, rel: f32) -> f32 {
+    if rel > 0.0 {
+        return sigma * finest_inv / (f32(m) * rel);
+    }
+    return 0.0;
 }
 
 // ℓ/w of a level of scale `scale`: min(1, scale·finest_inv), 1 when scale-free (finest_inv 0).

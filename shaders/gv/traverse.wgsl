@@ -12,7 +12,7 @@
 #import gv::addressing::child_index
 #import gv::brick::{BrickPacking, atlas_uvw, slot_texel}
 #import gv::bindings::{params, nodes, volumes, atlas, atlas_sampler, origins, GpuVolume, OriginLevel}
-#import gv::shading::{shade, surface_rel, surface_terms, unresolved_faces}
+#import gv::shading::{shade, surface_rel, surface_terms, unresolved_faces, voxel_depth}
 #import gv::transfer::segment
 #ifdef GV_FEEDBACK
 #import gv::marks::{MARK_BLOCK, mark_layout, mark_virtual}
@@ -309,8 +309,8 @@ struct Shade {
     light: vec3<f32>,
     view: vec3<f32>,
     // A binary volume's unresolved faces for this ray (shading.wgsl `unresolved_faces`),
-    // set per volume by raycast_volume; (1, 0, 0) off.
-    faces: vec3<f32>,
+    // set per volume by raycast_volume; NO_FACES (1, 0, 0, 1) off.
+    faces: vec4<f32>,
 }
 
 // raycast.rs `integrate_constant`: one colour over the segment, the unresolved faces' light
@@ -327,7 +327,7 @@ fn integrate_constant(vol: GpuVolume, v: vec4<f32>, len: f32, rel: f32, sh: Shad
             return;
         }
         alpha = 1.0 - exp(-sigma * len);
-        c = shade(params.shading != 0u, v.xyz / sigma, vec3(0.0), 1.0, 0.0, rel, sigma / vol.sigma_scale, sh.faces, vol.normal_from_local, sh.light, sh.view) * alpha;
+        c = shade(params.shading != 0u, v.xyz / sigma, vec3(0.0), 1.0, 0.0, rel, 0.0, sigma / vol.sigma_scale, sh.faces, vol.normal_from_local, sh.light, sh.view) * alpha;
     } else {
         let s = segment(vol.tf_offset, v.x, v.x, len);
         c = s.xyz;
@@ -384,7 +384,8 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
                 g = gradient(vol, ms, ray.dir, tm, 3u);
             }
             let terms = surface_terms(vol.finest_inv, ms.entry.scale, vol.n, vol.m, vol.scale_free != 0u, ms.w);
-            c = shade(shading, albedo, g, ms.entry.scale, terms.x, terms.y, sigma / vol.sigma_scale, sh.faces, vol.normal_from_local, sh.light, sh.view) * alpha;
+            let sigma_w = voxel_depth(sigma, vol.finest_inv, vol.m, terms.y);
+            c = shade(shading, albedo, g, ms.entry.scale, terms.x, terms.y, sigma_w, sigma / vol.sigma_scale, sh.faces, vol.normal_from_local, sh.light, sh.view) * alpha;
         } else if params.preintegration == 0u {
             // Post-classification: the midpoint's value over the whole step.
             let mm = sample_mip(vol, q0, q1, q2, ray.dir, tm, mip_level(vol.n, vol.m, ray.slope * max(tm, ray.t_near)), mip, 0u);
@@ -395,7 +396,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading && any(seg != vec4(0.0)) {
                 g = gradient(vol, mm, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, 0.0, -1.0, 0.0, sh.faces, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mm.entry.scale, 0.0, -1.0, 0.0, 0.0, sh.faces, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         } else {
             if !have_front {
@@ -411,7 +412,7 @@ fn march_brick(vol: GpuVolume, ray: LocalRay, q0: QueueEntry, q1: QueueEntry, q2
             if shading && any(seg != vec4(0.0)) {
                 g = gradient(vol, mb, ray.dir, tm, 0u);
             }
-            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, 0.0, -1.0, 0.0, sh.faces, vol.normal_from_local, sh.light, sh.view);
+            c = seg.xyz * shade(shading, vec3(1.0), g, mb.entry.scale, 0.0, -1.0, 0.0, 0.0, sh.faces, vol.normal_from_local, sh.light, sh.view);
             alpha = seg.w;
         }
         (*acc).colour += (*acc).transmittance * c;

@@ -125,7 +125,7 @@ fn oracle_volume_in(
         // The finest field: its voxel is ℓ, so a material sample's surface weight is 1
         // wherever it has a gradient (scalar: 1 by definition).
         let rel = if info.kind == VoxelKind::Material { 1.0 } else { -1.0 };
-        let lit = shade(shade_p, albedo.as_vec3(), 1.0, (voxel * voxel) as f32, rel, 1.0, || grad(p).as_vec3()).as_dvec3();
+        let lit = shade(shade_p, albedo.as_vec3(), 1.0, (voxel * voxel) as f32, rel, 0.0, 1.0, || grad(p).as_vec3()).as_dvec3();
         acc.0 += acc.1 * alpha * lit;
         acc.1 *= 1.0 - alpha;
     }

@@ -29,7 +29,7 @@
 use bevy::math::{DVec3, Vec3};
 
 use super::origin::{DELTA_LIMIT, DESCENT_DELTA, ORIGIN_LEVELS, OriginLevel, child_delta, origin_table};
-use super::shading::{ShadeParams, finest_inv, shade, surface_rel, surface_terms};
+use super::shading::{ShadeParams, finest_inv, shade, surface_rel, surface_terms, voxel_depth};
 use super::transfer::PreIntegratedTable;
 use crate::structure::addressing::{child_index, digit};
 use crate::structure::node::{BLUR_ALL, BLUR_RIM};
@@ -361,7 +361,7 @@ fn integrate_constant(mat: &VolumeMaterial, v: Voxel, len: f32, rel: f32, sigma_
                 return;
             }
             let alpha = 1.0 - (-sigma * len).exp();
-            let albedo = shade(&mat.shade, Vec3::new(v[0], v[1], v[2]) / sigma, 1.0, 0.0, rel, sigma / sigma_scale, || Vec3::ZERO);
+            let albedo = shade(&mat.shade, Vec3::new(v[0], v[1], v[2]) / sigma, 1.0, 0.0, rel, 0.0, sigma / sigma_scale, || Vec3::ZERO);
             (albedo * alpha, alpha)
         }
         VoxelKind::Scalar => match mat.transfer {
@@ -511,7 +511,8 @@ fn march_brick(
                 let alpha = 1.0 - (-sigma * dt).exp();
                 let albedo = Vec3::new(v[0], v[1], v[2]) / sigma;
                 let (depth, rel) = surface_terms(finest, e.entry.scale, n, m, tree.info.scale_free, e.w);
-                let lit = shade(&mat.shade, albedo, e.entry.scale, depth, rel, sigma / tree.info.sigma_scale, || gradient(tree, &e, ray.dir, tm, 3));
+                let sigma_w = voxel_depth(sigma, finest, m, rel);
+                let lit = shade(&mat.shade, albedo, e.entry.scale, depth, rel, sigma_w, sigma / tree.info.sigma_scale, || gradient(tree, &e, ray.dir, tm, 3));
                 (lit * alpha, alpha)
             }
             VoxelKind::Scalar => {
@@ -525,7 +526,7 @@ fn march_brick(
                     let lit = if transparent(c, alpha) {
                         Vec3::ONE
                     } else {
-                        shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, 0.0, || gradient(tree, &e, ray.dir, tm, 0))
+                        shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, 0.0, 0.0, || gradient(tree, &e, ray.dir, tm, 0))
                     };
                     acc.colour += acc.transmittance * Vec3::from(c) * lit;
                     acc.transmittance *= 1.0 - alpha;
@@ -546,7 +547,7 @@ fn march_brick(
                 let lit = if transparent(c, alpha) {
                     Vec3::ONE
                 } else {
-                    shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, 0.0, || gradient(tree, &e, ray.dir, tm, 0))
+                    shade(&mat.shade, Vec3::ONE, e.entry.scale, 0.0, -1.0, 0.0, 0.0, || gradient(tree, &e, ray.dir, tm, 0))
                 };
                 (Vec3::from(c) * lit, alpha)
             }

@@ -28,8 +28,31 @@
 //! finest data has too: there `rel = 1` and `s = 1` wherever the gradient counts, as in the
 //! finest data (treating a cloud's coarse gradient as a filtered step left it unlit: RMSE
 //! 0.085 against the oracle instead of 0.023). Scalar volumes have no extinction to measure
-//! a ramp in (a transfer function classifies them): their samples are lit fully (`s = 1`). Where `|∇σ|` is tiny the sample is unlit (the guard also keeps the
-//! normalisation finite, testing.md H12).
+//! a ramp in (a transfer function classifies them): their samples are lit fully (`s = 1`).
+//! Where `|∇σ|` is tiny the sample is unlit (the guard also keeps the normalisation finite,
+//! testing.md H12).
+//!
+//! **The surface gate.** A coarse level's gradient reaches past its ramp: the shading's
+//! central difference of ½ voxel sees the ramp from half a voxel into the plateau, where
+//! the density is the solid's and `b` is small. As a thin ramp that sample was lit by
+//! `s → rel`. But the finest data's gradient ends one finest voxel `ℓ` past the step (its
+//! ramp ℓ wide, the difference's ½ℓ), and a coarse ramp puts the step half-way up: every
+//! sample more than `ℓ` past it lies where the finest data is unlit solid. A ray that never
+//! crosses the step sees nothing else: one entering a wall through the volume's clipped box
+//! face, or running down a wall. So on the sponge's outer faces, whose smallest holes are one
+//! voxel wide at level 2 and put every solid voxel in some hole's reach, the whole face was
+//! lit at `rel`, grey where the truth shows the unlit solid (`results/menger-investigation.md`,
+//! stop 29). The position past the step is known from the lattice: with the difference of
+//! ½ voxel, `ρ = |∇σ|·w/σ = b/(σ·w)` is `1 + w/2x` on the ramp's empty half (`x` from its
+//! foot, ≥ 2), `(3/2 − x/w)/min(1, x/w)` past its middle (the step), 0 where the difference
+//! leaves the ramp. One finest voxel past the step (`x = w(½ + rel)`) it is
+//!
+//! `ρ_ℓ = (1 − rel) / min(1, ½ + rel)`,
+//!
+//! and a sample is lit by `s·min(1, ρ/ρ_ℓ)` ([`surface_gate`]): all of `s` up to `ℓ` past
+//! the step, falling to 0 where the coarse gradient is the difference's alone. `ρ_ℓ = 0` at
+//! `rel = 1`, so the finest level is gated nowhere and lit as the oracles light it; the
+//! unit test checks `ρ_ℓ` against the lattice's own ramp and difference.
 //!
 //! **Unresolved faces** ([`VolumeInfo::binary`]: the Menger sponge). A coarse level of a
 //! binary medium (solid `σ_m` or empty at the finest level) holds its voxel's solid *fill*
@@ -49,6 +72,16 @@
 //! - The faces are the lattice's, axis-aligned ([`Faces`]): the three that face the eye,
 //!   weighted by their projected area `|n_i·v|`, lit by their mean `ambient + diffuse·n·l`
 //!   and specular, met at the mean incidence `c̄ = Σ|n_i·v|² / Σ|n_i·v|`.
+//!
+//! A binary volume's resolved faces are the lattice's too, so its ramps are crossed at the
+//! same `c̄`: along the ray a ramp of normal depth `b` is `b/c̄` deep, and the finest voxel's
+//! lit layer `b·rel/c̄`, so `s = surface_weight(b/c̄, rel)`. A tunnel's walls, met at grazing
+//! incidence, are lit as deep as the finest voxels light them, not as a face met head-on
+//! `c̄` is per ray, so it adds no noise: the sample's own normal, whose direction is noise
+//! where the blended gradient is weak, needed a floor on its incidence (¼: popping's largest
+//! change 0.075 against `c̄`'s 0.058, and the overviews 0.01–0.02 FLIP worse), and the
+//! lattice axis nearest that normal still jumped (0.124). Every other volume's ramps are met
+//! head-on (`c̄ = 1`, [`Faces::NONE`]), as before.
 //!
 //! `u` is a closure with no fitted constant, and it is per sample: constant nodes and
 //! bricks, every level, the same. It depends on the level only through `rel < 1`, so the
@@ -85,10 +118,13 @@ pub struct Faces {
     pub specular: f32,
     /// `1 − e^{−σ_m·ℓ/c̄}`: one finest voxel at the faces' mean incidence.
     pub opacity: f32,
+    /// `c̄ = Σ|n_i·v|² / Σ|n_i·v|`, the faces' mean incidence: a coarse ramp of the lattice is
+    /// crossed at it ([`surface_weight`] takes `b/c̄`). 1 (head-on) for [`Faces::NONE`].
+    pub incidence: f32,
 }
 
 impl Faces {
-    pub const NONE: Faces = Faces { diffuse: 1.0, specular: 0.0, opacity: 0.0 };
+    pub const NONE: Faces = Faces { diffuse: 1.0, specular: 0.0, opacity: 0.0, incidence: 1.0 };
 
     /// The faces of a volume whose finest voxel has optical depth `lit_depth` ([`lit_depth`];
     /// 0: [`Faces::NONE`]) under `light` and `view` (world, unit).
@@ -116,7 +152,7 @@ impl Faces {
         if !(incidence > 0.0) {
             return Faces::NONE;
         }
-        Faces { diffuse: diffuse / area, specular: specular / area, opacity: one_minus_exp(lit_depth * area / incidence) }
+        Faces { diffuse: diffuse / area, specular: specular / area, opacity: one_minus_exp(lit_depth * area / incidence), incidence: incidence / area }
     }
 }
 
@@ -146,9 +182,11 @@ pub const MIN_GRADIENT2: f32 = 1e-20;
 /// deep levels the per-length gradient's square would overflow f32 (an overflowing
 /// `g2·scale²` still compares as large). `depth` turns `|gradient|` into the ramp's optical
 /// depth `b` ([`surface_depth`]); `rel` is `ℓ/w` ([`surface_rel`]), negative for a scalar
-/// sample (`s = 1`); `fill` is `σ/σ_m`, the solid's fill of a binary volume's voxel (read only
-/// where `p.faces` is on, [`unresolved_share`]).
-pub fn shade(p: &ShadeParams, albedo: Vec3, scale: f32, depth: f32, rel: f32, fill: f32, gradient: impl FnOnce() -> Vec3) -> Vec3 {
+/// sample (`s = 1`); `sigma_w` is the sample's optical depth over one voxel of its blend,
+/// `σ·w` ([`surface_gate`]; read only where `0 ≤ rel < 1`); `fill` is `σ/σ_m`, the solid's
+/// fill of a binary volume's voxel (read only where `p.faces` is on, [`unresolved_share`]).
+#[allow(clippy::too_many_arguments)]
+pub fn shade(p: &ShadeParams, albedo: Vec3, scale: f32, depth: f32, rel: f32, sigma_w: f32, fill: f32, gradient: impl FnOnce() -> Vec3) -> Vec3 {
     if !p.enabled {
         return albedo;
     }
@@ -160,7 +198,8 @@ pub fn shade(p: &ShadeParams, albedo: Vec3, scale: f32, depth: f32, rel: f32, fi
     if !(g2 * (scale * scale) > MIN_GRADIENT2) {
         return albedo * ((1.0 - u) + u * f.diffuse) + Vec3::splat(u * SPECULAR * f.specular);
     }
-    let s = surface_weight(local.length() * depth, rel);
+    let b = local.length() * depth;
+    let s = surface_weight(b / f.incidence, rel) * surface_gate(b, sigma_w, rel);
     let u = u * (1.0 - s);
     let nrm = -g / g2.sqrt();
     let diffuse = nrm.dot(p.light).max(0.0);
@@ -174,17 +213,52 @@ pub fn one_minus_exp(x: f32) -> f32 {
     if x < 1e-3 { x - 0.5 * x * x } else { 1.0 - (-x).exp() }
 }
 
-/// The surface weight `s = (1 − e^{−b·rel}) / (1 − e^{−b})` of a ramp of optical depth `b`
-/// whose finest zone is `rel` of it; 1 for a scalar sample (`rel < 0`), `rel` where `b`
-/// underflows (the thin limit).
+/// The surface weight `s = (1 − e^{−b·rel}) / (1 − e^{−G·b})` of a ramp of optical depth `b`
+/// whose finest zone is `rel` of it and whose [`surface_gate`] passes `G = gated_share(rel)`
+/// of it; 1 for a scalar sample (`rel < 0`), `rel/G` where `b` underflows (the thin limit).
 pub fn surface_weight(b: f32, rel: f32) -> f32 {
     if rel < 0.0 {
         return 1.0;
     }
+    let g = gated_share(rel);
     if !(b > 0.0) {
-        return rel;
+        return (rel / g).min(1.0);
     }
-    (one_minus_exp(b * rel) / one_minus_exp(b)).min(1.0)
+    (one_minus_exp(b * rel) / one_minus_exp(b * g)).min(1.0)
+}
+
+/// `G`, the share of a coarse ramp's optical depth `b` (the ramp and the plateau its
+/// gradient reaches, [`surface_gate`]) that the gate passes, weighted by the gate:
+/// `∫ min(1, ρ/ρ_ℓ)·σ / ∫ σ` over the lattice's profile, `¾(½ + rel)` up to `rel = ½` and
+/// `(1 + rel)/2` above; 1 on the finest level. It keeps a crossing ray's lit light the
+/// finest data's, `1 − e^{−b·rel}`, where the gate takes the plateau's light away.
+pub fn gated_share(rel: f32) -> f32 {
+    if rel >= 1.0 {
+        1.0
+    } else if rel <= 0.5 {
+        0.75 * (0.5 + rel.max(0.0))
+    } else {
+        0.5 * (1.0 + rel)
+    }
+}
+
+/// The surface gate `min(1, ρ/ρ_ℓ)` of a sample on a coarse level (`0 ≤ rel < 1`; 1
+/// elsewhere, and where `sigma_w` is not positive): `ρ = b/(σ·w)` is the density's change over
+/// one voxel relative to the density, and `ρ_ℓ = (1 − rel)/min(1, ½ + rel)` its value one
+/// finest voxel `ℓ` past the step, where the finest data's gradient ends (module docs).
+pub fn surface_gate(b: f32, sigma_w: f32, rel: f32) -> f32 {
+    if !(0.0..1.0).contains(&rel) || !(sigma_w > 0.0) {
+        return 1.0;
+    }
+    let rho_l = (1.0 - rel) / (0.5 + rel).min(1.0);
+    (b / (sigma_w * rho_l)).min(1.0)
+}
+
+/// `σ·w`, the optical depth over one voxel `w = ℓ/rel` of a sample of density `sigma` at
+/// `rel` in a volume whose finest voxel is `ℓ = finest_inv/m`: [`shade`]'s `sigma_w`; 0 where
+/// `rel` is not positive.
+pub fn voxel_depth(sigma: f32, finest_inv: f32, m: u32, rel: f32) -> f32 {
+    if rel > 0.0 { sigma * finest_inv / (m as f32 * rel) } else { 0.0 }
 }
 
 /// `N^-max_level`, the root's scale relative to the finest level's, for a volume of
@@ -229,7 +303,7 @@ mod tests {
 
     /// The faces' terms against an f64 evaluation of their definition: the three axis faces
     /// that face the eye, weighted by `|n·v|`.
-    fn faces_f64(light: Vec3, view: Vec3, lit_depth: f64) -> (f64, f64, f64) {
+    fn faces_f64(light: Vec3, view: Vec3, lit_depth: f64) -> (f64, f64, f64, f64) {
         let (l, v) = (light.as_dvec3(), view.as_dvec3());
         let h = (l + v).normalize();
         let (mut area, mut inc, mut dif, mut spec) = (0.0, 0.0, 0.0, 0.0);
@@ -243,7 +317,7 @@ mod tests {
             dif += w * (AMBIENT as f64 + DIFFUSE as f64 * d);
             spec += w * if d > 0.0 { n.dot(h).max(0.0).powf(SHININESS as f64) } else { 0.0 };
         }
-        (dif / area, spec / area, 1.0 - (-lit_depth * area / inc).exp())
+        (dif / area, spec / area, 1.0 - (-lit_depth * area / inc).exp(), inc / area)
     }
 
     #[test]
@@ -251,15 +325,19 @@ mod tests {
         let light = Vec3::new(0.4, 0.8, 0.5).normalize();
         for view in [Vec3::Z, -Vec3::X, Vec3::new(1.0, 1.0, 1.0).normalize(), Vec3::new(-0.3, 0.9, -0.2).normalize()] {
             let f = Faces::new(light, view, Mat3::IDENTITY, 0.82);
-            let (d, s, o) = faces_f64(light, view, 0.82);
+            let (d, s, o, c) = faces_f64(light, view, 0.82);
             assert!(
-                (f.diffuse as f64 - d).abs() < 1e-6 && (f.specular as f64 - s).abs() < 1e-5 && (f.opacity as f64 - o).abs() < 1e-6,
-                "{view}: {f:?} vs ({d}, {s}, {o})"
+                (f.diffuse as f64 - d).abs() < 1e-6
+                    && (f.specular as f64 - s).abs() < 1e-5
+                    && (f.opacity as f64 - o).abs() < 1e-6
+                    && (f.incidence as f64 - c).abs() < 1e-6,
+                "{view}: {f:?} vs ({d}, {s}, {o}, {c})"
             );
         }
         // Head-on, one face at incidence 1: one finest voxel's opacity.
         let f = Faces::new(light, Vec3::Z, Mat3::IDENTITY, 0.82);
         assert!((f.opacity - (1.0 - (-0.82f32).exp())).abs() < 1e-6);
+        assert_eq!(f.incidence, 1.0);
         assert_eq!(Faces::new(light, Vec3::Z, Mat3::IDENTITY, 0.0), Faces::NONE);
     }
 
@@ -278,7 +356,7 @@ mod tests {
 
     /// Without faces (every volume but a binary one) the model is the surface weight's alone,
     /// to the bit; with them, a homogeneous sample takes `u` of the faces' light, and a lit
-    /// ramp only `u·(1 − s)`.
+    /// ramp, crossed at the faces' mean incidence, only `u·(1 − s)`.
     #[test]
     fn faces_light_only_what_the_surface_weight_leaves() {
         let albedo = Vec3::new(0.85, 0.8, 0.7);
@@ -291,18 +369,72 @@ mod tests {
         let d = nrm.dot(plain.light).max(0.0);
         let spec = nrm.dot((plain.light + view).normalize()).max(0.0).powf(SHININESS);
         let old = albedo * ((1.0 - s) + s * (AMBIENT + DIFFUSE * d)) + Vec3::splat(s * SPECULAR * spec);
-        assert_eq!(shade(&plain, albedo, 1.0, 0.5, rel, 0.5, || g), old);
-        assert_eq!(shade(&plain, albedo, 1.0, 0.5, rel, 0.5, || Vec3::ZERO), albedo);
+        assert_eq!(shade(&plain, albedo, 1.0, 0.5, rel, 0.0, 0.5, || g), old);
+        assert_eq!(shade(&plain, albedo, 1.0, 0.5, rel, 0.0, 0.5, || Vec3::ZERO), albedo);
 
         let faces = Faces::new(plain.light, view, Mat3::IDENTITY, 0.82);
         let lit = params(view, faces);
         let u = unresolved_share(faces.opacity, 0.5, rel);
         let flat = albedo * ((1.0 - u) + u * faces.diffuse) + Vec3::splat(u * SPECULAR * faces.specular);
-        assert!((shade(&lit, albedo, 1.0, 0.5, rel, 0.5, || Vec3::ZERO) - flat).abs().max_element() < 1e-6);
+        assert!((shade(&lit, albedo, 1.0, 0.5, rel, 0.0, 0.5, || Vec3::ZERO) - flat).abs().max_element() < 1e-6);
+        // The lattice's ramp is crossed at the faces' mean incidence.
+        let s = surface_weight(b / faces.incidence, rel);
         let u = u * (1.0 - s);
-        let ramp = old + albedo * u * (faces.diffuse - 1.0) + Vec3::splat(u * SPECULAR * faces.specular);
-        assert!((shade(&lit, albedo, 1.0, 0.5, rel, 0.5, || g) - ramp).abs().max_element() < 1e-6);
+        let ramp =
+            albedo * ((1.0 - s - u) + s * (AMBIENT + DIFFUSE * d) + u * faces.diffuse) + Vec3::splat(s * SPECULAR * spec + u * SPECULAR * faces.specular);
+        assert!((shade(&lit, albedo, 1.0, 0.5, rel, 0.0, 0.5, || g) - ramp).abs().max_element() < 1e-6);
         // The finest level is lit as the oracles light it.
-        assert_eq!(shade(&lit, albedo, 1.0, 0.5, 1.0, 0.5, || g), shade(&plain, albedo, 1.0, 0.5, 1.0, 0.5, || g));
+        assert_eq!(shade(&lit, albedo, 1.0, 0.5, 1.0, 0.0, 0.5, || g), shade(&plain, albedo, 1.0, 0.5, 1.0, 0.0, 0.5, || g));
+    }
+
+    /// The gate's `ρ_ℓ` against its derivation, on the lattice itself: a step of the finest
+    /// data held by a level of voxel `w` as the bricks hold it (voxel values 0 and σ_m, linear
+    /// between centres: a ramp one voxel wide), its gradient the shading's central difference
+    /// of ½ voxel. The finest data's gradient (its ramp ℓ wide and the difference's ½ℓ) ends
+    /// ℓ past the step, which lies half-way up the ramp. So the gate must be 1 on the whole
+    /// ramp's empty side and up to ℓ past the step, and fall below 1 beyond it, to 0 where
+    /// the difference leaves the ramp. At `rel = 1` (the finest level) it is 1 everywhere.
+    #[test]
+    fn surface_gate_ends_where_the_finest_gradient_ends() {
+        let (sigma_m, w) = (600.0f64, 1.0f64);
+        // Voxel centres at 0 (empty) and w (solid); empty below, solid above.
+        let field = |x: f64| sigma_m * (x / w).clamp(0.0, 1.0);
+        let grad = |x: f64| (field(x + 0.5 * w) - field(x - 0.5 * w)) / w;
+        for rel in [0.05f32, 1.0 / 9.0, 0.2, 1.0 / 3.0, 0.5, 0.7, 0.9] {
+            let edge = 0.5 * w + rel as f64 * w; // ℓ past the step
+            for i in 1..300 {
+                let x = 1.5 * w * i as f64 / 300.0;
+                let (sigma, b) = (field(x), grad(x) * w * w);
+                let g = surface_gate(b as f32, (sigma * w) as f32, rel);
+                if x <= edge - 1e-9 {
+                    assert!(g >= 1.0 - 1e-5, "rel {rel}: x {x:.3} before the edge {edge:.3}: gate {g}");
+                } else if x >= edge + 1e-3 && x < 1.5 * w {
+                    assert!(g < 1.0 && g > 0.0, "rel {rel}: x {x:.3} past the edge {edge:.3}: gate {g}");
+                }
+            }
+        }
+        // G, the gated share of the ramp's depth, against the same profile integrated.
+        for rel in [0.05f32, 1.0 / 9.0, 0.2, 1.0 / 3.0, 0.5, 0.7, 0.9, 1.0] {
+            let k = 30000;
+            let (mut gated, mut all) = (0.0f64, 0.0f64);
+            for i in 0..k {
+                let x = 1.5 * w * (i as f64 + 0.5) / k as f64;
+                let (sigma, b) = (field(x), grad(x) * w * w);
+                gated += surface_gate(b as f32, (sigma * w) as f32, rel) as f64 * sigma;
+                all += sigma;
+            }
+            let g = gated / all;
+            assert!((gated_share(rel) as f64 - g).abs() < 1e-4, "rel {rel}: G {} against the profile's {g}", gated_share(rel));
+        }
+        // So a crossing ray's lit light is the finest data's in the thin limit: rel·b.
+        assert!((surface_weight(1e-6, 1.0 / 3.0) * gated_share(1.0 / 3.0) - 1.0 / 3.0).abs() < 1e-4);
+        assert_eq!(surface_weight(5.0, 1.0), 1.0, "finest level");
+        assert_eq!(surface_gate(0.01, 600.0, 1.0), 1.0, "finest level");
+        assert_eq!(surface_gate(0.01, 600.0, -1.0), 1.0, "scalar sample");
+        assert_eq!(surface_gate(0.01, 0.0, 0.5), 1.0, "no density");
+        // One voxel's depth through the helper: the sponge's level 2 (N = 3, M = 27, 4
+        // levels: ℓ = 1/729, rel 1/3) has w = 1/243.
+        assert!((voxel_depth(600.0, 1.0 / 27.0, 27, 1.0 / 3.0) - 600.0 / 243.0).abs() < 1e-4);
+        assert_eq!(voxel_depth(600.0, 1.0 / 27.0, 27, -1.0), 0.0);
     }
 }
