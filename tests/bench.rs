@@ -105,16 +105,9 @@ fn resident_set_follows_touched_memory() {
 #[test]
 fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
     use gigavoxels::bench::metrics::ImageError;
-    use gigavoxels::bench::{Row, SceneResult, TWIN_MARGIN, check_budgets, matched_floor, quick_budget};
+    use gigavoxels::bench::{QUICK_BUDGET, Row, SceneResult, TWIN_MARGIN, check_budgets, matched_floor};
     for name in gigavoxels::bench::SCENES {
         assert!(matched_floor(name) > 10.0, "{name}");
-        for view in VIEW_NAMES {
-            assert!(quick_budget(name, view) <= 0.3, "{name}/{view}");
-            // Issue 14: 0.15 against the area reference; only the default scene's LOD
-            // transition, where rays run down the sponge's holes, is not there yet.
-            let hard = matches!((*name, *view), ("default", "lod_transition"));
-            assert!(hard || quick_budget(name, view) == 0.15, "{name}/{view}");
-        }
     }
     let row = |renderer: &str, flip: f64, psnr: f64| Row {
         scene: "sphere".into(),
@@ -134,7 +127,10 @@ fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
         let f = check_budgets(&result(gv));
         assert!(f.len() == 1 && f[0].0.contains(what), "expected one failure about {what}: {f:?}");
     };
-    fails(row("gigavoxels", 0.16, floor + 1.0), "area reference");
+    // Issue 14: at most 0.15 against the area reference, at every view of every scene.
+    assert!(check_budgets(&result(row("gigavoxels", 0.15, floor + 1.0))).is_empty());
+    fails(row("gigavoxels", 0.1501, floor + 1.0), "area reference");
+    assert_eq!(QUICK_BUDGET, 0.15);
     fails(row("gigavoxels", 0.1, floor - 0.1), "matched reference");
     fails(row("gigavoxels", 0.1, f64::NAN), "matched reference");
     fails(Row { converged: false, ..row("gigavoxels", 0.1, floor + 1.0) }, "did not converge");

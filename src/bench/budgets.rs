@@ -10,40 +10,34 @@ use super::SceneResult;
 pub struct BudgetFailure(pub String);
 
 /// The CI error budget of a quick-mode view at 96², FLIP mean against the *area*
-/// reference: 0.15 at every view of every scene (issue 14) but one. Measured on llvmpipe
-/// (Mesa 25.0.7), the largest view of each scene: sphere 0.061 (deep zoom), slab 0.029
-/// (inside), cloud 0.037 (LOD transition), brain 0.021 (inside), `menger` 0.100 (LOD
-/// transition), `default` 0.143 (inside). The `default` scene's LOD-transition view is gated
-/// at 0.26, a regression gate and not the goal: it measures 0.240 (0.30 while it measured
-/// 0.290). There the rays run down
-/// the sponge's holes parallel to their walls, and a coarse level's ramp, half a voxel
-/// into each hole, absorbs them where the finest walls let them pass
-/// (`results/menger-investigation.md`, stop 28). Before the coarse levels lit their
-/// unresolved faces (stop 28) the two inside views were gated at 0.30 too (`default` 0.239,
-/// `menger` 0.213); before the sponge's smallest cubes became 3 voxels and the truth's
-/// gradient the filter of its hard steps, every view of both scenes was gated at 0.35 (it
-/// was 0.45, then 0.40).
-pub fn quick_budget(scene: &str, view: &str) -> f64 {
-    match (scene, view) {
-        ("default", "lod_transition") => 0.26,
-        _ => 0.15,
-    }
-}
+/// reference: 0.15 at every view of every scene (issue 14). Measured on llvmpipe (Mesa
+/// 25.0.7), the largest view of each scene: sphere 0.061 (deep zoom), slab 0.029 (inside),
+/// cloud 0.037 (LOD transition), brain 0.021 (inside), `menger` 0.099 (inside), `default`
+/// 0.142 (inside). The `default` scene's LOD-transition view, 0.121, was gated at 0.26 (and
+/// 0.30) until the coarse levels stopped lighting the plateau their gradient reaches past a
+/// ramp and the sponge's ramps were crossed at its faces' incidence (stop 29,
+/// `src/reference/shading.rs`): 0.240 before. Before the coarse levels lit their unresolved
+/// faces (stop 28) the two inside views were gated at 0.30 too (`default` 0.239, `menger`
+/// 0.213); before the sponge's smallest cubes became 3 voxels and the truth's gradient the
+/// filter of its hard steps, every view of both scenes was gated at 0.35 (it was 0.45, then
+/// 0.40).
+pub const QUICK_BUDGET: f64 = 0.15;
 
 /// The quick mode's floor on every converged view's PSNR against the *matched* reference
 /// (the engine's own error), dB: 1.5 dB under the smallest view measured at 96² on
-/// llvmpipe (sphere 34.4, slab 50.2, cloud 35.4, brain 38.0, menger 22.8, default 20.4; the
+/// llvmpipe (sphere 35.8, slab 50.5, cloud 35.4, brain 38.0, menger 22.8, default 23.1; the
 /// Menger scenes' filtered coarse levels are far from the point-sampled finest data at a
 /// distance, which is what the area reference is for; with smallest cubes of one voxel
-/// they measured 16.3 and 15.5, with their unresolved faces unlit 20.7 and 18.9).
+/// they measured 16.3 and 15.5, with their unresolved faces unlit 20.7 and 18.9, with the
+/// plateau past their ramps lit (stop 28) 22.8 and 20.4).
 pub fn matched_floor(scene: &str) -> f64 {
     match scene {
-        "sphere" => 32.9,
-        "slab" => 48.7,
+        "sphere" => 34.3,
+        "slab" => 49.0,
         "cloud" => 33.9,
         "brain" => 36.5,
         "menger" => 21.3,
-        "default" => 18.9,
+        "default" => 21.6,
         _ => 0.0,
     }
 }
@@ -57,7 +51,7 @@ pub fn matched_floor(scene: &str) -> f64 {
 /// blend was narrowed to half the mip fraction.
 pub const TWIN_MARGIN: f64 = 0.02;
 
-/// Checks the quick mode's budgets: every view converged, within [`quick_budget`] of the
+/// Checks the quick mode's budgets: every view converged, within [`QUICK_BUDGET`] of the
 /// area reference and above [`matched_floor`] against the matched one, and its picture
 /// within [`TWIN_MARGIN`] of the CPU twin's at the same view.
 pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
@@ -67,7 +61,7 @@ pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
             if !r.converged {
                 out.push(BudgetFailure(format!("{}/{}: did not converge", r.scene, r.view)));
             }
-            let budget = quick_budget(&r.scene, &r.view);
+            let budget = QUICK_BUDGET;
             if !(r.error.flip_mean <= budget) {
                 out.push(BudgetFailure(format!(
                     "{}/{}: FLIP mean {:.4} against the area reference exceeds the budget {budget}",

@@ -58,7 +58,7 @@ use crate::components::Residency;
 use crate::headless::{GpuOptions, HeadlessSession};
 use crate::reference::image::Image;
 use crate::scene::{DenseDesc, ProducerDesc, SceneDesc, VolumeDesc};
-pub use budgets::{BudgetFailure, TWIN_MARGIN, check_budgets, matched_floor, quick_budget};
+pub use budgets::{BudgetFailure, QUICK_BUDGET, TWIN_MARGIN, check_budgets, matched_floor};
 use metrics::{ImageError, image_error, median_p95};
 pub use references::{Truth, box_downsample};
 
