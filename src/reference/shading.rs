@@ -76,7 +76,7 @@
 //! A binary volume's resolved faces are the lattice's too, so its ramps are crossed at the
 //! same `c̄`: along the ray a ramp of normal depth `b` is `b/c̄` deep, and the finest voxel's
 //! lit layer `b·rel/c̄`, so `s = surface_weight(b/c̄, rel)`. A tunnel's walls, met at grazing
-//! incidence, are lit as deep as the finest voxels light them, not as a face met head-on
+//! incidence, are lit as deep as the finest voxels light them, not as a face met head-on.
 //! `c̄` is per ray, so it adds no noise: the sample's own normal, whose direction is noise
 //! where the blended gradient is weak, needed a floor on its incidence (¼: popping's largest
 //! change 0.075 against `c̄`'s 0.058, and the overviews 0.01–0.02 FLIP worse), and the
