@@ -105,7 +105,7 @@ fn resident_set_follows_touched_memory() {
 #[test]
 fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
     use gigavoxels::bench::metrics::ImageError;
-    use gigavoxels::bench::{QUICK_BUDGET, Row, SceneResult, TWIN_MARGIN, check_budgets, matched_floor};
+    use gigavoxels::bench::{Row, SceneResult, TWIN_MARGIN, check_budgets, matched_floor};
     for name in gigavoxels::bench::SCENES {
         assert!(matched_floor(name) > 10.0, "{name}");
     }
@@ -130,7 +130,6 @@ fn quick_budgets_gate_area_flip_matched_psnr_and_the_twin() {
     // Issue 14: at most 0.15 against the area reference, at every view of every scene.
     assert!(check_budgets(&result(row("gigavoxels", 0.15, floor + 1.0))).is_empty());
     fails(row("gigavoxels", 0.1501, floor + 1.0), "area reference");
-    assert_eq!(QUICK_BUDGET, 0.15);
     fails(row("gigavoxels", 0.1, floor - 0.1), "matched reference");
     fails(row("gigavoxels", 0.1, f64::NAN), "matched reference");
     fails(Row { converged: false, ..row("gigavoxels", 0.1, floor + 1.0) }, "did not converge");

@@ -77,7 +77,8 @@ fn unresolved_faces(normal_from_local: mat3x3<f32>, light: vec3<f32>, view: vec3
     if !(incidence > 0.0) {
         return NO_FACES;
     }
-    return vec4(diffuse / area, specular / area, one_minus_exp(lit_depth * area / incidence), incidence / area);
+    let c = incidence / area;
+    return vec4(diffuse / area, specular / area, one_minus_exp(lit_depth / c), c);
 }
 
 // shading.rs `unresolved_share`: min(1, (1 − φ)/φ)·opacity on a coarse level (0 ≤ rel < 1).

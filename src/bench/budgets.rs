@@ -61,10 +61,9 @@ pub fn check_budgets(results: &[SceneResult]) -> Vec<BudgetFailure> {
             if !r.converged {
                 out.push(BudgetFailure(format!("{}/{}: did not converge", r.scene, r.view)));
             }
-            let budget = QUICK_BUDGET;
-            if !(r.error.flip_mean <= budget) {
+            if !(r.error.flip_mean <= QUICK_BUDGET) {
                 out.push(BudgetFailure(format!(
-                    "{}/{}: FLIP mean {:.4} against the area reference exceeds the budget {budget}",
+                    "{}/{}: FLIP mean {:.4} against the area reference exceeds the budget {QUICK_BUDGET}",
                     r.scene, r.view, r.error.flip_mean
                 )));
             }

@@ -152,7 +152,8 @@ impl Faces {
         if !(incidence > 0.0) {
             return Faces::NONE;
         }
-        Faces { diffuse: diffuse / area, specular: specular / area, opacity: one_minus_exp(lit_depth * area / incidence), incidence: incidence / area }
+        let incidence = incidence / area;
+        Faces { diffuse: diffuse / area, specular: specular / area, opacity: one_minus_exp(lit_depth / incidence), incidence }
     }
 }
 
